@@ -1,0 +1,1 @@
+"""Telemetry for the unicycle: wire format, serial recording, decoding, replay against the twin."""

@@ -1,0 +1,421 @@
+"""The twin's parameters: one frozen source of truth, in SI units.
+
+Every physical number the URDF, the analytic model, the simulation and the controller
+design use comes from here. Defaults are Table I of Neves & Angélico ("A discrete LQR
+applied to a self-balancing reaction wheel unicycle", ``../shared/seeds/000_…``) unless a
+field's ``source`` says otherwise. Derived values are properties, never stored copies.
+
+Parameters are grouped in sections (frozen dataclasses). A TOML file may override any
+subset, section by section::
+
+    [robot]
+    rim_radius = 0.01
+
+    [motor_rw]
+    resistance = 0.7
+
+Overrides are also accepted by dotted name (``"robot.rim_radius"``), which is how
+studies vary them. An unknown key, a wrong type or an impossible value raises
+:class:`ParameterError`, whose one-line message names the field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+
+class ParameterError(ValueError):
+    """A parameter file or override is wrong; the message names the field."""
+
+
+def param(
+    default: Any,
+    unit: str,
+    doc: str,
+    source: str = "Table I",
+    *,
+    low: float | None = None,
+    low_inclusive: bool = False,
+    high: float | None = None,
+) -> Any:
+    """A dataclass field carrying its unit, meaning, source and allowed range."""
+    return field(
+        default=default,
+        metadata={
+            "unit": unit,
+            "doc": doc,
+            "source": source,
+            "low": low,
+            "low_inclusive": low_inclusive,
+            "high": high,
+        },
+    )
+
+
+def positive(default: float, unit: str, doc: str, source: str = "Table I") -> Any:
+    """A strictly positive parameter."""
+    return param(default, unit, doc, source, low=0.0)
+
+
+def nonnegative(default: float, unit: str, doc: str, source: str = "Table I") -> Any:
+    """A parameter that may be zero but not negative."""
+    return param(default, unit, doc, source, low=0.0, low_inclusive=True)
+
+
+class Section:
+    """Mixin for parameter sections: validation on construction."""
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+            _check_field(f, getattr(self, f.name))
+
+
+def _check_field(f: dataclasses.Field[Any], value: Any) -> None:
+    name = f.name
+    default = f.default
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ParameterError(f"{name}: expected true or false, got {value!r}")
+        return
+    if isinstance(default, int | float) and default is not None:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ParameterError(f"{name}: expected a number, got {value!r}")
+        if isinstance(default, int) and not isinstance(default, bool) and not isinstance(
+            value, int
+        ):
+            raise ParameterError(f"{name}: expected an integer, got {value!r}")
+        if not math.isfinite(value):
+            raise ParameterError(f"{name}: must be finite, got {value!r}")
+        low, high = f.metadata.get("low"), f.metadata.get("high")
+        unit = f.metadata.get("unit", "")
+        if low is not None:
+            if f.metadata.get("low_inclusive") and value < low:
+                raise ParameterError(f"{name}: must be >= {low} {unit}, got {value!r}")
+            if not f.metadata.get("low_inclusive") and value <= low:
+                raise ParameterError(f"{name}: must be > {low} {unit}, got {value!r}")
+        if high is not None and value > high:
+            raise ParameterError(f"{name}: must be <= {high} {unit}, got {value!r}")
+        return
+    if isinstance(default, str) and not isinstance(value, str):
+        raise ParameterError(f"{name}: expected a string, got {value!r}")
+
+
+@dataclass(frozen=True)
+class Robot(Section):
+    """Geometry and mass properties of the three bodies (Table I and assumptions).
+
+    Symbols follow the paper: the travel wheel (w), the body (b) and the reaction
+    wheel (r). Moments of inertia are about each part's own centre of mass, the way
+    the Lagrangian (eq. 10) adds them to the point-mass translational energy (eq. 6).
+    """
+
+    reaction_wheel_radius: float = positive(0.2, "m", "R_r, reaction wheel radius")
+    wheel_radius: float = positive(0.071, "m", "R_w, travel wheel radius (to the contact)")
+    body_com_height: float = positive(
+        0.18632, "m", "L, travel-wheel axle to body centre of mass"
+    )
+    rw_offset: float = positive(
+        0.1503, "m", "d, body centre of mass to reaction wheel centre"
+    )
+    rw_mass: float = positive(0.47568, "kg", "M_r, reaction wheel mass")
+    body_mass: float = positive(1.23913, "kg", "M_b, body mass")
+    wheel_mass: float = positive(0.30220, "kg", "M_w, travel wheel mass")
+    gravity: float = positive(9.8, "m/s^2", "g, acceleration of gravity")
+    rw_inertia: float = positive(
+        0.013472, "kg m^2", "J_r, reaction wheel moment about its spin (roll) axis"
+    )
+    wheel_inertia: float = positive(
+        0.00077, "kg m^2", "J_w, travel wheel moment about its spin (pitch) axis"
+    )
+    body_rw_pitch_inertia: float = positive(
+        0.03937, "kg m^2", "J_br, body plus reaction wheel about the pitch axis"
+    )
+    body_wheel_roll_inertia: float = positive(
+        0.03458, "kg m^2", "J_bw, body plus travel wheel about the roll axis"
+    )
+    rim_radius: float = positive(
+        0.005,
+        "m",
+        "r, radius of curvature of the convex rim in the roll plane",
+        "assumption: the paper says 'convex wheel' (point contact) without a radius",
+    )
+    body_yaw_inertia: float = positive(
+        0.00207,
+        "kg m^2",
+        "body moment about its vertical axis (not in the paper's planar model)",
+        "assumption: a 1.24 kg box with a 10 cm x 10 cm footprint, m(a^2+b^2)/12",
+    )
+    rw_thickness: float = positive(
+        0.005, "m", "reaction wheel plate thickness (visual only)", "paper, Sec. II: 5 mm plate"
+    )
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.rim_radius >= self.wheel_radius:
+            raise ParameterError(
+                f"rim_radius: must be smaller than wheel_radius "
+                f"({self.wheel_radius} m), got {self.rim_radius!r}"
+            )
+        if self.body_yaw_inertia > self.body_roll_inertia + self.body_pitch_inertia:
+            raise ParameterError(
+                "body_yaw_inertia: violates the triangle inequality of a rigid body"
+            )
+        for name in ("body_roll_inertia", "body_pitch_inertia"):
+            if getattr(self, name) <= 0:
+                raise ParameterError(
+                    f"{name}: derived per-link inertia is not positive; "
+                    "J_bw must exceed J_w/2 and J_br must exceed J_r/2"
+                )
+
+    # --- derived per-link tensors (docs/model.md, "Per-link inertia tensors") -------
+    @property
+    def total_mass(self) -> float:
+        """M_w + M_b + M_r [kg]."""
+        return self.wheel_mass + self.body_mass + self.rw_mass
+
+    @property
+    def wheel_diametral_inertia(self) -> float:
+        """Travel wheel moment about a diameter [kg m^2]: J_w/2 (thin disk, perpendicular axes)."""
+        return self.wheel_inertia / 2.0
+
+    @property
+    def rw_diametral_inertia(self) -> float:
+        """Reaction wheel moment about a diameter [kg m^2]: J_r/2 (thin plate)."""
+        return self.rw_inertia / 2.0
+
+    @property
+    def body_roll_inertia(self) -> float:
+        """Body's own roll moment about its CM [kg m^2]: J_bw - J_w/2."""
+        return self.body_wheel_roll_inertia - self.wheel_diametral_inertia
+
+    @property
+    def body_pitch_inertia(self) -> float:
+        """Body's own pitch moment about its CM [kg m^2]: J_br - J_r/2."""
+        return self.body_rw_pitch_inertia - self.rw_diametral_inertia
+
+    @property
+    def rw_height(self) -> float:
+        """Reaction wheel centre above the axle, L + d [m]."""
+        return self.body_com_height + self.rw_offset
+
+    @property
+    def wheel_width(self) -> float:
+        """Collision width of the travel wheel, 2 r [m]: a disk swept by the rim radius."""
+        return 2.0 * self.rim_radius
+
+
+@dataclass(frozen=True)
+class Motor(Section):
+    """A geared DC motor driven by an H-bridge PWM (eqs. 15–16), at the gearbox shaft.
+
+    Torque ``tau = Kt/R (V duty - Ke omega) - Bv omega``, clipped to ``max_torque``,
+    where omega is the joint (gearbox output) speed relative to the body.
+    """
+
+    torque_constant: float = positive(0.3383, "N m/A", "K_t at the gearbox shaft")
+    emf_constant: float = positive(0.9454, "V s/rad", "K_e at the gearbox shaft")
+    resistance: float = positive(0.6, "ohm", "armature resistance")
+    viscous_friction: float = nonnegative(0.1, "N m s/rad", "B_v, joint viscous friction")
+    supply_voltage: float = positive(12.0, "V", "H-bridge supply", "eqs. 15-16: 12 PWM")
+    max_torque: float = positive(
+        6.0, "N m", "gearbox torque limit", "Sec. II-A: stall torque 6 N m"
+    )
+    lpf_cutoff: float = nonnegative(
+        30.0,
+        "rad/s",
+        "first-order low-pass on the duty command, 0 disables it",
+        "eq. 1: G_lpf = 30/(s+30), reaction wheel only",
+    )
+
+    @property
+    def stall_torque(self) -> float:
+        """Kt V / R [N m]: the electrical stall torque at full duty."""
+        return self.torque_constant * self.supply_voltage / self.resistance
+
+    @property
+    def duty_gain(self) -> float:
+        """d tau / d duty = Kt V / R [N m]."""
+        return self.stall_torque
+
+    @property
+    def damping(self) -> float:
+        """d tau / d omega = -(Kt Ke / R + Bv) [N m s/rad], back-EMF plus friction."""
+        return self.torque_constant * self.emf_constant / self.resistance + self.viscous_friction
+
+
+def _wheel_motor() -> Motor:
+    # Table I's wheel motor; eq. 16 prints K_er where K_tw belongs (DESIGN.md, docs/model.md).
+    return Motor(
+        torque_constant=0.3531,
+        emf_constant=1.3465,
+        resistance=2.4,
+        viscous_friction=0.1,
+        lpf_cutoff=0.0,
+    )
+
+
+@dataclass(frozen=True)
+class Contact(Section):
+    """Ground contact between the convex rim and the floor (PyBullet dynamics)."""
+
+    lateral_friction: float = nonnegative(
+        1.0, "-", "Coulomb friction coefficient", "assumption: rubber on a hard floor"
+    )
+    rolling_friction: float = nonnegative(
+        0.0, "m", "rolling resistance", "assumption: the paper models none"
+    )
+    spinning_friction: float = nonnegative(
+        0.001, "m", "torsional friction about the contact normal", "assumption: small"
+    )
+    restitution: float = param(0.0, "-", "coefficient of restitution", "assumption",
+                               low=0.0, low_inclusive=True, high=1.0)
+
+
+@dataclass(frozen=True)
+class Timing(Section):
+    """Physics and control rates. Times are integers in microseconds."""
+
+    physics_dt_us: int = param(1000, "us", "physics step (1 kHz)", "design: 1 kHz physics",
+                               low=0)
+    control_dt_us: int = param(10000, "us", "control period (100 Hz)", "Sec. III: Ts = 0.01 s",
+                               low=0)
+    solver_iterations: int = param(50, "-", "PyBullet constraint solver iterations",
+                                   "PyBullet default", low=0)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.control_dt_us % self.physics_dt_us:
+            raise ParameterError(
+                f"control_dt_us: {self.control_dt_us} us is not a whole multiple of "
+                f"physics_dt_us = {self.physics_dt_us} us"
+            )
+
+    @property
+    def physics_dt(self) -> float:
+        """Physics step [s]."""
+        return self.physics_dt_us * 1e-6
+
+    @property
+    def control_dt(self) -> float:
+        """Control period Ts [s]."""
+        return self.control_dt_us * 1e-6
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control step."""
+        return self.control_dt_us // self.physics_dt_us
+
+
+@dataclass(frozen=True)
+class Lqr(Section):
+    """Bryson's rule for the paper's DLQR (eqs. 34–37): maximum accepted variations."""
+
+    max_angle_deg: float = positive(15.0, "deg", "roll and pitch", "Sec. IV")
+    max_rate: float = positive(10.0, "rad/s", "roll and pitch rates", "Sec. IV")
+    max_motor_speed_rpm: float = positive(118.0, "rpm", "both wheels' speeds", "Sec. IV")
+    max_duty: float = positive(1.0, "-", "both PWM duties (100 %)", "Sec. IV")
+
+
+@dataclass(frozen=True)
+class Params:
+    """All parameter sections of the twin."""
+
+    robot: Robot = field(default_factory=Robot)
+    motor_rw: Motor = field(default_factory=Motor)
+    motor_wheel: Motor = field(default_factory=_wheel_motor)
+    contact: Contact = field(default_factory=Contact)
+    timing: Timing = field(default_factory=Timing)
+    lqr: Lqr = field(default_factory=Lqr)
+
+    def replace(self, overrides: Mapping[str, Any]) -> Params:
+        """A copy with dotted-name overrides applied, e.g. ``{"robot.rim_radius": 0.01}``."""
+        nested: dict[str, dict[str, Any]] = {}
+        for key, value in overrides.items():
+            section, _, name = key.partition(".")
+            if not name:
+                raise ParameterError(f"{key}: expected SECTION.NAME")
+            nested.setdefault(section, {})[name] = value
+        return self._replace_nested(nested)
+
+    def _replace_nested(self, nested: Mapping[str, Any]) -> Params:
+        changes: dict[str, Any] = {}
+        sections = {f.name: f for f in dataclasses.fields(self)}
+        for section, values in nested.items():
+            if section not in sections:
+                raise ParameterError(
+                    f"{section}: unknown parameter section (known: {', '.join(sections)})"
+                )
+            if not isinstance(values, Mapping):
+                raise ParameterError(f"{section}: expected a table of parameters")
+            current = getattr(self, section)
+            known = {f.name for f in dataclasses.fields(current)}
+            for name in values:
+                if name not in known:
+                    raise ParameterError(f"{section}.{name}: unknown parameter")
+            try:
+                changes[section] = dataclasses.replace(current, **values)
+            except ParameterError as exc:
+                raise ParameterError(f"{section}.{exc}") from None
+        return dataclasses.replace(self, **changes)
+
+    def flat(self) -> dict[str, Any]:
+        """Every parameter by dotted name."""
+        out: dict[str, Any] = {}
+        for s in dataclasses.fields(self):
+            section = getattr(self, s.name)
+            for f in dataclasses.fields(section):
+                out[f"{s.name}.{f.name}"] = getattr(section, f.name)
+        return out
+
+    def to_toml(self) -> str:
+        """The full parameter set as TOML that :func:`load_params` reads back."""
+        lines: list[str] = []
+        for s in dataclasses.fields(self):
+            section = getattr(self, s.name)
+            lines.append(f"[{s.name}]")
+            for f in dataclasses.fields(section):
+                lines.append(f"{f.name} = {_toml_value(getattr(section, f.name))}")
+            lines.append("")
+        return "\n".join(lines)
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    return repr(value)
+
+
+
+
+def load_params(path: str | Path | None = None, base: Params | None = None) -> Params:
+    """Parameters from a TOML override file (any subset of sections and keys).
+
+    Raises
+    ------
+    ParameterError
+        The file is missing or not TOML, or a key is unknown, mistyped or out of range.
+    """
+    params = base if base is not None else Params()
+    if path is None:
+        return params
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ParameterError(f"{path}: cannot read parameter file ({exc.strerror})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"{path}: not valid TOML ({exc})") from None
+    try:
+        return params._replace_nested(data)
+    except ParameterError as exc:
+        raise ParameterError(f"{path}: {exc}") from None
