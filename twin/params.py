@@ -27,7 +27,10 @@ import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from twin.sensor_params import Actuation, Encoders, Estimator, Imu
 
 
 class ParameterError(ValueError):
@@ -322,6 +325,13 @@ class Lqr(Section):
     max_duty: float = positive(1.0, "-", "both PWM duties (100 %)", "Sec. IV")
 
 
+def _sensor_section(name: str) -> Any:
+    # twin.sensor_params imports this module's helpers, so its sections load lazily.
+    from twin import sensor_params
+
+    return getattr(sensor_params, name)()
+
+
 @dataclass(frozen=True)
 class Params:
     """All parameter sections of the twin."""
@@ -332,6 +342,10 @@ class Params:
     contact: Contact = field(default_factory=Contact)
     timing: Timing = field(default_factory=Timing)
     lqr: Lqr = field(default_factory=Lqr)
+    imu: Imu = field(default_factory=lambda: _sensor_section("Imu"))
+    encoders: Encoders = field(default_factory=lambda: _sensor_section("Encoders"))
+    estimator: Estimator = field(default_factory=lambda: _sensor_section("Estimator"))
+    actuation: Actuation = field(default_factory=lambda: _sensor_section("Actuation"))
 
     def replace(self, overrides: Mapping[str, Any]) -> Params:
         """A copy with dotted-name overrides applied, e.g. ``{"robot.rim_radius": 0.01}``."""

@@ -1,0 +1,77 @@
+"""Survey PID and LQR on this robot's linear model (paper eqs. 20–22)."""
+
+import numpy as np
+import pytest
+from paper_model import A_R, A_W, B_R, B_W
+from scipy.signal import cont2discrete
+
+from twin.controllers import (
+    AxisPid,
+    Controller,
+    PidGains,
+    StateFeedback,
+    SurveyLqr,
+    SurveyPid,
+    augment_with_wheel_angle,
+    restoring_sign,
+    survey_lqr_gain,
+)
+
+TS = 0.01
+
+
+def test_restoring_sign_from_model():
+    # Paper eq. 22: positive duty accelerates both angles negatively -> sign +1.
+    assert restoring_sign(B_R[2, 0]) == 1.0 and restoring_sign(B_W[2, 0]) == 1.0
+
+
+def test_pid_output_and_anti_windup():
+    pid = AxisPid(PidGains(120.0, 400.0, 10.0), TS, 12.0, 1.0)
+    assert pid(0.01, 0.1) == pytest.approx(120 * 0.01 + 10 * 0.1)
+    assert pid.integral == pytest.approx(400 * TS * 0.01)
+    pid.reset()
+    for _ in range(100):
+        v = pid(0.5, 0.0)  # 60 V demanded: saturated
+    assert v == 12.0 and pid.integral == 0.0  # clamped: no windup
+    pid(-0.05, 0.0)  # error back inside: integration resumes
+    assert pid.integral != 0.0
+
+
+def test_survey_pid_duty_is_volts_over_supply():
+    c = SurveyPid(TS, (12.0, 12.0), (1.0, 1.0))
+    x = np.array([0.0, 0.01, 0.0, 0.0, -0.01, 0.0])
+    assert c(x) == pytest.approx([120 * 0.01 / 12, -300 * 0.01 / 12])
+    assert isinstance(c, Controller)
+
+
+def test_augmented_model_integrates_wheel_speed():
+    a, b = augment_with_wheel_angle(A_R, B_R)
+    assert a[2] == pytest.approx([0, 0, 0, 1]) and a[0, 1] == 1.0
+    assert a[1, 0] == A_R[2, 1] and a[3, 3] == A_R[0, 0] and b[3, 0] == B_R[0, 0]
+
+
+@pytest.mark.parametrize("a3,b3", [(A_R, B_R), (A_W, B_W)])
+def test_survey_lqr_stabilizes_the_linear_model(a3, b3):
+    # Riccati design: the closed loop Φ - ΓK of the design model must be Schur stable.
+    k = survey_lqr_gain(a3, b3, 12.0, TS)
+    a4, b4 = augment_with_wheel_angle(a3, b3 / 12.0)
+    phi, gam, *_ = cont2discrete((a4, b4, np.eye(4), np.zeros((4, 1))), TS)
+    assert np.max(np.abs(np.linalg.eigvals(phi - gam @ k))) < 1.0
+    # The survey reports K on the angle of the order of -35..48 V/rad for its robots;
+    # here it must at least oppose the fall (restoring sign).
+    assert -k[0, 0] > 0
+
+
+def test_survey_lqr_integrates_wheel_angle():
+    c = SurveyLqr(np.array([0, 0, 1.0, 0]), np.array([0, 0, 0, 0]), TS, (12.0, 12.0))
+    x = np.array([2.0, 0, 0, 0, 0, 0])  # rw_speed 2 rad/s
+    assert c(x)[0] == 0.0  # wheel angle starts at 0
+    assert c(x)[0] == pytest.approx(-TS * 2.0 / 12.0)
+    c.reset()
+    assert c(x)[0] == 0.0
+
+
+def test_state_feedback_clips():
+    k = np.zeros((2, 6))
+    k[0, 1] = -100.0
+    assert StateFeedback(k)(np.array([0, 0.5, 0, 0, 0, 0.0])) == pytest.approx([1.0, 0.0])

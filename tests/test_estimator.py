@@ -1,0 +1,113 @@
+"""The Kalman estimator: convergence, bias tracking, NEES consistency, float32 mode."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from twin.attitude import world_from_body
+from twin.estimator import Estimator
+from twin.imu import Mpu6050, specific_force
+from twin.params import Params
+
+G = 9.8
+
+
+def own_model_params() -> Params:
+    """GY-86 noise and gyro bias (constant + walk), IMU at the rotation centre, and the
+    errors the filter does not model (scale, accelerometer bias) switched off."""
+    return Params().replace({
+        "imu.mount_z": 0.0, "imu.gyro_scale_tolerance": 0.0,
+        "imu.accel_scale_tolerance": 0.0, "imu.accel_bias_sigma": 0.0,
+        "imu.accel_bias_walk": 0.0, "imu.gyro_bias_sigma": 2.0,
+    })
+
+
+def run(params: Params, seed: int, n: int, amp=(0.03, 0.03), freq=(0.2, 0.13)):
+    """Slow sinusoidal roll and pitch of a body rotating about the IMU.
+
+    Returns truth (n, 4) [roll, roll bias, pitch, pitch bias], estimates (n, 4), P (n,4,4).
+    """
+    ts = params.timing.control_dt
+    imu = Mpu6050(params.imu, ts, np.random.default_rng(seed), G)
+    est = Estimator(params)
+    truth, xs, ps = [], [], []
+    for k in range(n):
+        t = k * ts
+        w1, w2 = 2 * math.pi * freq[0], 2 * math.pi * freq[1]
+        roll, pitch = amp[0] * math.sin(w1 * t), amp[1] * math.sin(w2 * t + 1.0)
+        droll, dpitch = amp[0] * w1 * math.cos(w1 * t), amp[1] * w2 * math.cos(w2 * t + 1.0)
+        omega = np.array([math.cos(pitch) * droll, dpitch, math.sin(pitch) * droll])
+        f = specific_force(np.zeros(3), world_from_body(roll, pitch), G)
+        b = imu.bias[3:].copy()  # bias used by this sample (body = sensor frame)
+        counts = imu.sample(omega, f)
+        x = est.update(counts, 0, 0)
+        truth.append([roll, b[0], pitch, b[1]])
+        xs.append([x[1], est.roll_filter.x[1], x[4], est.pitch_filter.x[1]])
+        ps.append(est.covariance())
+    return np.array(truth), np.array(xs), np.array(ps)
+
+
+def test_static_tilt_converges_with_ideal_sensors():
+    p = dataclasses.replace(Params(), imu=Params().imu.ideal())
+    truth, xs, _ = run(p, 0, 50, amp=(0.0, 0.0))
+    # Ideal sensors: accelerometer angle is exact -> estimate exact to rounding.
+    assert xs[-1, [0, 2]] == pytest.approx(truth[-1, [0, 2]], abs=1e-9)
+
+
+def test_gyro_bias_is_estimated():
+    # 2 deg/s residual bias (one sigma of the test's parameters); after 30 s the bias
+    # estimate must be within 3 sigma of its own posterior std.
+    truth, xs, ps = run(own_model_params(), 7, 3000)
+    err = xs[-1] - truth[-1]
+    assert abs(err[1]) < 3 * math.sqrt(ps[-1, 1, 1])
+    assert abs(err[3]) < 3 * math.sqrt(ps[-1, 3, 3])
+    assert abs(truth[-1, 1]) > 5 * math.sqrt(ps[-1, 1, 1])  # a bias was really there
+
+
+def test_nees_inside_chi2_band_over_seeds():
+    # Monte-Carlo consistency (Bar-Shalom, Li & Kirubarajan, Sec. 5.4): with N runs the
+    # seed-averaged NEES of the 2-state axis filter, N * mean, is chi2 with 2N degrees
+    # of freedom when the filter's model is the truth's. Checked at 20 times across the
+    # run; the two-sided 99 % band must hold at >= 90 % of them (a few excursions are
+    # expected at 99 % per point with correlated samples; a mis-sized R or Q fails all).
+    n_runs, n_steps = 40, 600
+    params = own_model_params()
+    eps = []
+    for seed in range(n_runs):
+        truth, xs, ps = run(params, 1000 + seed, n_steps)
+        e = xs - truth
+        for ax in (slice(0, 2), slice(2, 4)):
+            ee, pp = e[:, ax], ps[:, ax, ax]
+            eps.append(np.einsum("ki,kij,kj->k", ee, np.linalg.inv(pp), ee))
+    eps = np.array(eps)  # (2 n_runs, n_steps)
+    lo, hi = chi2.ppf([0.005, 0.995], 2 * eps.shape[0]) / eps.shape[0]
+    times = np.linspace(50, n_steps - 1, 20).astype(int)
+    mean = eps[:, times].mean(axis=0)
+    inside = np.mean((mean > lo) & (mean < hi))
+    assert inside >= 0.9, (lo, hi, mean)
+
+
+def test_float32_mode_is_single_precision_and_close():
+    p64 = Params()
+    p32 = p64.replace({"estimator.float32": True})
+    _, x64, _ = run(p64, 5, 300)
+    _, x32, _ = run(p32, 5, 300)
+    est = Estimator(p32)
+    assert est.roll_filter.P.dtype == np.float32
+    # float32 epsilon 1.2e-7 over 300 steps of O(0.1) rad: ~1e-5 rad worst case.
+    assert np.max(np.abs(x32 - x64)) < 1e-4
+    assert not np.array_equal(x32, x64)
+
+
+def test_wheel_speed_adds_pitch_rate_to_joint_speed():
+    est = Estimator(Params().replace({"encoders.speed_lpf_cutoff_hz": 0.0}))
+    lsb_g = Params().imu.gyro_lsb_per_rad_s
+    counts = np.array([0, 0, 16384, 0, 0.5 * lsb_g, 0])
+    est.update(counts, 0, 0)
+    x = est.update(counts, 13, 21)
+    rad = 2 * math.pi / 1320 / 0.01
+    assert x[0] == pytest.approx(13 * rad)
+    assert x[3] == pytest.approx(21 * rad + x[5])

@@ -1,0 +1,196 @@
+"""The onboard estimator: the paper's Kalman filter on the IMU plus encoder speeds.
+
+Neves & Angélico (Sec. II): "A Kalman filter is used to estimate the angular positions by
+fusing the gyroscope and accelerometer data, and their angular speeds are obtained
+directly from the gyroscope"; wheel speeds come from the encoders. Per tilt axis the
+filter is the classic two-state form with the gyro as input::
+
+    x = [angle, gyro bias]ᵀ,   u = measured rate,   z = accelerometer angle
+
+    x_k = F x_{k-1} + B u_k,   F = [[1, -Ts], [0, 1]],   B = [Ts, 0]ᵀ,   H = [1, 0]
+
+with ``u_k = (ω_k + ω_{k-1}) / 2``: the trapezoid over the period. The paper does not
+state its discretization; the one-sided rectangle ``u_k = ω_k`` lags the angle by half a
+sample (``Ts ω / 2``), which the bias state then absorbs as a fake, slowly varying bias
+and which made the filter measurably overconfident in the NEES test
+(``tests/test_estimator.py``) under motion.
+
+Covariances follow from :class:`twin.sensor_params.Imu` (nothing hand-tuned):
+
+* ``Q[0,0] = Ts² (σ_g² + q_g²/12)``: gyro white noise per sample (density times
+  sqrt(DLPF bandwidth)) plus its quantization, integrated over one period;
+* ``Q[1,1] = w_g² Ts``: the gyro bias random walk;
+* ``R = (σ_a² + q_a²/12) / g²``: accelerometer noise and quantization mapped to angle
+  (small-angle slope of atan2 is 1/g);
+* ``P_0 = diag(R, σ_b0²)``: the first accelerometer angle, and the residual bias spread.
+
+Unmodelled on purpose (as on the robot): scale errors, the accelerometer bias, and the
+sensor's linear acceleration, which all show up as estimation error against the truth.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from filterpy.kalman import KalmanFilter
+
+from twin.attitude import tilt_from_specific_force
+from twin.encoders import SpeedEstimator
+from twin.imu import body_from_sensor
+from twin.params import Params
+
+
+@dataclass(frozen=True)
+class AxisNoise:
+    """Covariances of one tilt axis's filter, in rad and rad/s."""
+
+    q_angle: float
+    q_bias: float
+    r_angle: float
+    p0_bias: float
+
+
+def axis_noise(params: Params) -> AxisNoise:
+    """The filter covariances derived from the IMU parameters (module docstring)."""
+    imu, ts, g = params.imu, params.timing.control_dt, params.robot.gravity
+    q_gyro = 1.0 / imu.gyro_lsb_per_rad_s
+    q_acc = 1.0 / imu.accel_lsb_per_m_s2(g)
+    quant = 1.0 if imu.quantize else 0.0
+    var_rate = imu.gyro_noise_sigma**2 + quant * q_gyro**2 / 12.0
+    var_acc = imu.accel_noise_sigma(g) ** 2 + quant * q_acc**2 / 12.0
+    # Ideal sensors give zero variances; a floor far below any real sensor keeps the
+    # innovation covariance invertible (it is not a tuning knob).
+    floor = 1e-14
+    return AxisNoise(
+        q_angle=max(ts * ts * var_rate, floor),
+        q_bias=max(math.radians(imu.gyro_bias_walk) ** 2 * ts, floor),
+        r_angle=max(var_acc / (g * g), floor),
+        p0_bias=max(math.radians(imu.gyro_bias_sigma) ** 2, floor),
+    )
+
+
+class TiltFilter:
+    """One axis's [angle, bias] Kalman filter, a configured filterpy ``KalmanFilter``.
+
+    All matrices are set here, once; ``dtype`` float32 mirrors single-precision
+    firmware (every array, the identity included, is float32 so numpy keeps the
+    precision through predict and update).
+    """
+
+    def __init__(self, noise: AxisNoise, ts: float, dtype: type = np.float64) -> None:
+        self.dtype = np.dtype(dtype)
+        self.noise = noise
+        kf = KalmanFilter(dim_x=2, dim_z=1, dim_u=1)
+        kf.F = np.array([[1.0, -ts], [0.0, 1.0]], dtype=dtype)
+        kf.B = np.array([[ts], [0.0]], dtype=dtype)
+        kf.H = np.array([[1.0, 0.0]], dtype=dtype)
+        kf.Q = np.diag([noise.q_angle, noise.q_bias]).astype(dtype)
+        kf.R = np.array([[noise.r_angle]], dtype=dtype)
+        kf._I = np.eye(2, dtype=dtype)
+        self._kf = kf
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the uninitialized state (the next update seeds the angle)."""
+        self.initialized = False
+        self._last_rate = 0.0
+        self._kf.x = np.zeros((2, 1), dtype=self.dtype)
+        self._kf.P = np.diag([self.noise.r_angle, self.noise.p0_bias]).astype(self.dtype)
+
+    def step(self, rate: float, angle_meas: float) -> tuple[float, float]:
+        """Predict with the measured rate, update with the accelerometer angle.
+
+        Returns (angle [rad], bias [rad/s]) after the update.
+        """
+        kf, dt = self._kf, self.dtype
+        if not self.initialized:
+            kf.x = np.array([[angle_meas], [0.0]], dtype=dt)
+            self.initialized = True
+        else:
+            # u = (ω_k + ω_{k-1}) / 2 (trapezoid) ; x = F x + B u ;  P = F P Fᵀ + Q
+            u = 0.5 * (dt.type(rate) + dt.type(self._last_rate))
+            kf.predict(u=np.array([[u]], dtype=dt))
+            # y = z - H x ; K = P Hᵀ (H P Hᵀ + R)⁻¹ ; x = x + K y ; Joseph-form P
+            kf.update(np.array([[angle_meas]], dtype=dt))
+        self._last_rate = rate
+        return float(kf.x[0, 0]), float(kf.x[1, 0])
+
+    @property
+    def x(self) -> np.ndarray:
+        """State [angle, bias], (2,)."""
+        return self._kf.x[:, 0].copy()
+
+    @property
+    def P(self) -> np.ndarray:
+        """State covariance, (2, 2)."""
+        return self._kf.P.copy()
+
+
+class Estimator:
+    """Raw IMU counts and encoder counts -> the paper's 6-state estimate.
+
+    Output order is ``twin.runlog.STATE_NAMES``:
+    [rw_speed, roll, roll_rate, wheel_speed, pitch, pitch_rate]. The travel wheel's
+    encoder counts the joint (wheel relative to body); the ground speed adds the pitch
+    rate, ``θ̇w = θ̇_joint + ψ̇``.
+    """
+
+    def __init__(self, params: Params) -> None:
+        self.params = params
+        ts = params.timing.control_dt
+        dtype = np.float32 if params.estimator.float32 else np.float64
+        self.dtype = np.dtype(dtype)
+        noise = axis_noise(params)
+        self.roll_filter = TiltFilter(noise, ts, dtype)
+        self.pitch_filter = TiltFilter(noise, ts, dtype)
+        imu, g = params.imu, params.robot.gravity
+        lsb = np.array(
+            [imu.accel_lsb_per_m_s2(g)] * 3 + [imu.gyro_lsb_per_rad_s] * 3, dtype=dtype
+        )
+        self._per_count = (1.0 / lsb).astype(dtype)
+        self._body_from_sensor = body_from_sensor(imu).astype(dtype)
+        enc = params.encoders
+        self.rw_speed = SpeedEstimator(enc.rw_counts_per_rev, ts, enc.speed_lpf_cutoff_hz)
+        self.wheel_speed = SpeedEstimator(enc.wheel_counts_per_rev, ts, enc.speed_lpf_cutoff_hz)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything: the next update re-initializes from the accelerometer."""
+        self.roll_filter.reset()
+        self.pitch_filter.reset()
+        self.rw_speed.reset()
+        self.wheel_speed.reset()
+        self.x = np.zeros(6)
+
+    def update(self, imu_counts: np.ndarray, enc_rw: int, enc_wheel: int) -> np.ndarray:
+        """One control step. ``imu_counts`` are (ax, ay, az, gx, gy, gz) raw LSB.
+
+        Returns the estimate (6,) float64 (values computed in float32 in that mode).
+        """
+        si = np.asarray(imu_counts, dtype=self.dtype) * self._per_count
+        f = self._body_from_sensor @ si[:3]
+        w = self._body_from_sensor @ si[3:]
+        roll_acc, pitch_acc = tilt_from_specific_force(float(f[0]), float(f[1]), float(f[2]))
+        # Per-axis gyro (the classic filter): φ̇ ≈ ω_x, ψ̇ = ω_y. The exact
+        # φ̇ = cos ψ ω_x + sin ψ ω_z (twin.attitude.tilt_rates) would mix the unestimated
+        # z-gyro bias into the roll bias as pitch varies; the small-angle error is
+        # (1 - cos ψ) φ̇, second order.
+        roll_rate_raw, pitch_rate_raw = float(w[0]), float(w[1])
+        roll, roll_bias = self.roll_filter.step(roll_rate_raw, roll_acc)
+        pitch, pitch_bias = self.pitch_filter.step(pitch_rate_raw, pitch_acc)
+        cast = self.dtype.type
+        roll_rate = float(cast(roll_rate_raw) - cast(roll_bias))
+        pitch_rate = float(cast(pitch_rate_raw) - cast(pitch_bias))
+        rw = self.rw_speed.update(int(enc_rw))
+        joint = self.wheel_speed.update(int(enc_wheel))
+        self.x = np.array([rw, roll, roll_rate, joint + pitch_rate, pitch, pitch_rate])
+        return self.x.copy()
+
+    def covariance(self) -> np.ndarray:
+        """(4, 4) block-diagonal covariance of [roll, roll bias, pitch, pitch bias]."""
+        out = np.zeros((4, 4))
+        out[:2, :2] = self.roll_filter.P
+        out[2:, 2:] = self.pitch_filter.P
+        return out
