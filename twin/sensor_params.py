@@ -226,6 +226,11 @@ class Estimator(Section):
         False, "-", "run the filter in single precision like the firmware",
         "paper Sec. IV: single precision on the FRDM-K64F",
     )
+    warmup_s: float = nonnegative(
+        2.0, "s", "time the filter runs on the robot held still at its initial pose "
+        "before release (not logged)",
+        "assumption: the robot is held at the initial condition, then let go (Sec. V)",
+    )
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,181 @@
+"""Scenarios: initial conditions and disturbance impulses, read from TOML.
+
+A scenario file (examples in ``examples/scenarios/``)::
+
+    name = "paper-fig7"
+    description = "Diagonal push of Fig. 7"
+    duration = 6.0                  # s, optional (the CLI's --duration wins)
+
+    [initial]                       # all optional, default 0
+    roll_deg = -5.0
+    pitch_deg = 5.0
+    roll_rate = 0.0                 # rad/s
+    pitch_rate = 0.0                # rad/s
+
+    [[impulse]]
+    kind = "force"                  # "force" [N] or "torque" [N m]
+    t = 2.0                         # start [s]
+    duration = 0.05                 # [s]
+    magnitude = 10.0                # [N] or [N m]
+    direction = [1.0, 1.0, 0.0]     # world frame, normalized here
+    height = 0.337                  # force only: application height above the axle
+                                    # on the body's centreline [m] (default: body CM)
+
+Impulses are applied to the body link by the simulation, in the world frame, during
+``t <= time < t + duration`` (whole physics steps). Bad files raise :class:`ScenarioError`
+with one line naming the problem.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+class ScenarioError(ValueError):
+    """A scenario file is wrong; the message names the key."""
+
+
+@dataclass(frozen=True)
+class Impulse:
+    """A force [N] or torque [N m] on the body, constant over [t, t + duration) [s]."""
+
+    kind: str
+    t: float
+    duration: float
+    magnitude: float
+    direction: tuple[float, float, float]
+    height: float | None = None
+
+    def active(self, time: float) -> bool:
+        """True while the impulse acts at ``time`` [s]."""
+        return self.t <= time < self.t + self.duration
+
+    @property
+    def vector(self) -> np.ndarray:
+        """Force or torque vector in the world frame, (3,)."""
+        d = np.asarray(self.direction, float)
+        return self.magnitude * d / np.linalg.norm(d)
+
+    @property
+    def momentum(self) -> float:
+        """Magnitude times duration [N s or N m s]."""
+        return self.magnitude * self.duration
+
+
+@dataclass(frozen=True)
+class Initial:
+    """Initial tilt [rad] and tilt rates [rad/s]."""
+
+    roll: float = 0.0
+    pitch: float = 0.0
+    roll_rate: float = 0.0
+    pitch_rate: float = 0.0
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Initial condition plus impulses."""
+
+    name: str = "default"
+    description: str = ""
+    duration: float | None = None
+    initial: Initial = field(default_factory=Initial)
+    impulses: tuple[Impulse, ...] = ()
+
+    def active(self, time: float) -> list[Impulse]:
+        """Impulses acting at ``time``."""
+        return [i for i in self.impulses if i.active(time)]
+
+
+_TOP = {"name", "description", "duration", "initial", "impulse"}
+_INITIAL = {"roll_deg", "pitch_deg", "roll_rate", "pitch_rate"}
+_IMPULSE = {"kind", "t", "duration", "magnitude", "direction", "height"}
+
+
+def _number(table: dict[str, Any], key: str, where: str, default: float | None = None) -> float:
+    value = table.get(key, default)
+    if value is None:
+        raise ScenarioError(f"{where}.{key}: missing")
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ScenarioError(f"{where}.{key}: expected a finite number, got {value!r}")
+    return float(value)
+
+
+def _unknown(table: dict[str, Any], known: set[str], where: str) -> None:
+    extra = sorted(set(table) - known)
+    if extra:
+        raise ScenarioError(f"{where}: unknown key {extra[0]!r}")
+
+
+def parse_scenario(data: dict[str, Any]) -> Scenario:
+    """A :class:`Scenario` from a parsed TOML table."""
+    _unknown(data, _TOP, "scenario")
+    init = data.get("initial", {})
+    if not isinstance(init, dict):
+        raise ScenarioError("initial: expected a table")
+    _unknown(init, _INITIAL, "initial")
+    initial = Initial(
+        roll=math.radians(_number(init, "roll_deg", "initial", 0.0)),
+        pitch=math.radians(_number(init, "pitch_deg", "initial", 0.0)),
+        roll_rate=_number(init, "roll_rate", "initial", 0.0),
+        pitch_rate=_number(init, "pitch_rate", "initial", 0.0),
+    )
+    impulses = []
+    for n, imp in enumerate(data.get("impulse", [])):
+        where = f"impulse[{n}]"
+        if not isinstance(imp, dict):
+            raise ScenarioError(f"{where}: expected a table")
+        _unknown(imp, _IMPULSE, where)
+        kind = imp.get("kind", "force")
+        if kind not in ("force", "torque"):
+            raise ScenarioError(f"{where}.kind: expected 'force' or 'torque', got {kind!r}")
+        direction = imp.get("direction")
+        if (not isinstance(direction, list) or len(direction) != 3
+                or not all(isinstance(v, int | float) for v in direction)
+                or math.hypot(*direction) == 0.0):
+            raise ScenarioError(f"{where}.direction: expected three numbers, not all zero")
+        duration = _number(imp, "duration", where)
+        if duration <= 0:
+            raise ScenarioError(f"{where}.duration: must be > 0 s")
+        height = imp.get("height")
+        impulses.append(Impulse(
+            kind=kind, t=_number(imp, "t", where), duration=duration,
+            magnitude=_number(imp, "magnitude", where),
+            direction=(float(direction[0]), float(direction[1]), float(direction[2])),
+            height=None if height is None else _number(imp, "height", where),
+        ))
+    duration = data.get("duration")
+    return Scenario(
+        name=str(data.get("name", "scenario")),
+        description=str(data.get("description", "")),
+        duration=None if duration is None else _number(data, "duration", "scenario"),
+        initial=initial,
+        impulses=tuple(impulses),
+    )
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read a scenario TOML file.
+
+    Raises
+    ------
+    ScenarioError
+        Missing, unreadable or invalid file.
+    """
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read scenario ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid TOML ({exc})") from None
+    try:
+        return parse_scenario(data)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{path}: {exc}") from None

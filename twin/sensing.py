@@ -1,0 +1,174 @@
+"""The sensor and actuator chain the closed loop calls: truth in, counts and torques out.
+
+This glues the pure models together so the loop stays short:
+
+* :func:`spawn_generators` gives every stochastic part its own stream from one run seed
+  (``np.random.SeedSequence(seed).spawn``) in a fixed order of names, so adding a stream
+  at the end never changes the existing ones;
+* :class:`SensorSuite` turns the simulation's true motion into the raw readings (IMU
+  counts, encoder counts) the firmware sees;
+* :class:`ActuatorChain` turns the controller's duties into what reaches the motors
+  (delay, dead-zone, PWM steps, battery voltage) and, with backlash, the motor torques
+  into joint torques through :class:`twin.actuation.BacklashTransmission`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from twin.actuation import (
+    BacklashTransmission,
+    Battery,
+    DelayLine,
+    bridge_current,
+    dead_zone,
+    pwm_quantize,
+)
+from twin.encoders import encoder_count
+from twin.imu import Mpu6050, specific_force
+from twin.params import Params
+
+STREAMS: tuple[str, ...] = ("imu", "scenario", "reserved")
+"""Random streams, in spawn order. Append only."""
+
+
+def spawn_generators(seed: int) -> dict[str, np.random.Generator]:
+    """One independent generator per name in :data:`STREAMS`, from ``SeedSequence(seed)``."""
+    children = np.random.SeedSequence(seed).spawn(len(STREAMS))
+    return {name: np.random.Generator(np.random.PCG64(s))
+            for name, s in zip(STREAMS, children, strict=True)}
+
+
+@dataclass(frozen=True)
+class Reading:
+    """Raw readings of one control step."""
+
+    imu: np.ndarray
+    """(6,) ax, ay, az, gx, gy, gz [LSB]."""
+    enc_rw: int
+    enc_wheel: int
+
+
+class SensorSuite:
+    """IMU and both encoders.
+
+    Parameters
+    ----------
+    params
+        Run parameters; ``sensors="ideal"`` replaces the IMU and encoder sections by
+        their error-free copies.
+    rng
+        The IMU's generator.
+    """
+
+    def __init__(self, params: Params, rng: np.random.Generator, sensors: str = "gy86") -> None:
+        if sensors not in ("gy86", "ideal"):
+            raise ValueError(f"sensors: expected 'gy86' or 'ideal', got {sensors!r}")
+        imu_p = params.imu.ideal() if sensors == "ideal" else params.imu
+        enc_p = params.encoders.ideal() if sensors == "ideal" else params.encoders
+        self.g = params.robot.gravity
+        self.imu = Mpu6050(imu_p, params.timing.control_dt, rng, self.g)
+        self.cpr = (enc_p.rw_counts_per_rev, enc_p.wheel_counts_per_rev)
+        self.mount = np.array([imu_p.mount_x, imu_p.mount_y, imu_p.mount_z])
+        """IMU position in the body frame relative to the travel-wheel axle [m]."""
+
+    def reset(self) -> None:
+        """New bias and scale draws, empty filters."""
+        self.imu.reset()
+
+    def read(self, R_world_from_body: np.ndarray, omega_world: np.ndarray,
+             accel_point_world: np.ndarray, rw_angle: float, wheel_angle: float) -> Reading:
+        """Readings from true motion.
+
+        ``omega_world`` is the body's angular velocity [rad/s] and ``accel_point_world``
+        the IMU point's acceleration [m/s²], both in the world frame; the joint angles
+        [rad] are the encoder-side angles relative to the body.
+        """
+        f_body = specific_force(accel_point_world, R_world_from_body, self.g)
+        counts = self.imu.sample(R_world_from_body.T @ omega_world, f_body)
+        return Reading(counts, encoder_count(rw_angle, self.cpr[0]),
+                       encoder_count(wheel_angle, self.cpr[1]))
+
+
+class ActuatorChain:
+    """Duties and motor torques through the non-idealities of ``params.actuation``.
+
+    Index 0 is the reaction wheel motor, 1 the travel wheel motor.
+    """
+
+    def __init__(self, params: Params) -> None:
+        a = params.actuation
+        self.a = a
+        self.motors = (params.motor_rw, params.motor_wheel)
+        self.delay = DelayLine(a.delay_samples, np.zeros(2))
+        self.battery = Battery(a.battery_model, params.motor_rw.supply_voltage,
+                               a.battery_capacity_mah, a.battery_resistance, a.battery_soc)
+        self.backlash: list[BacklashTransmission | None] = [
+            BacklashTransmission(math.radians(b), a.rotor_inertia, a.backlash_stiffness,
+                                 a.backlash_damping) if b > 0 else None
+            for b in (a.backlash_rw_deg, a.backlash_wheel_deg)
+        ]
+        self.reset()
+
+    def reset(self, joint_angles: tuple[float, float] = (0.0, 0.0)) -> None:
+        """Empty delay line, full battery, rotors centred on the joints."""
+        self.delay.reset()
+        self.battery.reset()
+        for tr, q in zip(self.backlash, joint_angles, strict=True):
+            if tr is not None:
+                tr.reset(q, 0.0)
+        self.applied = np.zeros(2)
+
+    def command(self, duty: np.ndarray) -> np.ndarray:
+        """Controller duties -> duties that reach the bridges (held for one period).
+
+        Order: computation delay, clip to [-1, 1], PWM steps, dead-zone. The motor
+        model takes :attr:`voltage` as its supply.
+        """
+        d = self.delay.push(np.asarray(duty, float))
+        d = np.clip(d, -1.0, 1.0)
+        d = pwm_quantize(d, self.a.pwm_bits)
+        d = dead_zone(d, self.a.deadzone_duty)
+        self.applied = d
+        return d
+
+    @property
+    def voltage(self) -> float:
+        """Present bridge supply voltage [V] (constant, or the sagging battery's)."""
+        return self.battery.voltage
+
+    @property
+    def has_backlash(self) -> bool:
+        """True when either gearbox has a backlash band."""
+        return any(tr is not None for tr in self.backlash)
+
+    def motor_speed(self, i: int, joint_speed: float) -> float:
+        """Speed [rad/s] the motor turns at: its rotor with backlash, else the joint."""
+        tr = self.backlash[i]
+        return joint_speed if tr is None else tr.speed
+
+    def motor_angle(self, i: int, joint_angle: float) -> float:
+        """Angle [rad] the encoder (on the motor) reads."""
+        tr = self.backlash[i]
+        return joint_angle if tr is None else tr.angle
+
+    def joint_torque(self, i: int, motor_torque: float, joint_angle: float,
+                     joint_speed: float, dt: float) -> float:
+        """Torque on joint ``i`` [N m] for one physics step of ``dt`` [s]."""
+        tr = self.backlash[i]
+        if tr is None:
+            return motor_torque
+        return tr.step(motor_torque, joint_angle, joint_speed, dt)
+
+    def draw(self, speeds: tuple[float, float], dt: float) -> float:
+        """Advance the battery by ``dt`` under the bridges' current; return its voltage."""
+        if self.battery.model == "constant":
+            return self.battery.voltage
+        current = sum(
+            bridge_current(d, self.battery.nominal, m.emf_constant, m.resistance, w)
+            for d, m, w in zip(self.applied, self.motors, speeds, strict=True)
+        )
+        return self.battery.step(current, dt)
