@@ -312,6 +312,9 @@ class Timing(Section):
         return self.control_dt_us // self.physics_dt_us
 
 
+GAIN_SOURCES = ("printed", "paper-model", "derived")
+
+
 @dataclass(frozen=True)
 class Lqr(Section):
     """Bryson's rule for the paper's DLQR (eqs. 34–37): maximum accepted variations."""
@@ -320,6 +323,31 @@ class Lqr(Section):
     max_rate: float = positive(10.0, "rad/s", "roll and pitch rates", "Sec. IV")
     max_motor_speed_rpm: float = positive(118.0, "rpm", "both wheels' speeds", "Sec. IV")
     max_duty: float = positive(1.0, "-", "both PWM duties (100 %)", "Sec. IV")
+    gain_source: str = param(
+        "paper-model",
+        "-",
+        "K of the 'lqr' controller: 'printed' (eq. 38 as published, what the robot ran), "
+        "'paper-model' (DLQR on eqs. 20-22) or 'derived' (DLQR on the derived model)",
+        "Sec. IV; default paper-model because the printed roll gains do not stabilize the "
+        "physically consistent roll dynamics at 100 Hz (docs/model.md)",
+    )
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.gain_source not in GAIN_SOURCES:
+            raise ParameterError(
+                f"gain_source: expected one of {', '.join(GAIN_SOURCES)}, got {self.gain_source!r}"
+            )
+
+
+@dataclass(frozen=True)
+class Run(Section):
+    """What counts as a fall, and where the twin's runs start."""
+
+    fall_angle_deg: float = positive(
+        30.0, "deg", "|roll| or |pitch| beyond this ends a run as fallen",
+        "assumption: the body box touches the floor near 40 deg",
+    )
 
 
 @dataclass(frozen=True)
@@ -332,6 +360,7 @@ class Params:
     contact: Contact = field(default_factory=Contact)
     timing: Timing = field(default_factory=Timing)
     lqr: Lqr = field(default_factory=Lqr)
+    run: Run = field(default_factory=Run)
 
     def replace(self, overrides: Mapping[str, Any]) -> Params:
         """A copy with dotted-name overrides applied, e.g. ``{"robot.rim_radius": 0.01}``."""

@@ -1,0 +1,136 @@
+"""``twin`` command line: simulate, model, urdf. Each command parses and calls the library.
+
+Exit codes: 0 success (and, for ``simulate``, balanced); 1 the robot fell; 2 bad input
+(arguments, parameter or scenario files); 3 the simulation failed (non-finite state).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from twin.params import ParameterError, Params, load_params
+from twin.simulation import SimulationError
+
+EXIT_OK, EXIT_FELL, EXIT_INPUT, EXIT_SIM = 0, 1, 2, 3
+
+
+def _params(args: argparse.Namespace) -> Params:
+    return load_params(args.params)
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """Run the closed loop, print a summary, write the run log and the plot."""
+    from twin.loop import simulate
+    from twin.metrics import format_summary, summarize
+    from twin.plots import plot_run
+    from twin.runlog import write_csv
+
+    params = _params(args)
+    result = simulate(params, seconds=args.seconds, seed=args.seed,
+                      roll0_deg=args.roll0, pitch0_deg=args.pitch0)
+    summary = summarize(result.rows, fell=result.fell, seconds=result.seconds,
+                        rt_factor=result.rt_factor)
+    summary["seed"] = args.seed
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    log_path = out / "run.csv"
+    write_csv(result.rows, log_path)
+    summary["log"] = str(log_path)
+    if not args.no_plot:
+        summary["plot"] = str(plot_run(result.rows, out / "run.png",
+                                       title=f"roll0 {args.roll0}°, pitch0 {args.pitch0}°"))
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(format_summary(summary))
+        print(f"  wrote {log_path}" + (f" and {summary['plot']}" if "plot" in summary else ""))
+    return EXIT_FELL if result.fell else EXIT_OK
+
+
+def cmd_model(args: argparse.Namespace) -> int:
+    """Print the paper's, derived and identified linear models."""
+    from twin.model_report import comparison_markdown, format_tables, model_summary
+
+    params = _params(args)
+    if args.markdown:
+        path = Path(args.markdown)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(comparison_markdown(params), encoding="utf-8")
+        print(f"wrote {path}")
+        return EXIT_OK
+    summary = model_summary(params, identify=not args.no_identify)
+    print(json.dumps(summary) if args.json else format_tables(summary))
+    return EXIT_OK
+
+
+def cmd_urdf(args: argparse.Namespace) -> int:
+    """Regenerate the URDF from the parameters."""
+    from twin.urdf import DEFAULT_URDF_PATH, write_urdf
+
+    path = write_urdf(args.out or DEFAULT_URDF_PATH, _params(args))
+    print(f"wrote {path}")
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``twin`` argument parser."""
+    parser = argparse.ArgumentParser(
+        prog="twin", description="PyBullet digital twin of a reaction-wheel unicycle."
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--params", metavar="FILE.toml",
+                        help="TOML file overriding any subset of the parameters")
+
+    sim = sub.add_parser("simulate", parents=[common],
+                         help="run the closed loop (default: the paper's scenario)")
+    sim.add_argument("--seconds", type=float, default=10.0, help="simulated time [s]")
+    sim.add_argument("--roll0", type=float, default=-5.0, help="initial roll φ0 [deg]")
+    sim.add_argument("--pitch0", type=float, default=5.0, help="initial pitch ψ0 [deg]")
+    sim.add_argument("--seed", type=int, default=0, help="run seed (stochastic parts)")
+    sim.add_argument("--out", default="runs/latest", help="output folder (default runs/latest)")
+    sim.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    sim.add_argument("--no-plot", action="store_true", help="skip the PNG")
+    sim.set_defaults(func=cmd_simulate)
+
+    mod = sub.add_parser("model", parents=[common],
+                         help="linear models: paper (eqs. 20-22), derived, identified")
+    mod.add_argument("--json", action="store_true", help="print one JSON object")
+    mod.add_argument("--no-identify", action="store_true",
+                     help="skip identifying the PyBullet twin")
+    mod.add_argument("--markdown", metavar="FILE",
+                     help="write the paper-vs-derived comparison as Markdown")
+    mod.set_defaults(func=cmd_model)
+
+    urdf = sub.add_parser("urdf", parents=[common], help="regenerate urdf/unicycle.urdf")
+    urdf.add_argument("--out", help="output path (default: the repository's urdf/unicycle.urdf)")
+    urdf.set_defaults(func=cmd_urdf)
+    return parser
+
+
+def run(argv: Sequence[str] | None = None) -> int:
+    """Parse ``argv`` and run the command; errors become one line on stderr and an exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except ParameterError as exc:
+        print(f"twin: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except SimulationError as exc:
+        print(f"twin: simulation failed: {exc}", file=sys.stderr)
+        return EXIT_SIM
+    except OSError as exc:
+        print(f"twin: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Console-script entry point."""
+    sys.exit(run(argv))

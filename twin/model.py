@@ -1,0 +1,333 @@
+"""The paper's Lagrangian model (eqs. 2–16), its linearization (eqs. 17–22), ZOH (23–29).
+
+Generalized coordinates (eq. 13) ``q = [θr, φ, θw, ψ]``: reaction wheel angle relative to
+the body, roll, travel wheel angle relative to the ground, pitch. State (eq. 17)
+``x = [θ̇r, φ, φ̇, θ̇w, ψ, ψ̇]``; inputs ``u = [duty_rw, duty_wheel]`` in [-1, 1].
+
+Two force models (docs/model.md, "Where the paper is inconsistent"):
+
+``"consistent"`` (default, what a physics engine does)
+    θr is relative, so the reaction wheel motor does virtual work τr δθr only: its
+    generalized force on φ is 0. Each joint's viscous friction acts on the joint's own
+    relative speed (θ̇r; θ̇w − ψ̇).
+``"paper"`` (eqs. 13–14 read literally, friction read as velocities)
+    τ = [τr, −τr, τw, −τw] and B_ν = [Bvr θ̇r, −Bvr θ̇r, Bvw θ̇w, −Bvw θ̇w].
+
+Both use K_tw in eq. 16 (the paper prints K_er; its published B_w matches K_tw). The
+convex rim's radius of curvature r (``robot.rim_radius``) is carried into the positions
+(eqs. 2–4 generalize with the roll pivot at height r: the paper is r = 0).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import control
+import numpy as np
+import scipy.linalg
+
+from twin.motor import motor_torque
+from twin.params import Lqr, Params
+from twin.runlog import INPUT_NAMES, STATE_NAMES
+
+ForceModel = Literal["consistent", "paper"]
+
+# Published continuous-time model, eqs. 20–22 (x = [θ̇r, φ, φ̇ | θ̇w, ψ, ψ̇]).
+PAPER_A_ROLL = np.array(
+    [[-52.1139, -21.9599, 0.0], [0.0, 0.0, 1.0], [5.1226, 21.9599, 0.0]]
+)
+PAPER_A_PITCH = np.array(
+    [[-67.5793, -151.8787, 44.9081], [0.0, 0.0, 1.0], [15.6751, 58.3574, -10.4165]]
+)
+PAPER_B_ROLL = np.array([557.0062, 0.0, -54.7512])
+PAPER_B_PITCH = np.array([400.2352, 0.0, -92.8352])
+
+# Published discrete-time model (eqs. 26–29) and gain (eq. 38), for comparison in tests.
+PAPER_PHI_ROLL = np.array(
+    [[0.5938, -0.1712, -0.0009], [0.0002, 1.0011, 0.0100], [0.0399, 0.2149, 1.0011]]
+)
+PAPER_PHI_PITCH = np.array(
+    [[0.5305, -1.0150, 0.3062], [0.0006, 1.0025, 0.0096], [0.1090, 0.4669, 0.9301]]
+)
+PAPER_GAMMA_ROLL = np.array([4.3413, -0.0023, -0.4269])
+PAPER_GAMMA_PITCH = np.array([2.7807, -0.0036, -0.6453])
+PAPER_K_ROLL = np.array([-0.2819, -14.5076, -3.1595])
+PAPER_K_PITCH = np.array([-0.3410, -9.3838, -1.6206])
+
+ROLL = slice(0, 3)
+PITCH = slice(3, 6)
+
+
+def block_diag_model(a_roll: np.ndarray, a_pitch: np.ndarray, b_roll: np.ndarray,
+                     b_pitch: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Assemble eqs. 18–19: A = diag(A_r, A_w), B = diag(B_r, B_w)."""
+    a = scipy.linalg.block_diag(a_roll, a_pitch)
+    b = np.zeros((6, 2))
+    b[ROLL, 0] = b_roll
+    b[PITCH, 1] = b_pitch
+    return a, b
+
+
+@dataclass(frozen=True)
+class LinearModel:
+    """A continuous-time linear model ``ẋ = A x + B u`` in the paper's state order."""
+
+    name: str
+    A: np.ndarray
+    B: np.ndarray
+    states: tuple[str, ...] = STATE_NAMES
+    inputs: tuple[str, ...] = INPUT_NAMES
+    notes: str = ""
+
+    @property
+    def eig(self) -> np.ndarray:
+        """Open-loop eigenvalues [1/s], sorted by real part."""
+        ev = np.linalg.eigvals(self.A)
+        return ev[np.lexsort((ev.imag, ev.real))]
+
+    def discretize(self, ts: float) -> DiscreteModel:
+        """Zero-order-hold discretization at sample time ``ts`` [s] (eqs. 23–29)."""
+        phi, gamma = zoh(self.A, self.B, ts)
+        return DiscreteModel(self.name, phi, gamma, ts)
+
+
+@dataclass(frozen=True)
+class DiscreteModel:
+    """``x[n+1] = Φ x[n] + Γ u[n]`` at sample time ``ts`` [s]."""
+
+    name: str
+    Phi: np.ndarray
+    Gamma: np.ndarray
+    ts: float
+
+
+def zoh(a: np.ndarray, b: np.ndarray, ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact ZOH: ``expm([[A, B], [0, 0]] ts) = [[Φ, Γ], [0, I]]``."""
+    n, m = b.shape
+    aug = np.zeros((n + m, n + m))
+    aug[:n, :n] = a
+    aug[:n, n:] = b
+    e = scipy.linalg.expm(aug * ts)
+    return e[:n, :n], e[:n, n:]
+
+
+def paper_model() -> LinearModel:
+    """The published A, B of eqs. 20–22."""
+    a, b = block_diag_model(PAPER_A_ROLL, PAPER_A_PITCH, PAPER_B_ROLL, PAPER_B_PITCH)
+    return LinearModel("paper", a, b, notes="Neves & Angélico, eqs. 20-22")
+
+
+def bryson_weights(lqr: Lqr) -> tuple[np.ndarray, np.ndarray]:
+    """Bryson's rule (eqs. 34–36): Q_ii = 1/x_i,max², R_jj = 1/u_j,max².
+
+    Exact values, not the rounded ones printed in eq. 36: 1/(118 rpm in rad/s)²,
+    1/(15° in rad)², 1/(10 rad/s)².
+    """
+    speed = lqr.max_motor_speed_rpm * 2.0 * np.pi / 60.0
+    angle = np.deg2rad(lqr.max_angle_deg)
+    per_axis = [1.0 / speed**2, 1.0 / angle**2, 1.0 / lqr.max_rate**2]
+    q = np.diag(per_axis * 2)
+    r = np.eye(2) / lqr.max_duty**2
+    return q, r
+
+
+def dlqr(model: DiscreteModel, q: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Discrete LQR gain K (eqs. 30–33) for ``u = -K x``, via python-control."""
+    k, _, _ = control.dlqr(model.Phi, model.Gamma, q, r)
+    return np.asarray(k)
+
+
+@dataclass(frozen=True)
+class LqrDesign:
+    """A model, its ZOH discretization and the Bryson DLQR gain."""
+
+    model: LinearModel
+    discrete: DiscreteModel
+    Q: np.ndarray
+    R: np.ndarray
+    K: np.ndarray = field(repr=False)
+
+
+def design_lqr(model: LinearModel, params: Params) -> LqrDesign:
+    """The paper's design chain: ZOH at the control period, Bryson Q and R, DLQR."""
+    disc = model.discretize(params.timing.control_dt)
+    q, r = bryson_weights(params.lqr)
+    return LqrDesign(model, disc, q, r, dlqr(disc, q, r))
+
+
+class UnicycleDynamics:
+    """The nonlinear Lagrangian model, eqs. 2–16, with a convex rim of radius r.
+
+    Positions of the three centres of mass (wheel, body, reaction wheel) generalize
+    eqs. 2–4 with the pitch lever ℓ_i ∈ {0, L, L+d} and c_i = R_w − r + ℓ_i cos ψ::
+
+        p_i = [R_w θw + ℓ_i sin ψ,  r φ + c_i sin φ,  r + c_i cos φ]
+
+    (r = 0 is the paper). The mass matrix follows from eq. 5–10 as
+    ``M(q) = Σ m_i J_iᵀ J_i + rotational terms`` and the equations of motion from eq. 13,
+    ``M q̈ + Ṁ q̇ − ½ ∂(q̇ᵀ M q̇)/∂q + ∂U/∂q = Q(q̇, u)``.
+    """
+
+    def __init__(self, params: Params, forces: ForceModel = "consistent") -> None:
+        if forces not in ("consistent", "paper"):
+            raise ValueError(f"unknown force model {forces!r}")
+        self.params = params
+        self.forces = forces
+        rb = params.robot
+        self.masses = np.array([rb.wheel_mass, rb.body_mass, rb.rw_mass])
+        self.levers = np.array([0.0, rb.body_com_height, rb.rw_height])
+
+    def jacobians(self, q: np.ndarray) -> np.ndarray:
+        """∂p_i/∂q for the three CMs, shape (3 bodies, 3 coords, 4 q)."""
+        rb = self.params.robot
+        _, phi, _, psi = q
+        r = rb.rim_radius
+        c = rb.wheel_radius - r + self.levers * np.cos(psi)
+        jac = np.zeros((3, 3, 4))
+        jac[:, 1, 1] = r + c * np.cos(phi)
+        jac[:, 2, 1] = -c * np.sin(phi)
+        jac[:, 0, 2] = rb.wheel_radius
+        jac[:, 0, 3] = self.levers * np.cos(psi)
+        jac[:, 1, 3] = -self.levers * np.sin(psi) * np.sin(phi)
+        jac[:, 2, 3] = -self.levers * np.sin(psi) * np.cos(phi)
+        return jac
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """M(q), 4×4 [kg m²], eqs. 5–10."""
+        rb = self.params.robot
+        jac = self.jacobians(q)
+        m = np.einsum("i,iak,ial->kl", self.masses, jac, jac)
+        # Rotational energy, eq. 10: Jw θ̇w², Jbr ψ̇², Jr (θ̇r + φ̇)², Jbw φ̇².
+        m[2, 2] += rb.wheel_inertia
+        m[3, 3] += rb.body_rw_pitch_inertia
+        m[0:2, 0:2] += rb.rw_inertia
+        m[1, 1] += rb.body_wheel_roll_inertia
+        return m
+
+    def potential_gradient(self, q: np.ndarray) -> np.ndarray:
+        """∂U/∂q [N m] of eq. 11 (with the rim: heights r + c_i cos φ)."""
+        rb = self.params.robot
+        _, phi, _, psi = q
+        c = rb.wheel_radius - rb.rim_radius + self.levers * np.cos(psi)
+        g = rb.gravity
+        grad = np.zeros(4)
+        grad[1] = -g * np.sum(self.masses * c) * np.sin(phi)
+        grad[3] = -g * np.sum(self.masses * self.levers) * np.sin(psi) * np.cos(phi)
+        return grad
+
+    def generalized_forces(self, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Q(q̇, u) of eqs. 13–16: motor torques, their reactions and viscous friction."""
+        p = self.params
+        th_r_d, _, th_w_d, psi_d = qd
+        rel_w = th_w_d - psi_d
+        # Motor torques without friction (friction is placed per force model).
+        mr = p.motor_rw
+        mw = p.motor_wheel
+        tau_r = motor_torque(mr, u[0], th_r_d) + mr.viscous_friction * th_r_d
+        tau_w = motor_torque(mw, u[1], rel_w) + mw.viscous_friction * rel_w
+        out = np.zeros(4)
+        if self.forces == "consistent":
+            net_r = tau_r - mr.viscous_friction * th_r_d
+            net_w = tau_w - mw.viscous_friction * rel_w
+            out[0] = net_r
+            out[2] = net_w
+            out[3] = -net_w
+        else:
+            out[0] = tau_r - mr.viscous_friction * th_r_d
+            out[1] = -tau_r + mr.viscous_friction * th_r_d
+            out[2] = tau_w - mw.viscous_friction * th_w_d
+            out[3] = -tau_w + mw.viscous_friction * th_w_d
+        return out
+
+    def accelerations(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """q̈ from the Lagrange equation (eq. 13); Coriolis terms by central differences of M."""
+        m = self.mass_matrix(q)
+        eps = 1e-7
+        dm = np.zeros((4, 4, 4))  # dm[k] = ∂M/∂q_k; only φ and ψ enter M
+        for k in (1, 3):
+            dq = np.zeros(4)
+            dq[k] = eps
+            dm[k] = (self.mass_matrix(q + dq) - self.mass_matrix(q - dq)) / (2 * eps)
+        m_dot = np.einsum("kij,k->ij", dm, qd)
+        dke = 0.5 * np.einsum("i,kij,j->k", qd, dm, qd)
+        rhs = self.generalized_forces(qd, u) - m_dot @ qd + dke - self.potential_gradient(q)
+        return np.linalg.solve(m, rhs)
+
+    def state_derivative(self, x: np.ndarray, u: np.ndarray, angles: np.ndarray) -> np.ndarray:
+        """ẋ for the paper's state, given the (ignorable) wheel angles [θr, θw]."""
+        q = np.array([angles[0], x[1], angles[1], x[4]])
+        qd = np.array([x[0], x[2], x[3], x[5]])
+        qdd = self.accelerations(q, qd, u)
+        return np.array([qdd[0], x[2], qdd[1], qdd[2], x[5], qdd[3]])
+
+    def linearize(self, eps: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+        """A, B at upright (x = 0, u = 0) by central differences of :meth:`state_derivative`."""
+        zero = np.zeros(2)
+        a = np.zeros((6, 6))
+        b = np.zeros((6, 2))
+        for i in range(6):
+            dx = np.zeros(6)
+            dx[i] = eps
+            a[:, i] = (self.state_derivative(dx, zero, zero)
+                       - self.state_derivative(-dx, zero, zero)) / (2 * eps)
+        for j in range(2):
+            du = np.zeros(2)
+            du[j] = eps
+            b[:, j] = (self.state_derivative(np.zeros(6), du, zero)
+                       - self.state_derivative(np.zeros(6), -du, zero)) / (2 * eps)
+        return a, b
+
+
+def derived_model(params: Params | None = None, forces: ForceModel = "consistent") -> LinearModel:
+    """A, B derived from the parameters by linearizing :class:`UnicycleDynamics` at upright."""
+    params = params or Params()
+    a, b = UnicycleDynamics(params, forces).linearize()
+    # Entries that are structurally zero come out ~1e-10 from the differences: clean them.
+    a[np.abs(a) < 1e-8] = 0.0
+    b[np.abs(b) < 1e-8] = 0.0
+    name = "derived" if forces == "consistent" else "derived-paper-forces"
+    return LinearModel(name, a, b, notes=f"linearized Lagrangian model, {forces} forces")
+
+
+def closed_form_model(params: Params | None = None) -> LinearModel:
+    """The consistent model's A, B in closed form (a second, independent derivation).
+
+    Roll: with I_φ = Σ m_i h_i² + J_bw (h_i = R_w + ℓ_i, about the contact point) and
+    G_φ = g Σ m_i (h_i − r), the roll equations are ``I_φ φ̈ = G_φ φ − τr`` and
+    ``J_r (θ̈r + φ̈) = τr``. Pitch: the 2×2 mass matrix of (θw, ψ) at upright, gravity
+    g Σ m_i ℓ_i, and the wheel motor torque ±τw on (θw, ψ).
+    """
+    params = params or Params()
+    rb = params.robot
+    masses = np.array([rb.wheel_mass, rb.body_mass, rb.rw_mass])
+    levers = np.array([0.0, rb.body_com_height, rb.rw_height])
+    h = rb.wheel_radius + levers
+    i_phi = float(np.sum(masses * h**2) + rb.body_wheel_roll_inertia)
+    g_phi = rb.gravity * float(np.sum(masses * (h - rb.rim_radius)))
+    kr, dr = params.motor_rw.duty_gain, params.motor_rw.damping
+    # φ̈ = (G φ − τ)/I, θ̈r = τ/Jr − φ̈, τ = kr u − dr θ̇r
+    a_r = np.array([
+        [-dr / rb.rw_inertia - dr / i_phi, -g_phi / i_phi, 0.0],
+        [0.0, 0.0, 1.0],
+        [dr / i_phi, g_phi / i_phi, 0.0],
+    ])
+    b_r = np.array([kr / rb.rw_inertia + kr / i_phi, 0.0, -kr / i_phi])
+    m11 = rb.total_mass * rb.wheel_radius**2 + rb.wheel_inertia
+    m12 = rb.wheel_radius * float(np.sum(masses * levers))
+    m22 = float(np.sum(masses * levers**2)) + rb.body_rw_pitch_inertia
+    g_psi = rb.gravity * float(np.sum(masses * levers))
+    minv = np.linalg.inv(np.array([[m11, m12], [m12, m22]]))
+    kw, dw = params.motor_wheel.duty_gain, params.motor_wheel.damping
+    # Generalized force vector of a joint torque τ on (θw, ψ) is τ [1, −1].
+    e = minv @ np.array([1.0, -1.0])
+    gcol = minv @ np.array([0.0, g_psi])
+    # τ = kw u − dw (θ̇w − ψ̇); rows θ̈w and ψ̈.
+    a_w = np.array([
+        [-dw * e[0], gcol[0], dw * e[0]],
+        [0.0, 0.0, 1.0],
+        [-dw * e[1], gcol[1], dw * e[1]],
+    ])
+    b_w = np.array([kw * e[0], 0.0, kw * e[1]])
+    a, b = block_diag_model(a_r, a_w, b_r, b_w)
+    return LinearModel("closed-form", a, b)

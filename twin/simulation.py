@@ -1,0 +1,284 @@
+"""The PyBullet world: the unicycle on a floor, its true state, joint torques, one step.
+
+This module knows physics only. It exposes the *true* state; sensors turn it into
+readings elsewhere, and the estimator and controller never see it.
+
+PyBullet pitfalls handled here (each has a test in ``tests/test_simulation.py``):
+
+* inertia tensors come from the URDF (``URDF_USE_INERTIA_FROM_FILE``), not from the
+  collision shapes;
+* the default linear and angular damping (0.04) is set to 0 on every link: the only
+  friction is the motors' B_v, applied with the motor torque;
+* the default velocity motors that hold every revolute joint are disabled before torque
+  control, and torques are re-applied at every step (they last for one step only);
+* the wheel is an implicit cylinder with collision margin r: a convex rim (see
+  :mod:`twin.urdf`); contact friction and restitution come from ``params.contact``.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from twin.quiet import c_output_silenced
+
+with c_output_silenced():
+    import pybullet
+    from pybullet_utils import bullet_client
+
+import contextlib
+
+from twin import kinematics
+from twin.params import Params
+from twin.urdf import (
+    BODY_LINK,
+    REACTION_WHEEL_JOINT,
+    WHEEL_JOINT,
+    WHEEL_LINK,
+    write_urdf,
+)
+
+
+class SimulationError(RuntimeError):
+    """The simulation cannot go on (for example a non-finite state)."""
+
+
+@dataclass(frozen=True)
+class BodyKinematics:
+    """The body's true pose and motion in world axes (SI units).
+
+    ``position`` and ``velocity`` are those of the body link's frame origin, on the
+    travel-wheel axle; ``rotation`` is world-from-body; ``omega`` is the angular
+    velocity in world axes [rad/s].
+    """
+
+    position: np.ndarray
+    rotation: np.ndarray
+    velocity: np.ndarray
+    omega: np.ndarray
+    com_position: np.ndarray
+    com_velocity: np.ndarray
+
+
+class Simulation:
+    """The unicycle twin in a PyBullet physics client of its own (DIRECT by default)."""
+
+    def __init__(self, params: Params | None = None, *, gui: bool = False) -> None:
+        self.params = params or Params()
+        p = self.params
+        mode = pybullet.GUI if gui else pybullet.DIRECT
+        with c_output_silenced():
+            self.client = bullet_client.BulletClient(connection_mode=mode)
+        c = self.client
+        c.resetSimulation()
+        c.setGravity(0.0, 0.0, -p.robot.gravity)
+        c.setTimeStep(p.timing.physics_dt)
+        c.setPhysicsEngineParameter(
+            numSolverIterations=p.timing.solver_iterations,
+            deterministicOverlappingPairs=1,
+        )
+        self.plane = c.createMultiBody(
+            baseMass=0.0, baseCollisionShapeIndex=c.createCollisionShape(pybullet.GEOM_PLANE)
+        )
+        with tempfile.TemporaryDirectory(prefix="unicycle-twin-") as tmp:
+            urdf = write_urdf(Path(tmp) / "unicycle.urdf", p)
+            self.robot = c.loadURDF(
+                str(urdf),
+                basePosition=[0.0, 0.0, 1.0],
+                flags=pybullet.URDF_USE_INERTIA_FROM_FILE | pybullet.URDF_USE_IMPLICIT_CYLINDER,
+            )
+        self.joints: dict[str, int] = {}
+        self.links: dict[str, int] = {WHEEL_LINK: -1}
+        for j in range(c.getNumJoints(self.robot)):
+            info = c.getJointInfo(self.robot, j)
+            self.joints[info[1].decode()] = j
+            self.links[info[12].decode()] = j
+        for name in (WHEEL_JOINT, REACTION_WHEEL_JOINT):
+            if name not in self.joints:
+                raise SimulationError(f"URDF has no joint named {name!r}")
+        self._joint_ids = [self.joints[REACTION_WHEEL_JOINT], self.joints[WHEEL_JOINT]]
+        self._body = self.links[BODY_LINK]
+        self._configure_dynamics()
+        self.step_count = 0
+        self.contact_depth = 0.0
+        self.contact_depth = self._static_contact_depth()
+
+    def _configure_dynamics(self) -> None:
+        c, p = self.client, self.params
+        for link in self.links.values():
+            c.changeDynamics(
+                self.robot,
+                link,
+                linearDamping=0.0,
+                angularDamping=0.0,
+                jointDamping=0.0,
+                maxJointVelocity=1.0e4,
+                activationState=pybullet.ACTIVATION_STATE_DISABLE_SLEEPING,
+            )
+        # Bullet multiplies the two bodies' friction and restitution: the floor is 1.
+        c.changeDynamics(self.plane, -1, lateralFriction=1.0, restitution=1.0,
+                         rollingFriction=0.0, spinningFriction=0.0)
+        c.changeDynamics(
+            self.robot,
+            self.links[WHEEL_LINK],
+            lateralFriction=p.contact.lateral_friction,
+            rollingFriction=p.contact.rolling_friction,
+            spinningFriction=p.contact.spinning_friction,
+            restitution=p.contact.restitution,
+            collisionMargin=p.robot.rim_radius,
+        )
+        # Disable the default velocity motors so TORQUE_CONTROL acts alone.
+        c.setJointMotorControlArray(
+            self.robot, self._joint_ids, pybullet.VELOCITY_CONTROL, forces=[0.0, 0.0]
+        )
+
+    def _static_contact_depth(self, steps: int = 200) -> float:
+        """Penetration [m] of the rim into the floor when the upright robot rests.
+
+        Contact is soft: at zero penetration PyBullet applies no contact force in the
+        first step after a reset, so the robot would fall freely for 1 ms. Placing it at
+        its static depth (measured once here, ~10 µm) makes the first step load the
+        contact with exactly the robot's weight.
+        """
+        self.reset()
+        for _ in range(steps):
+            self.apply_joint_torques(0.0, 0.0)
+            self.step()
+        points = self.client.getContactPoints(self.robot, self.plane)
+        if not points:
+            raise SimulationError("the resting robot does not touch the floor")
+        return max(0.0, -min(pt[8] for pt in points))
+
+    # --- state --------------------------------------------------------------------
+    @property
+    def time_us(self) -> int:
+        """Simulated time since the last reset [µs]."""
+        return self.step_count * self.params.timing.physics_dt_us
+
+    def reset(self, state: np.ndarray | None = None, *, yaw: float = 0.0,
+              joint_angles: tuple[float, float] = (0.0, 0.0)) -> None:
+        """Place the robot on the floor at the paper's state ``x = [θ̇r, φ, φ̇, θ̇w, ψ, ψ̇]``.
+
+        The rim touches the floor at the origin at its static contact depth (see
+        :meth:`_static_contact_depth`), the body has roll
+        φ and pitch ψ, and velocities follow from rolling without slip at the contact.
+        """
+        x = np.zeros(6) if state is None else np.asarray(state, dtype=float)
+        rb = self.params.robot
+        rw_speed, roll, roll_rate, wheel_speed, pitch, pitch_rate = x
+        rot = kinematics.body_rotation(roll, pitch, yaw)
+        heading = kinematics.rot_z(yaw)
+        # Rim centre of curvature r above the contact; the axle (R_w − r) further, in the
+        # wheel plane, along (0, −sin φ, cos φ) in heading axes.
+        contact = np.array([0.0, 0.0, -self.contact_depth])
+        up_in_plane = heading @ np.array([0.0, -math.sin(roll), math.cos(roll)])
+        axle = contact + np.array([0.0, 0.0, rb.rim_radius]) + (rb.wheel_radius - rb.rim_radius) \
+            * up_in_plane
+        omega = kinematics.rate_basis(roll, yaw) @ np.array([0.0, roll_rate, pitch_rate])
+        axle_dir = rot[:, 1]
+        wheel_rel = wheel_speed - pitch_rate
+        omega_wheel = omega + wheel_rel * axle_dir
+        v_axle = np.cross(omega_wheel, axle - contact)
+        wheel_rot = rot @ kinematics.rot_y(joint_angles[1])
+        c = self.client
+        c.resetBasePositionAndOrientation(
+            self.robot, axle.tolist(), kinematics.quaternion_from_rotation(wheel_rot)
+        )
+        c.resetBaseVelocity(self.robot, v_axle.tolist(), omega_wheel.tolist())
+        c.resetJointState(self.robot, self.joints[REACTION_WHEEL_JOINT], joint_angles[0],
+                          rw_speed)
+        c.resetJointState(self.robot, self.joints[WHEEL_JOINT], -joint_angles[1], -wheel_rel)
+        c.setJointMotorControlArray(
+            self.robot, self._joint_ids, pybullet.VELOCITY_CONTROL, forces=[0.0, 0.0]
+        )
+        self.step_count = 0
+
+    def body_kinematics(self) -> BodyKinematics:
+        """The body's true pose and motion (world axes)."""
+        st = self.client.getLinkState(self.robot, self._body, computeLinkVelocity=1,
+                                      computeForwardKinematics=1)
+        com, quat = np.asarray(st[0]), st[1]
+        rot = kinematics.rotation_from_quaternion(quat)
+        v_com, omega = np.asarray(st[6]), np.asarray(st[7])
+        com_offset = rot @ np.array([0.0, 0.0, self.params.robot.body_com_height])
+        return BodyKinematics(
+            position=com - com_offset,
+            rotation=rot,
+            velocity=v_com - np.cross(omega, com_offset),
+            omega=omega,
+            com_position=com,
+            com_velocity=v_com,
+        )
+
+    def joint_speeds(self) -> tuple[float, float]:
+        """(reaction wheel, travel wheel) joint speeds relative to the body [rad/s]."""
+        s = self.client.getJointStates(self.robot, self._joint_ids)
+        return float(s[0][1]), -float(s[1][1])
+
+    def joint_angles(self) -> tuple[float, float]:
+        """(reaction wheel, travel wheel) joint angles relative to the body [rad]."""
+        s = self.client.getJointStates(self.robot, self._joint_ids)
+        return float(s[0][0]), -float(s[1][0])
+
+    def true_state(self) -> np.ndarray:
+        """The paper's state ``[θ̇r, φ, φ̇, θ̇w, ψ, ψ̇]`` (θ̇w = wheel joint speed + ψ̇).
+
+        Raises
+        ------
+        SimulationError
+            The physics produced a non-finite value.
+        """
+        kin = self.body_kinematics()
+        roll, pitch, yaw = kinematics.euler_from_rotation(kin.rotation)
+        roll_rate, pitch_rate, _ = kinematics.euler_rates(kin.omega, roll, yaw)
+        rw_rel, wheel_rel = self.joint_speeds()
+        x = np.array([rw_rel, roll, roll_rate, wheel_rel + pitch_rate, pitch, pitch_rate])
+        if not np.all(np.isfinite(x)):
+            raise SimulationError(
+                f"non-finite state at t = {self.time_us / 1e6:.3f} s: {x.tolist()}"
+            )
+        return x
+
+    def yaw(self) -> float:
+        """Heading γ [rad]."""
+        return kinematics.euler_from_rotation(self.body_kinematics().rotation)[2]
+
+    # --- actuation ------------------------------------------------------------------
+    def apply_joint_torques(self, tau_rw: float, tau_wheel: float) -> None:
+        """Torques on the reaction wheel and travel wheel joints for the next step [N m]."""
+        self.client.setJointMotorControlArray(
+            self.robot, self._joint_ids, pybullet.TORQUE_CONTROL,
+            forces=[tau_rw, -tau_wheel],
+        )
+
+    def apply_body_force(self, force_world: np.ndarray, point_body: np.ndarray) -> None:
+        """An external force [N] at a point of the body (body axes, from the axle) for one step."""
+        kin = self.body_kinematics()
+        point_world = kin.position + kin.rotation @ np.asarray(point_body, dtype=float)
+        self.client.applyExternalForce(self.robot, self._body, list(map(float, force_world)),
+                                       point_world.tolist(), pybullet.WORLD_FRAME)
+
+    def apply_body_torque(self, torque_world: np.ndarray) -> None:
+        """An external torque on the body [N m], world axes, for one step."""
+        self.client.applyExternalTorque(self.robot, self._body, list(map(float, torque_world)),
+                                        pybullet.WORLD_FRAME)
+
+    def step(self) -> None:
+        """Advance the physics by one step (``params.timing.physics_dt_us``)."""
+        self.client.stepSimulation()
+        self.step_count += 1
+
+    def close(self) -> None:
+        """Disconnect the physics client."""
+        with contextlib.suppress(pybullet.error):
+            self.client.disconnect()
+
+    def __enter__(self) -> Simulation:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
