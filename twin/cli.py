@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from twin.params import ParameterError, Params, load_params
+from twin.sensed_cli import add_sensed_arguments
 from twin.simulation import SimulationError
 
 EXIT_OK, EXIT_FELL, EXIT_INPUT, EXIT_SIM = 0, 1, 2, 3
@@ -24,17 +25,16 @@ def _params(args: argparse.Namespace) -> Params:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Run the closed loop, print a summary, write the run log and the plot."""
-    from twin.loop import simulate
     from twin.metrics import format_summary, summarize
     from twin.plots import plot_run
     from twin.runlog import write_csv
+    from twin.sensed_cli import simulate_from_args
 
     params = _params(args)
-    result = simulate(params, seconds=args.seconds, seed=args.seed,
-                      roll0_deg=args.roll0, pitch0_deg=args.pitch0)
+    result, extra = simulate_from_args(params, args)
     summary = summarize(result.rows, fell=result.fell, seconds=result.seconds,
                         rt_factor=result.rt_factor)
-    summary["seed"] = args.seed
+    summary.update(extra)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     log_path = out / "run.csv"
@@ -94,6 +94,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--roll0", type=float, default=-5.0, help="initial roll φ0 [deg]")
     sim.add_argument("--pitch0", type=float, default=5.0, help="initial pitch ψ0 [deg]")
     sim.add_argument("--seed", type=int, default=0, help="run seed (stochastic parts)")
+    add_sensed_arguments(sim)
     sim.add_argument("--out", default="runs/latest", help="output folder (default runs/latest)")
     sim.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     sim.add_argument("--no-plot", action="store_true", help="skip the PNG")

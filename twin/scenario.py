@@ -4,7 +4,7 @@ A scenario file (examples in ``examples/scenarios/``)::
 
     name = "paper-fig7"
     description = "Diagonal push of Fig. 7"
-    duration = 6.0                  # s, optional (the CLI's --duration wins)
+    duration = 6.0                  # s, optional; replaces the CLI's --seconds
 
     [initial]                       # all optional, default 0
     roll_deg = -5.0
@@ -36,9 +36,11 @@ from typing import Any
 
 import numpy as np
 
+from twin.params import ParameterError
 
-class ScenarioError(ValueError):
-    """A scenario file is wrong; the message names the key."""
+
+class ScenarioError(ParameterError):
+    """A scenario file is wrong; the message names the key (the CLI exits 2)."""
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,68 @@
+"""The closed loop with sensors: determinism, balance, backlash effect, CLI contract."""
+
+import json
+
+import numpy as np
+import pytest
+
+from twin.cli import run
+from twin.params import Params
+from twin.runlog import to_csv_text
+from twin.scenario import Initial, Scenario
+from twin.sensed_loop import estimator_rms_deg, simulate_sensed
+
+PAPER = Scenario(initial=Initial(roll=np.radians(-5.0), pitch=np.radians(5.0)))
+
+
+def test_same_seed_byte_identical_log_other_seed_differs():
+    # Gymnasium-style determinism check: two same-seed rollouts give the same bytes.
+    a = to_csv_text(simulate_sensed(seconds=1.0, seed=11, scenario=PAPER).rows)
+    b = to_csv_text(simulate_sensed(seconds=1.0, seed=11, scenario=PAPER).rows)
+    c = to_csv_text(simulate_sensed(seconds=1.0, seed=12, scenario=PAPER).rows)
+    assert a == b
+    assert a != c
+
+
+def test_lqr_balances_with_gy86_sensors_and_logs_readings():
+    r = simulate_sensed(seconds=3.0, seed=0, scenario=PAPER)
+    assert not r.fell
+    rows = r.rows
+    # The raw readings are really in the log: az near +1 g = 16384 LSB at ±2 g.
+    assert np.median(rows["imu_az"]) == pytest.approx(16384, rel=0.05)
+    assert np.all(np.isfinite(rows["est_roll"])) and np.any(rows["enc_rw"] != 0)
+    # Estimator error against truth: bounded by the accelerometer-bias and transient
+    # budget (a 5 mg residual bias alone is 0.3 deg); 1.5 deg flags a broken chain.
+    rms = estimator_rms_deg(rows)
+    assert rms["roll"] < 1.5 and rms["pitch"] < 1.5
+
+
+def test_backlash_changes_behaviour():
+    # Same seed, 6 deg of backlash in both gearboxes against none. Measured here
+    # (docs/sensors-and-control.md): the pitch RMS about triples while the roll limit
+    # cycle shrinks; require a 1.5x rise in pitch RMS and any change in roll.
+    def rms(band):
+        p = Params().replace({"actuation.backlash_rw_deg": band,
+                              "actuation.backlash_wheel_deg": band})
+        rows = simulate_sensed(p, seconds=4.0, seed=3, scenario=PAPER).rows
+        return (float(np.sqrt(np.mean(rows["true_pitch"][100:] ** 2))),
+                float(np.sqrt(np.mean(rows["true_roll"][100:] ** 2))))
+
+    (p0, r0), (p6, r6) = rms(0.0), rms(6.0)
+    assert p6 > 1.5 * p0
+    assert r6 != pytest.approx(r0, rel=0.05)
+
+
+def test_cli_summary_keys(tmp_path, capsys):
+    code = run(["simulate", "--seconds", "0.3", "--seed", "5", "--controller", "pid",
+                "--json", "--no-plot", "--out", str(tmp_path)])
+    summary = json.loads(capsys.readouterr().out)
+    assert code in (0, 1)
+    assert summary["controller"] == "pid" and summary["seed"] == 5
+    assert set(summary["estimator_rms_deg"]) == {"roll", "pitch"}
+
+
+def test_cli_bad_scenario_is_one_line_exit_2(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[[impulse]]\nkind = 'kick'\n")
+    assert run(["simulate", "--scenario", str(bad), "--no-plot", "--out", str(tmp_path)]) == 2
+    assert "impulse[0].kind" in capsys.readouterr().err
