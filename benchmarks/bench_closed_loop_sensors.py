@@ -26,7 +26,7 @@ def bare_rt(params: Params, seconds: float) -> float:
     """Sim seconds per wall second of ``stepSimulation`` alone, same URDF and settings."""
     sim = Simulation(params)
     sim.reset()
-    n = int(round(seconds / params.timing.physics_dt))
+    n = round(seconds / params.timing.physics_dt)
     step = sim.client.stepSimulation
     start = time.perf_counter()
     for _ in range(n):

@@ -136,7 +136,7 @@ class SensedLoop:
         into the angle and bias estimates.
         """
         p = self.params
-        n = int(round(p.estimator.warmup_s / p.timing.control_dt))
+        n = round(p.estimator.warmup_s / p.timing.control_dt)
         kin = self.sim.body_kinematics()
         q = self.sim.joint_angles()
         angles = (self.act.motor_angle(0, q[0]), self.act.motor_angle(1, q[1]))
@@ -221,7 +221,7 @@ def stream_sensed(params: Params | None = None, *, seconds: float, **kwargs: obj
     params = params or Params()
     loop = SensedLoop(params, **kwargs)  # type: ignore[arg-type]
     try:
-        for _ in range(int(round(seconds * 1e6 / params.timing.control_dt_us))):
+        for _ in range(round(seconds * 1e6 / params.timing.control_dt_us)):
             yield loop.step()
             if loop.fell:
                 return
