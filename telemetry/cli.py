@@ -1,0 +1,233 @@
+"""The ``telemetry`` command: emulate, record, decode, info, ports.
+
+Each subcommand parses its arguments and calls one library function. Exit codes:
+0 success, 1 the input held no usable frame, 2 usage error or unusable input file,
+3 a serial port or device problem, 130 interrupted before anything was recorded.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import threading
+from collections.abc import Iterator, Sequence
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from telemetry.csvlog import ColumnMap
+
+EXIT_OK, EXIT_NO_FRAMES, EXIT_INPUT, EXIT_PORT = 0, 1, 2, 3
+
+
+class CliError(Exception):
+    """One line for stderr, and an exit code."""
+
+    def __init__(self, message: str, code: int = EXIT_INPUT) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+def _rows(source: str, seconds: float, seed: int) -> Iterator[np.void]:
+    if source == "synthetic":
+        from telemetry import synthetic
+
+        return synthetic.stream(seconds, seed)
+    try:
+        from twin.loop import stream  # type: ignore[import-not-found]
+    except ImportError as exc:
+        raise CliError(f"the twin's row stream is not available ({exc}); "
+                       "use --source synthetic") from None
+    return stream(None, seconds=seconds, seed=seed)
+
+
+def cmd_emulate(args: argparse.Namespace) -> int:
+    from telemetry import emulator
+
+    try:
+        faults = emulator.Faults(args.corrupt_rate, args.drop_rate, args.disconnect_every,
+                                 args.disconnect_for)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    link = emulator.Link(baud=args.baud, tx_buffer=args.tx_buffer)
+    sink: emulator.Sink
+    if args.out:
+        sink = emulator.FileSink(args.out)
+    elif args.port:
+        try:
+            sink = emulator.SerialSink(args.port, args.baud)
+        except Exception as exc:
+            raise CliError(f"{args.port}: cannot open: {exc}", EXIT_PORT) from None
+    else:
+        def announce(path: str) -> None:
+            print(path, flush=True)
+
+        sink = emulator.PtySink(link=args.link, on_open=announce)
+    rows = _rows(args.source, args.seconds, args.seed)
+    header = emulator.header_from_twin()
+    fw, ps = emulator.emulate(rows, sink, header=header, link=link, faults=faults,
+                              seed=args.seed, speed=0.0 if args.out else args.speed)
+    print(f"emulate: {fw.samples} samples, {fw.headers} headers, {fw.tx_drops} tx drops, "
+          f"{ps.bytes} bytes, {ps.disconnects} disconnects, {ps.wall_s:.2f} s",
+          file=sys.stderr)
+    return EXIT_OK
+
+
+def cmd_record(args: argparse.Namespace) -> int:
+    from telemetry import recorder
+
+    def show(st: recorder.RecordStatus) -> None:
+        if not args.quiet:
+            print("\r" + st.line(), end="", file=sys.stderr, flush=True)
+
+    stop = threading.Event()
+    try:
+        status = recorder.record(args.port, args.baud, args.out, seconds=args.seconds,
+                                 stop=stop.is_set, on_status=show)
+    except recorder.PortError as exc:
+        raise CliError(str(exc), EXIT_PORT) from None
+    except KeyboardInterrupt:
+        print("\nrecord: interrupted, journal closed", file=sys.stderr)
+        return EXIT_OK
+    if not args.quiet:
+        print("\r" + status.line(), file=sys.stderr)
+    return EXIT_OK
+
+
+def _column_map(path: str | None) -> ColumnMap | None:
+    if path is None:
+        return None
+    from telemetry.csvlog import CsvMapError, load_column_map
+
+    try:
+        return load_column_map(path)
+    except (CsvMapError, OSError) as exc:
+        raise CliError(str(exc)) from None
+
+
+def cmd_decode(args: argparse.Namespace) -> int:
+    from telemetry.output import OutputError, TableWriter
+    from telemetry.sources import InputError, decode_file
+
+    cmap = _column_map(args.columns)
+    try:
+        writer = TableWriter(args.output)
+    except (OutputError, OSError) as exc:
+        raise CliError(str(exc)) from None
+    try:
+        result = decode_file(args.file, column_map=cmap, on_rows=writer.write)
+    except InputError as exc:
+        writer.abort()
+        raise CliError(str(exc)) from None
+    if writer.rows == 0:
+        writer.abort()
+        raise CliError(f"{args.file}: no decodable sample frames", EXIT_NO_FRAMES)
+    writer.close()
+    s = result.to_json()
+    print(f"decode: {writer.rows} rows -> {args.output} ({s.get('rejected_frames', 0)} "
+          f"rejected frames, {s['dropped_frames']} dropped)", file=sys.stderr)
+    return EXIT_OK
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    from telemetry.info import format_info
+    from telemetry.sources import InputError, decode_file
+
+    cmap = _column_map(args.columns)
+    try:
+        result = decode_file(args.file, column_map=cmap, keep_rows=False)
+    except InputError as exc:
+        raise CliError(str(exc)) from None
+    report = result.to_json()
+    print(json.dumps(report, indent=2) if args.json else format_info(report))
+    if result.frames == 0:
+        print(f"info: {args.file}: no decodable frames", file=sys.stderr)
+        return EXIT_NO_FRAMES
+    return EXIT_OK
+
+
+def cmd_ports(args: argparse.Namespace) -> int:
+    from telemetry.recorder import list_ports
+
+    ports = list_ports()
+    if args.json:
+        print(json.dumps(ports, indent=2))
+    elif not ports:
+        print("no serial ports found", file=sys.stderr)
+    for p in [] if args.json else ports:
+        print(f"{p['device']}\t{p['description']}\t{p['hwid']}")
+    return EXIT_OK
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="telemetry", description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    em = sub.add_parser("emulate", help="stream the twin as the robot would")
+    where = em.add_mutually_exclusive_group()
+    where.add_argument("--out", help="write the byte stream to FILE as fast as possible")
+    where.add_argument("--port", help="write to this serial device (default: a new pty)")
+    em.add_argument("--link", help="keep this symlink pointing at the pty (survives disconnects)")
+    em.add_argument("--seconds", type=float, required=True, help="simulated seconds")
+    em.add_argument("--seed", type=int, default=0)
+    em.add_argument("--baud", type=int, default=115200)
+    em.add_argument("--speed", type=float, default=1.0,
+                    help="stream time per wall time; 0 = as fast as the baud allows")
+    em.add_argument("--tx-buffer", type=int, default=1024, help="firmware TX buffer [bytes]")
+    em.add_argument("--source", choices=("twin", "synthetic"), default="twin")
+    em.add_argument("--corrupt-rate", type=float, default=0.0, help="bit flips per byte")
+    em.add_argument("--drop-rate", type=float, default=0.0, help="lost bytes per byte")
+    em.add_argument("--disconnect-every", type=float, default=0.0,
+                    help="mean seconds between disconnects (0: none)")
+    em.add_argument("--disconnect-for", type=float, default=0.5, help="disconnect length [s]")
+    em.set_defaults(func=cmd_emulate)
+
+    rec = sub.add_parser("record", help="record a serial port into a raw journal")
+    rec.add_argument("--port", required=True, help="device path or pyserial URL")
+    rec.add_argument("--baud", type=int, default=115200)
+    rec.add_argument("--out", required=True, help="journal file (appended if it exists)")
+    rec.add_argument("--seconds", type=float, default=None, help="stop after this long")
+    rec.add_argument("--quiet", action="store_true", help="no status line")
+    rec.set_defaults(func=cmd_record)
+
+    de = sub.add_parser("decode", help="decode a journal, raw stream or CSV into a run log")
+    de.add_argument("file")
+    de.add_argument("-o", "--output", required=True, help="OUT.csv or OUT.parquet")
+    de.add_argument("--columns", help="TOML column map for a printf-CSV log")
+    de.set_defaults(func=cmd_decode)
+
+    inf = sub.add_parser("info", help="frames, duration, rate, errors of a log")
+    inf.add_argument("file")
+    inf.add_argument("--json", action="store_true")
+    inf.add_argument("--columns", help="TOML column map for a printf-CSV log")
+    inf.set_defaults(func=cmd_info)
+
+    po = sub.add_parser("ports", help="list serial ports")
+    po.add_argument("--json", action="store_true")
+    po.set_defaults(func=cmd_ports)
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``telemetry`` console script."""
+    args = parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except CliError as exc:
+        print(f"telemetry {args.command}: {exc}", file=sys.stderr)
+        return exc.code
+    except KeyboardInterrupt:
+        print(f"telemetry {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return EXIT_OK
+    except OSError as exc:
+        print(f"telemetry {args.command}: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+
