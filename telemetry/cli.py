@@ -68,7 +68,8 @@ def cmd_emulate(args: argparse.Namespace) -> int:
     rows = _rows(args.source, args.seconds, args.seed)
     header = emulator.header_from_twin()
     fw, ps = emulator.emulate(rows, sink, header=header, link=link, faults=faults,
-                              seed=args.seed, speed=0.0 if args.out else args.speed)
+                              seed=args.seed, speed=0.0 if args.out else args.speed,
+                              start_delay=0.0 if args.out else args.wait)
     print(f"emulate: {fw.samples} samples, {fw.headers} headers, {fw.tx_drops} tx drops, "
           f"{ps.bytes} bytes, {ps.disconnects} disconnects, {ps.wall_s:.2f} s",
           file=sys.stderr)
@@ -175,6 +176,8 @@ def parser() -> argparse.ArgumentParser:
     em.add_argument("--baud", type=int, default=115200)
     em.add_argument("--speed", type=float, default=1.0,
                     help="stream time per wall time; 0 = as fast as the baud allows")
+    em.add_argument("--wait", type=float, default=0.0,
+                    help="seconds to wait after opening the port before streaming")
     em.add_argument("--tx-buffer", type=int, default=1024, help="firmware TX buffer [bytes]")
     em.add_argument("--source", choices=("twin", "synthetic"), default="twin")
     em.add_argument("--corrupt-rate", type=float, default=0.0, help="bit flips per byte")

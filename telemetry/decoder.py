@@ -105,6 +105,8 @@ class DecodeStats:
     duration_us: int = 0
     first_t_us: int | None = None
     last_t_us: int | None = None
+    first_seq: int | None = None
+    """seq of the first accepted frame: above 0, frames were sent before the log began."""
 
     @property
     def duration_s(self) -> float:
@@ -129,6 +131,7 @@ class DecodeStats:
             "resyncs": self.resyncs,
             "seq_gaps": self.events["seq_gap"].count,
             "dropped_frames": self.dropped_frames,
+            "first_seq": self.first_seq,
             "time_backwards": self.events["time_backwards"].count,
             "rejected_frames": self.rejected,
             "bytes_skipped": self.bytes_skipped,
@@ -342,6 +345,7 @@ class StreamDecoder:
             self._prev_seq, self._seq_u = int(s[0]) - 1, int(s[0]) - 1
             self._prev_t, self._t_u = int(tt[0]), int(tt[0])
             st.first_t_us = int(tt[0])
+            st.first_seq = int(s[0])
         assert self._prev_t is not None
         ds = np.diff(s, prepend=self._prev_seq) % wire.U32
         dt = np.diff(tt, prepend=self._prev_t) % wire.U32

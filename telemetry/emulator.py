@@ -264,10 +264,16 @@ class PtySink:
         return int.from_bytes(buf, "little")
 
     def drain(self, timeout: float = 2.0) -> None:
-        """Wait until the reader has taken every byte, at most ``timeout`` [s]."""
+        """Wait until the reader has taken every byte, at most ``timeout`` [s].
+
+        The kernel moves bytes from the master to the slave's queue asynchronously, so an
+        empty queue counts only when it is seen empty twice, 20 ms apart.
+        """
         end = time.monotonic() + timeout
-        while self.pending() and time.monotonic() < end:
-            time.sleep(0.01)
+        empty_seen = 0
+        while empty_seen < 2 and time.monotonic() < end:
+            time.sleep(0.02)
+            empty_seen = empty_seen + 1 if self.pending() == 0 else 0
 
     def _close_fds(self) -> None:
         for fd in (self.master, self.slave):
@@ -398,10 +404,13 @@ def emulate(
     seed: int = 0,
     speed: float = 1.0,
     stop: Callable[[], bool] | None = None,
+    start_delay: float = 0.0,
 ) -> tuple[FirmwareStats, PlayStats]:
     """Stream rows as the robot would: frames, faults, pacing. Closes the sink.
 
-    The fault generator is ``np.random.default_rng([seed, 0xFA017])``, a stream of its
+    ``start_delay`` [s] waits before the first byte, e.g. for a recorder to open a pty:
+    opening a serial port flushes its input, so bytes sent earlier are lost, as they
+    would be on a real port. The fault generator is ``np.random.default_rng([seed, 0xFA017])``, a stream of its
     own, so the twin's generators seeded with ``seed`` are not disturbed.
     """
     fw = FirmwareStats()
@@ -410,6 +419,7 @@ def emulate(
         firmware_frames(rows, header or wire.HeaderInfo(), link, fw), faults, rng
     )
     try:
+        time.sleep(start_delay)
         ps = play(chunks, sink, speed=speed, byte_rate=link.byte_rate, stop=stop)
     finally:
         sink.close()

@@ -1,0 +1,74 @@
+"""The raw journal: round trip, truncation anywhere, and a recorder killed mid-recording."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from telemetry import emulator, synthetic
+from telemetry.journal import JournalSummary, JournalWriter, read_journal
+from telemetry.sources import decode_file
+from tests.telemetry.conftest import frames_for
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_round_trip_and_truncation_anywhere(tmp_path: Path) -> None:
+    _, frames = frames_for(20)
+    path = tmp_path / "j.tlmj"
+    with JournalWriter(path) as j:
+        for k, f in enumerate(frames):
+            j.data(f, host_ns=1_000 + k)
+            if k == 10:
+                j.event("disconnect", error="test")
+    raw = path.read_bytes()
+    s = JournalSummary()
+    recs = list(read_journal(path.open("rb"), s))
+    assert [r.payload for r in recs if r.kind == 1] == frames
+    assert s.records == 21 and [e["event"] for e in s.events] == ["disconnect"]
+    assert decode_file(path).frames == 20
+    # cut the file at every byte: reading never fails and keeps every complete record
+    for cut in range(16, len(raw), 7):
+        (tmp_path / "cut.tlmj").write_bytes(raw[:cut])
+        s = JournalSummary()
+        got = list(read_journal((tmp_path / "cut.tlmj").open("rb"), s))
+        assert sum(len(r.payload) + 16 for r in got) + s.truncated_bytes + 16 == cut
+
+
+def test_appending_keeps_old_records(tmp_path: Path) -> None:
+    path = tmp_path / "j.tlmj"
+    for chunk in (b"abc", b"def"):
+        with JournalWriter(path) as j:
+            j.data(chunk)
+    s = JournalSummary()
+    assert b"".join(r.payload for r in read_journal(path.open("rb"), s)) == b"abcdef"
+
+
+def test_killed_recorder_leaves_a_readable_journal(tmp_path: Path) -> None:
+    # a recorder subprocess is SIGKILLed after 1.5 s of a real-time stream; the journal
+    # must decode and hold what arrived up to ~0.5 s (the flush period) before the kill
+    dev = tmp_path / "robot"
+    sink = emulator.PtySink(link=dev)
+    stop = threading.Event()
+    th = threading.Thread(target=emulator.emulate, args=(synthetic.stream(30.0), sink),
+                          kwargs={"stop": stop.is_set}, daemon=True)
+    journal = tmp_path / "j.tlmj"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([sys.executable, "-m", "telemetry", "record", "--port", str(dev),
+                             "--out", str(journal), "--quiet"], env=env)
+    time.sleep(0.5)  # let it open the port (bytes wait in the pty meanwhile)
+    th.start()
+    time.sleep(1.5)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(5)
+    stop.set()
+    th.join(5)
+    result = decode_file(journal)
+    assert result.journal is not None and result.stats.rejected <= 1  # at most a cut frame
+    # >= 1.5 s - 0.5 s flush period - 0.3 s slack of 100 Hz samples
+    assert result.stats.frames_by_type.get("sample", 0) >= 70

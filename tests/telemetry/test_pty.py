@@ -1,0 +1,96 @@
+"""Emulate -> record -> decode over a real pseudo-terminal with real pyserial.
+
+Expected values come from the same emulation written to a file (``FileSink``): the same
+rows and seed give the same bytes, so a loss-free link must reproduce that decode exactly.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from telemetry import emulator, synthetic
+from telemetry.recorder import PortError, record
+from telemetry.sources import decode_file
+
+
+def reference(tmp_path: Path, seconds: float, link: emulator.Link) -> Path:
+    path = tmp_path / "reference.bin"
+    emulator.emulate(synthetic.stream(seconds), emulator.FileSink(path), link=link)
+    return path
+
+
+def run_pty(tmp_path: Path, seconds: float, link: emulator.Link, speed: float,
+            faults: emulator.Faults = emulator.Faults(), **rec_kw: float) -> Path:  # noqa: B008
+    """Emulator in a thread on a pty (behind a symlink), recorder here; the journal path."""
+    dev = tmp_path / "robot"
+    sink = emulator.PtySink(link=dev)
+    journal = tmp_path / "journal.tlmj"
+    done = threading.Event()
+
+    def emulate() -> None:
+        try:
+            emulator.emulate(synthetic.stream(seconds), sink, link=link, faults=faults,
+                             speed=speed, start_delay=0.3)  # the recorder opens meanwhile
+        finally:
+            done.set()
+
+    th = threading.Thread(target=emulate, daemon=True)
+    th.start()
+    record(str(dev), link.baud, journal, stop=done.is_set, seconds=60, **rec_kw)
+    th.join(10)
+    return journal
+
+
+@pytest.mark.parametrize("baud", [115200, 921600])
+def test_zero_loss_at_line_rate(tmp_path: Path, baud: int) -> None:
+    # speed 0: the emulator sends as fast as the baud allows, the recorder's worst case
+    link = emulator.Link(baud=baud)
+    seconds = 3.0 if baud == 115200 else 6.0
+    t0 = time.monotonic()
+    journal = run_pty(tmp_path, seconds, link, speed=0.0)
+    wall = time.monotonic() - t0
+    got = decode_file(journal)
+    want = decode_file(reference(tmp_path, seconds, link))
+    assert got.stats.rejected == 0 and got.stats.dropped_frames == 0
+    assert got.frames == want.frames == int(seconds * 100) + int(seconds)
+    assert got.rows.tobytes() == want.rows.tobytes()
+    assert got.journal is not None and got.journal.data_bytes == want.stats.bytes
+    # the line-rate pacing is real: the bytes took at least bytes/(baud/10) of wall time
+    assert wall >= 0.9 * want.stats.bytes / link.byte_rate
+
+
+def test_real_time_stream(tmp_path: Path) -> None:
+    link = emulator.Link(baud=115200)
+    t0 = time.monotonic()
+    journal = run_pty(tmp_path, 1.0, link, speed=1.0)
+    assert time.monotonic() - t0 >= 0.95  # 1 s of stream took about 1 s of wall time
+    got = decode_file(journal)
+    assert got.stats.dropped_frames == 0 and got.stats.rejected == 0 and got.frames == 101
+
+
+def test_disconnects_are_survived_and_marked(tmp_path: Path) -> None:
+    link = emulator.Link(baud=921600)
+    faults = emulator.Faults(disconnect_every_s=1.0, disconnect_s=0.3)
+    journal = run_pty(tmp_path, 4.0, link, speed=2.0, faults=faults, retry_s=0.05)
+    got = decode_file(journal)
+    assert got.journal is not None
+    events = [e["event"] for e in got.journal.events]
+    n_disc = events.count("disconnect")
+    assert n_disc >= 1 and events.count("reconnect") >= n_disc - 1
+    # frames lost only inside disconnects, and nothing corrupted got through
+    assert got.stats.rejects["crc_fail"].count == 0
+    assert got.stats.events["seq_gap"].count <= n_disc
+    want = decode_file(reference(tmp_path, 4.0, link))
+    good = {int(s): r.tobytes() for s, r in zip(want.rows["seq"], want.rows, strict=True)}
+    assert all(good[int(r["seq"])] == r.tobytes() for r in got.rows)
+    assert got.frames > 0.3 * want.frames
+
+
+def test_missing_port_is_a_port_error(tmp_path: Path) -> None:
+    with pytest.raises(PortError, match="cannot open"):
+        record(str(tmp_path / "no-such-tty"), 115200, tmp_path / "j.tlmj", seconds=0.1)
+    assert not (tmp_path / "j.tlmj").exists()
