@@ -410,8 +410,9 @@ def emulate(
 
     ``start_delay`` [s] waits before the first byte, e.g. for a recorder to open a pty:
     opening a serial port flushes its input, so bytes sent earlier are lost, as they
-    would be on a real port. The fault generator is ``np.random.default_rng([seed, 0xFA017])``, a stream of its
-    own, so the twin's generators seeded with ``seed`` are not disturbed.
+    would be on a real port. The fault generator is
+    ``np.random.default_rng([seed, 0xFA017])``, a stream of its own, so the twin's
+    generators seeded with ``seed`` are not disturbed.
     """
     fw = FirmwareStats()
     rng = np.random.default_rng([seed, 0xFA017])
