@@ -59,6 +59,7 @@ class ClosedLoop:
         self.wheel_filter = DutyFilter(self.params.motor_wheel.lpf_cutoff, dt)
         self.sim.reset(x0)
         self.k = 0
+        self._true_fields = [f"true_{s}" for s in runlog.STATE_NAMES]
         limit = np.deg2rad(self.params.run.fall_angle_deg)
         self._fall_limit = limit
         self.fell = False
@@ -67,25 +68,30 @@ class ClosedLoop:
         """Run one control period and return its log row."""
         p = self.params
         sim = self.sim
-        row = runlog.empty(1)[0]
-        t_us = self.k * p.timing.control_dt_us
         x = sim.true_state()
         duty = np.asarray(self.controller(x), dtype=float)
-        torque_sum = np.zeros(2)
+        duty_rw, duty_wheel = float(duty[0]), float(duty[1])
+        sum_rw = sum_wheel = 0.0
         for _ in range(p.timing.substeps):
             w_rw, w_wheel = sim.joint_speeds()
-            tau_rw = motor_torque(p.motor_rw, self.rw_filter(duty[0]), w_rw)
-            tau_wheel = motor_torque(p.motor_wheel, self.wheel_filter(duty[1]), w_wheel)
+            tau_rw = motor_torque(p.motor_rw, self.rw_filter(duty_rw), w_rw)
+            tau_wheel = motor_torque(p.motor_wheel, self.wheel_filter(duty_wheel), w_wheel)
             sim.apply_joint_torques(tau_rw, tau_wheel)
             sim.step()
-            torque_sum += (tau_rw, tau_wheel)
-        row["t_us"] = t_us
-        row["seq"] = self.k
-        for name, value in zip(runlog.STATE_NAMES, x, strict=True):
-            row[f"true_{name}"] = value
-        row["duty_rw"], row["duty_wheel"] = duty
-        row["torque_rw"], row["torque_wheel"] = torque_sum / p.timing.substeps
-        row["battery_v"] = p.motor_rw.supply_voltage
+            sum_rw += tau_rw
+            sum_wheel += tau_wheel
+        n = p.timing.substeps
+        values = {
+            "t_us": self.k * p.timing.control_dt_us,
+            "seq": self.k,
+            **dict(zip(self._true_fields, x.tolist(), strict=True)),
+            "duty_rw": duty_rw,
+            "duty_wheel": duty_wheel,
+            "torque_rw": sum_rw / n,
+            "torque_wheel": sum_wheel / n,
+            "battery_v": p.motor_rw.supply_voltage,
+        }
+        row = runlog.make_row(values)
         self.k += 1
         roll, pitch = x[1], x[4]
         if abs(roll) > self._fall_limit or abs(pitch) > self._fall_limit:

@@ -96,6 +96,26 @@ def empty(n: int) -> np.ndarray:
     return rows
 
 
+_DEFAULTS: tuple[float | int, ...] = tuple(
+    float("nan") if c.dtype.startswith("f") else 0 for c in COLUMNS
+)
+_INDEX = {c.name: i for i, c in enumerate(COLUMNS)}
+
+
+def make_row(values: dict[str, float | int]) -> np.void:
+    """One run-log row from column values; the rest NaN (floats) or 0 (integers).
+
+    Raises
+    ------
+    KeyError
+        A name is not a run-log column.
+    """
+    row = list(_DEFAULTS)
+    for name, value in values.items():
+        row[_INDEX[name]] = value
+    return np.array([tuple(row)], dtype=DTYPE)[0]
+
+
 def states(rows: np.ndarray, prefix: str) -> np.ndarray:
     """The (n, 6) state matrix of a table, for prefix ``"true"`` or ``"est"``."""
     return np.column_stack([rows[f"{prefix}_{s}"] for s in STATE_NAMES])

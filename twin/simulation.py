@@ -17,6 +17,7 @@ PyBullet pitfalls handled here (each has a test in ``tests/test_simulation.py``)
 
 from __future__ import annotations
 
+import functools
 import math
 import tempfile
 from dataclasses import dataclass
@@ -103,6 +104,18 @@ class Simulation:
         self._joint_ids = [self.joints[REACTION_WHEEL_JOINT], self.joints[WHEEL_JOINT]]
         self._body = self.links[BODY_LINK]
         self._configure_dynamics()
+        # Hot-path calls bound to this client directly: BulletClient's attribute lookup
+        # wraps every call in a new partial, which costs as much as a physics step.
+        cid = c._client
+        self._step_simulation = functools.partial(pybullet.stepSimulation, physicsClientId=cid)
+        self._get_joint_states = functools.partial(
+            pybullet.getJointStates, self.robot, self._joint_ids, physicsClientId=cid)
+        self._set_torques = functools.partial(
+            pybullet.setJointMotorControlArray, self.robot, self._joint_ids,
+            pybullet.TORQUE_CONTROL, physicsClientId=cid)
+        self._get_body_state = functools.partial(
+            pybullet.getLinkState, self.robot, self._body, computeLinkVelocity=1,
+            computeForwardKinematics=1, physicsClientId=cid)
         self.step_count = 0
         self.contact_depth = 0.0
         self.contact_depth = self._static_contact_depth()
@@ -199,8 +212,7 @@ class Simulation:
 
     def body_kinematics(self) -> BodyKinematics:
         """The body's true pose and motion (world axes)."""
-        st = self.client.getLinkState(self.robot, self._body, computeLinkVelocity=1,
-                                      computeForwardKinematics=1)
+        st = self._get_body_state()
         com, quat = np.asarray(st[0]), st[1]
         rot = kinematics.rotation_from_quaternion(quat)
         v_com, omega = np.asarray(st[6]), np.asarray(st[7])
@@ -216,13 +228,13 @@ class Simulation:
 
     def joint_speeds(self) -> tuple[float, float]:
         """(reaction wheel, travel wheel) joint speeds relative to the body [rad/s]."""
-        s = self.client.getJointStates(self.robot, self._joint_ids)
-        return float(s[0][1]), -float(s[1][1])
+        s = self._get_joint_states()
+        return s[0][1], -s[1][1]
 
     def joint_angles(self) -> tuple[float, float]:
         """(reaction wheel, travel wheel) joint angles relative to the body [rad]."""
-        s = self.client.getJointStates(self.robot, self._joint_ids)
-        return float(s[0][0]), -float(s[1][0])
+        s = self._get_joint_states()
+        return s[0][0], -s[1][0]
 
     def true_state(self) -> np.ndarray:
         """The paper's state ``[θ̇r, φ, φ̇, θ̇w, ψ, ψ̇]`` (θ̇w = wheel joint speed + ψ̇).
@@ -250,10 +262,7 @@ class Simulation:
     # --- actuation ------------------------------------------------------------------
     def apply_joint_torques(self, tau_rw: float, tau_wheel: float) -> None:
         """Torques on the reaction wheel and travel wheel joints for the next step [N m]."""
-        self.client.setJointMotorControlArray(
-            self.robot, self._joint_ids, pybullet.TORQUE_CONTROL,
-            forces=[tau_rw, -tau_wheel],
-        )
+        self._set_torques(forces=(tau_rw, -tau_wheel))
 
     def apply_body_force(self, force_world: np.ndarray, point_body: np.ndarray) -> None:
         """An external force [N] at a point of the body (body axes, from the axle) for one step."""
@@ -269,7 +278,7 @@ class Simulation:
 
     def step(self) -> None:
         """Advance the physics by one step (``params.timing.physics_dt_us``)."""
-        self.client.stepSimulation()
+        self._step_simulation()
         self.step_count += 1
 
     def close(self) -> None:
