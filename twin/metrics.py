@@ -69,10 +69,11 @@ def format_summary(summary: dict[str, Any]) -> str:
         f"({summary['rt_factor']:.0f}x real time)",
     ]
     for a in AXES:
+        ts = summary["settling_time_s"][a]
+        settle = "does not settle (2 %)" if ts is None else f"settles (2 %) at {ts:.2f} s"
         lines.append(
             f"  {a:5s}: peak {num(summary['max_abs_deg'][a])} deg, "
-            f"final {num(summary['final_abs_deg'][a], '.3f')} deg, "
-            f"settles (2 %) at {num(summary['settling_time_s'][a])} s"
+            f"final {num(summary['final_abs_deg'][a], '.3f')} deg, {settle}"
         )
     pt = summary["peak_torque_nm"]
     lines.append(
