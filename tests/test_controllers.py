@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
-from paper_model import A_R, A_W, B_R, B_W
 from scipy.signal import cont2discrete
 
+from tests.paper_model import A_R, A_W, B_R, B_W
 from twin.controllers import (
     AxisPid,
     Controller,
