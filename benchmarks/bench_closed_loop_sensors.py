@@ -16,9 +16,9 @@ import time
 
 import numpy as np
 
+from twin.loop import simulate
 from twin.params import Params
 from twin.scenario import Initial, Scenario
-from twin.sensed_loop import simulate_sensed
 from twin.simulation import Simulation
 
 
@@ -39,7 +39,7 @@ def bare_rt(params: Params, seconds: float) -> float:
 def full_rt(params: Params, seconds: float) -> float:
     """Sim seconds per wall second of the sensed closed loop (paper scenario, LQR)."""
     sc = Scenario(initial=Initial(roll=np.radians(-5.0), pitch=np.radians(5.0)))
-    r = simulate_sensed(params, seconds=seconds, seed=0, scenario=sc)
+    r = simulate(params, seconds=seconds, seed=0, scenario=sc)
     return r.seconds / r.wall_seconds
 
 

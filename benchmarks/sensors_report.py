@@ -15,9 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
+from twin.loop import simulate
+from twin.metrics import estimator_rms_deg
 from twin.params import Params
 from twin.scenario import Initial, Scenario, load_scenario
-from twin.sensed_loop import estimator_rms_deg, simulate_sensed
 
 ROOT = Path(__file__).resolve().parent.parent
 TILT = Scenario(name="paper-fig4-initial-tilt",
@@ -34,7 +35,7 @@ def controller_table(seeds: range) -> str:
             for s in ("gy86", "ideal"):
                 ok, rr, rp, er, ep = 0, [], [], [], []
                 for seed in seeds:
-                    r = simulate_sensed(seconds=secs, controller=c, sensors=s, seed=seed,
+                    r = simulate(seconds=secs, controller=c, sensors=s, seed=seed,
                                         scenario=scen)
                     ok += not r.fell
                     tail = r.rows[100:] if not r.fell else r.rows
@@ -60,7 +61,7 @@ def backlash_sweep(out: Path) -> str:
     roll, pitch, series = [], [], {}
     for b in bands:
         p = Params().replace({"actuation.backlash_rw_deg": b, "actuation.backlash_wheel_deg": b})
-        rows = simulate_sensed(p, seconds=6.0, seed=3, scenario=TILT).rows
+        rows = simulate(p, seconds=6.0, seed=3, scenario=TILT).rows
         roll.append(np.degrees(np.sqrt(np.mean(rows["true_roll"][100:] ** 2))))
         pitch.append(np.degrees(np.sqrt(np.mean(rows["true_pitch"][100:] ** 2))))
         if b in (0.0, 6.0):

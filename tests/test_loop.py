@@ -1,4 +1,4 @@
-"""Balancing with the true state: the paper's scenario and the printed gains."""
+"""Balancing with the true state (sensors="truth"): the paper's scenario, printed gains."""
 
 import json
 import subprocess
@@ -15,7 +15,7 @@ from twin.params import Params
 
 @pytest.fixture(scope="module")
 def paper_run():
-    return simulate(Params(), seconds=10.0)
+    return simulate(Params(), seconds=10.0, sensors="truth")
 
 
 def test_balances_the_paper_scenario(paper_run):
@@ -39,7 +39,8 @@ def test_first_row_is_the_initial_condition(paper_run):
 def test_printed_roll_gains_do_not_stabilize_the_consistent_twin():
     # docs/model.md: Φ − ΓK with eq. 38's roll gains has spectral radius 1.006 on the
     # derived model: the roll oscillation grows instead of decaying.
-    r = simulate(Params().replace({"lqr.gain_source": "printed"}), seconds=10.0)
+    r = simulate(Params().replace({"lqr.gain_source": "printed"}), seconds=10.0,
+                 sensors="truth")
     roll = np.abs(r.rows["true_roll"])
     early = roll[200:400].max()  # 2-4 s
     late = roll[800:1000].max()  # 8-10 s
@@ -47,8 +48,8 @@ def test_printed_roll_gains_do_not_stabilize_the_consistent_twin():
 
 
 def test_same_run_twice_is_identical():
-    a = simulate(Params(), seconds=1.0)
-    b = simulate(Params(), seconds=1.0)
+    a = simulate(Params(), seconds=1.0, sensors="truth")
+    b = simulate(Params(), seconds=1.0, sensors="truth")
     assert runlog.to_csv_text(a.rows) == runlog.to_csv_text(b.rows)
 
 
@@ -61,7 +62,7 @@ def test_run_log_round_trips_through_csv(tmp_path, paper_run):
 
 def test_fall_stops_the_run():
     r = simulate(Params().replace({"motor_rw.supply_voltage": 0.1}), seconds=5.0,
-                 roll0_deg=-10.0)
+                 roll0_deg=-10.0, sensors="truth")
     assert r.fell
     assert r.seconds < 5.0
 

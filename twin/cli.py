@@ -13,10 +13,11 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from twin.params import ParameterError, Params, load_params
-from twin.sensed_cli import add_sensed_arguments
 from twin.simulation import SimulationError
 
 EXIT_OK, EXIT_FELL, EXIT_INPUT, EXIT_SIM = 0, 1, 2, 3
+CONTROLLERS = ("lqr", "pid", "survey-lqr")
+SENSOR_MODES = ("gy86", "ideal", "truth")
 
 
 def _params(args: argparse.Namespace) -> Params:
@@ -25,16 +26,29 @@ def _params(args: argparse.Namespace) -> Params:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Run the closed loop, print a summary, write the run log and the plot."""
-    from twin.metrics import format_summary, summarize
+    from twin.loop import paper_scenario, simulate
+    from twin.metrics import estimator_rms_deg, format_summary, summarize
     from twin.plots import plot_run
     from twin.runlog import write_csv
-    from twin.sensed_cli import simulate_from_args
+    from twin.scenario import load_scenario
 
     params = _params(args)
-    result, extra = simulate_from_args(params, args)
+    if args.scenario:
+        scenario = load_scenario(args.scenario)
+    else:
+        scenario = paper_scenario(args.roll0, args.pitch0)
+    seconds = scenario.duration if scenario.duration is not None else args.seconds
+    result = simulate(params, seconds=seconds, seed=args.seed, controller=args.controller,
+                      sensors=args.sensors, scenario=scenario)
     summary = summarize(result.rows, fell=result.fell, seconds=result.seconds,
                         rt_factor=result.rt_factor)
-    summary.update(extra)
+    summary.update({
+        "controller": args.controller,
+        "seed": args.seed,
+        "sensors": args.sensors,
+        "scenario": scenario.name,
+        "estimator_rms_deg": estimator_rms_deg(result.rows),
+    })
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     log_path = out / "run.csv"
@@ -42,7 +56,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     summary["log"] = str(log_path)
     if not args.no_plot:
         summary["plot"] = str(plot_run(result.rows, out / "run.png",
-                                       title=f"roll0 {args.roll0}°, pitch0 {args.pitch0}°"))
+                                       title=f"{scenario.name}, {args.controller}, "
+                                             f"sensors {args.sensors}, seed {args.seed}"))
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     if args.json:
         print(json.dumps(summary))
@@ -94,7 +109,15 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--roll0", type=float, default=-5.0, help="initial roll φ0 [deg]")
     sim.add_argument("--pitch0", type=float, default=5.0, help="initial pitch ψ0 [deg]")
     sim.add_argument("--seed", type=int, default=0, help="run seed (stochastic parts)")
-    add_sensed_arguments(sim)
+    sim.add_argument("--controller", choices=CONTROLLERS, default="lqr",
+                     help="lqr: the paper's DLQR (default); pid, survey-lqr: the survey's")
+    sim.add_argument("--sensors", choices=SENSOR_MODES, default="gy86",
+                     help="gy86: MPU-6050 and encoder models (default); ideal: exact "
+                          "readings through the estimator; truth: the controller sees the "
+                          "true state")
+    sim.add_argument("--scenario", metavar="FILE.toml",
+                     help="initial condition and impulses (examples/scenarios/); its "
+                          "[initial] replaces --roll0/--pitch0, its duration --seconds")
     sim.add_argument("--out", default="runs/latest", help="output folder (default runs/latest)")
     sim.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     sim.add_argument("--no-plot", action="store_true", help="skip the PNG")

@@ -23,6 +23,7 @@ the gyro (derivative on measurement: no kick, no differentiated noise). Duty is
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -30,6 +31,9 @@ import numpy as np
 import scipy.linalg
 from scipy.signal import cont2discrete
 
+from twin.lqr import StateFeedback, lqr_gain
+from twin.model import derived_model, paper_model
+from twin.params import Params
 from twin.runlog import STATE_NAMES
 
 _I = {name: i for i, name in enumerate(STATE_NAMES)}
@@ -194,14 +198,28 @@ class SurveyLqr:
         return out
 
 
-class StateFeedback:
-    """``u = −K x`` on the 6-state estimate, clipped to [-1, 1] (the paper's DLQR form)."""
+ROLL = slice(0, 3)
+PITCH = slice(3, 6)
+CONTROLLERS: tuple[str, ...] = ("lqr", "pid", "survey-lqr")
 
-    def __init__(self, k: np.ndarray) -> None:
-        self.k = np.asarray(k, float).reshape(2, 6)
 
-    def reset(self) -> None:
-        """Stateless."""
+def make_controller(name: str, params: Params) -> Callable[[np.ndarray], np.ndarray]:
+    """A controller by CLI name.
 
-    def __call__(self, x_est: np.ndarray) -> np.ndarray:
-        return np.clip(-self.k @ x_est, -1.0, 1.0)
+    ``lqr``: the paper's DLQR (``twin.lqr``, gain per ``params.lqr.gain_source``);
+    ``pid``: the survey's PIDs; ``survey-lqr``: the survey's Q, R designed on the
+    model ``params.lqr.gain_source`` names ('printed' falls back to the paper model).
+    """
+    ts = params.timing.control_dt
+    supply = (params.motor_rw.supply_voltage, params.motor_wheel.supply_voltage)
+    model = derived_model(params) if params.lqr.gain_source == "derived" else paper_model()
+    if name == "lqr":
+        return StateFeedback(lqr_gain(params))
+    if name == "pid":
+        signs = (restoring_sign(model.B[2, 0]), restoring_sign(model.B[5, 1]))
+        return SurveyPid(ts, supply, signs)
+    if name == "survey-lqr":
+        k_r = survey_lqr_gain(model.A[ROLL, ROLL], model.B[ROLL, 0:1], supply[0], ts)
+        k_p = survey_lqr_gain(model.A[PITCH, PITCH], model.B[PITCH, 1:2], supply[1], ts)
+        return SurveyLqr(k_r, k_p, ts, supply)
+    raise ValueError(f"controller: expected one of {', '.join(CONTROLLERS)}, got {name!r}")

@@ -151,13 +151,34 @@ class Estimator:
         )
         self._per_count = (1.0 / lsb).astype(dtype)
         self._body_from_sensor = body_from_sensor(imu).astype(dtype)
+        self.level_offset = np.zeros(2)
+        """Accelerometer (roll, pitch) read when upright, from :meth:`calibrate` [rad]."""
+        self.gyro_offset = np.zeros(2)
+        """Gyro (x, y) zero-rate offset from :meth:`calibrate` [rad/s]."""
         enc = params.encoders
         self.rw_speed = SpeedEstimator(enc.rw_counts_per_rev, ts, enc.speed_lpf_cutoff_hz)
         self.wheel_speed = SpeedEstimator(enc.wheel_counts_per_rev, ts, enc.speed_lpf_cutoff_hz)
         self.reset()
 
+    def calibrate(self, still_counts: np.ndarray) -> None:
+        """Level calibration from raw IMU counts (n, 6) taken upright and at rest.
+
+        The mean accelerometer tilt becomes the zero of the accelerometer angles and the
+        mean gyro the starting bias, as a firmware does on a level jig at power-up.
+        """
+        counts = np.asarray(still_counts, dtype=self.dtype)
+        si = counts * self._per_count
+        f = si[:, :3] @ self._body_from_sensor.T
+        w = si[:, 3:] @ self._body_from_sensor.T
+        tilts = np.array([tilt_from_specific_force(float(a), float(b), float(c))
+                          for a, b, c in f])
+        self.level_offset = tilts.mean(axis=0)
+        self.gyro_offset = w.mean(axis=0)[:2]
+        self.reset()
+
     def reset(self) -> None:
-        """Forget everything: the next update re-initializes from the accelerometer."""
+        """Forget the filter state (not the calibration): the next update re-initializes
+        from the accelerometer."""
         self.roll_filter.reset()
         self.pitch_filter.reset()
         self.rw_speed.reset()
@@ -173,11 +194,14 @@ class Estimator:
         f = self._body_from_sensor @ si[:3]
         w = self._body_from_sensor @ si[3:]
         roll_acc, pitch_acc = tilt_from_specific_force(float(f[0]), float(f[1]), float(f[2]))
+        roll_acc -= float(self.level_offset[0])
+        pitch_acc -= float(self.level_offset[1])
         # Per-axis gyro (the classic filter): φ̇ ≈ ω_x, ψ̇ = ω_y. The exact
         # φ̇ = cos ψ ω_x + sin ψ ω_z (twin.attitude.tilt_rates) would mix the unestimated
         # z-gyro bias into the roll bias as pitch varies; the small-angle error is
         # (1 - cos ψ) φ̇, second order.
-        roll_rate_raw, pitch_rate_raw = float(w[0]), float(w[1])
+        roll_rate_raw = float(w[0]) - float(self.gyro_offset[0])
+        pitch_rate_raw = float(w[1]) - float(self.gyro_offset[1])
         roll, roll_bias = self.roll_filter.step(roll_rate_raw, roll_acc)
         pitch, pitch_bias = self.pitch_filter.step(pitch_rate_raw, pitch_acc)
         cast = self.dtype.type

@@ -14,6 +14,12 @@ import math
 import numpy as np
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b for 3-vectors (``np.cross`` costs ~50 µs a call in the hot loop; this ~2 µs)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
 def rot_x(a: float) -> np.ndarray:
     """Rotation matrix about x by ``a`` [rad]."""
     c, s = math.cos(a), math.sin(a)

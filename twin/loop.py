@@ -1,102 +1,250 @@
-"""The closed loop: controller at 100 Hz, motor model and physics at 1 kHz, one log row per
-control step.
+"""The closed loop: sensors, estimator and controller at 100 Hz; motor model, actuator
+non-idealities and physics at 1 kHz; one run-log row per control step.
 
-Timing (integers, µs): at each control instant t_k = k Ts the controller reads the state
-and sets the duties, which hold for the next Ts (zero-order hold, as eqs. 23–29 assume).
-During that period the motor model (:mod:`twin.motor`) turns duty and joint speed into a
-joint torque at every physics step. The row for step k holds the state at t_k, the duties
-set at t_k, and the motor torques averaged over [t_k, t_k + Ts).
+Per control period Ts::
+
+    truth (PyBullet) -> SensorSuite (IMU counts, encoder counts)
+      -> Estimator (Kalman) -> controller -> ActuatorChain.command (delay, PWM, dead-zone)
+      -> every physics step: motor model (twin.motor) at the motor's speed
+         -> backlash transmission (if any) -> joint torques, scenario impulses -> step
+
+``sensors="truth"`` skips the sensors and the estimator and feeds the controller the true
+state (the paper's Sec. V simulation); ``"ideal"`` reads error-free sensors through the
+same estimator; ``"gy86"`` (the default) reads the MPU-6050 and encoder models. The
+estimator and controller never see the truth otherwise.
+
+Timing (integers, µs): at t_k = k Ts the loop samples, estimates and sets the duties,
+which hold for the next Ts (zero-order hold, as eqs. 23–29 assume). The row for step k
+holds the state, readings and estimate at t_k, the duties set at t_k and the motor
+torques averaged over [t_k, t_k + Ts).
+
+The accelerometer reads the specific force at its mounting point, from the point's
+velocity differenced over the last physics step before the read (tangential, centripetal
+and travel terms included). Randomness: :func:`twin.sensing.spawn_generators` from the
+run seed; the same seed gives a byte-identical run log.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
 
-from twin import runlog
-from twin.lqr import StateFeedback, lqr_gain
+from twin import kinematics, runlog
+from twin.controllers import make_controller
+from twin.estimator import Estimator
 from twin.motor import DutyFilter, motor_torque
 from twin.params import Params
+from twin.scenario import Initial, Scenario
+from twin.sensing import ActuatorChain, SensorSuite, spawn_generators
 from twin.simulation import Simulation
 
 Controller = Callable[[np.ndarray], np.ndarray]
+SENSOR_MODES: tuple[str, ...] = ("gy86", "ideal", "truth")
 
 
-def initial_state(roll0_deg: float, pitch0_deg: float) -> np.ndarray:
-    """The paper's state at rest with the given roll and pitch [deg]."""
-    x = np.zeros(6)
-    x[runlog.STATE_NAMES.index("roll")] = np.deg2rad(roll0_deg)
-    x[runlog.STATE_NAMES.index("pitch")] = np.deg2rad(pitch0_deg)
-    return x
+def paper_scenario(roll0_deg: float = -5.0, pitch0_deg: float = 5.0) -> Scenario:
+    """The paper's Sec. V scenario: released at rest from φ0, ψ0 [deg], no impulses."""
+    return Scenario(name="initial-tilt",
+                    initial=Initial(roll=np.deg2rad(roll0_deg), pitch=np.deg2rad(pitch0_deg)))
 
 
 class ClosedLoop:
-    """One run of the twin: a simulation, a controller and the motor model.
+    """One run of the twin (see the module docstring).
 
     Parameters
     ----------
-    params : Params
+    params
         All parameters; ``params.timing`` fixes the physics and control rates.
-    controller : callable, optional
-        Maps the 6-state to duties ``[duty_rw, duty_wheel]``; default the paper's LQR.
-    x0 : array (6,), optional
-        Initial state (paper's order); default upright at rest.
-    sim : Simulation, optional
-        Reuse an existing simulation (it is reset to ``x0``).
+    controller
+        ``"lqr"`` (default), ``"pid"``, ``"survey-lqr"`` or a callable (6,) -> (2,) duties.
+    sensors
+        ``"gy86"`` (default), ``"ideal"`` or ``"truth"``.
+    seed
+        Run seed; every stochastic part draws from its own stream spawned from it.
+    scenario
+        Initial condition and impulses (default: the paper's −5°/+5° release).
+    sim
+        Reuse an existing simulation (it is reset here).
     """
 
-    def __init__(self, params: Params | None = None, *, controller: Controller | None = None,
-                 x0: np.ndarray | None = None, sim: Simulation | None = None) -> None:
-        self.params = params or Params()
-        self.sim = sim if sim is not None else Simulation(self.params)
+    def __init__(self, params: Params | None = None, *,
+                 controller: str | Controller = "lqr", sensors: str = "gy86", seed: int = 0,
+                 scenario: Scenario | None = None, sim: Simulation | None = None) -> None:
+        if sensors not in SENSOR_MODES:
+            raise ValueError(f"sensors: expected one of {', '.join(SENSOR_MODES)}, "
+                             f"got {sensors!r}")
+        self.params = p = params or Params()
+        self.scenario = scenario if scenario is not None else paper_scenario()
+        self.sensor_mode = sensors
+        self.controller = (make_controller(controller, p) if isinstance(controller, str)
+                           else controller)
+        self.act = ActuatorChain(p)
+        self.sim = sim if sim is not None else Simulation(p)
         self._owns_sim = sim is None
-        self.controller = controller or StateFeedback(lqr_gain(self.params))
-        dt = self.params.timing.physics_dt
-        self.rw_filter = DutyFilter(self.params.motor_rw.lpf_cutoff, dt)
-        self.wheel_filter = DutyFilter(self.params.motor_wheel.lpf_cutoff, dt)
-        self.sim.reset(x0)
+        dt = p.timing.physics_dt
+        self.filters = (DutyFilter(p.motor_rw.lpf_cutoff, dt),
+                        DutyFilter(p.motor_wheel.lpf_cutoff, dt))
+        self.sim.reset(self.scenario.initial_state())
+        self.act.reset(self.sim.joint_angles())
         self.k = 0
-        self._true_fields = [f"true_{s}" for s in runlog.STATE_NAMES]
-        limit = np.deg2rad(self.params.run.fall_angle_deg)
-        self._fall_limit = limit
         self.fell = False
+        self._limit = np.deg2rad(p.run.fall_angle_deg)
+        self._true_fields = [f"true_{s}" for s in runlog.STATE_NAMES]
+        self._est_fields = [f"est_{s}" for s in runlog.STATE_NAMES]
+        self._imu_fields = [f"imu_{a}" for a in runlog.IMU_AXES]
+        self.sensors: SensorSuite | None = None
+        self.estimator: Estimator | None = None
+        if sensors != "truth":
+            gens = spawn_generators(seed)
+            self.sensors = SensorSuite(p, gens["imu"], sensors)
+            # The filter's covariances always come from the GY-86 model (a filter designed
+            # for the real sensor); the encoder resolution is the one the sensors have.
+            enc = p.encoders.ideal() if sensors == "ideal" else p.encoders
+            self.estimator = Estimator(dataclasses.replace(p, encoders=enc))
+            self._v_prev = self._point_velocity()[1]
+            self._calibrate()
+            self._warm_up()
 
+    # --- start-up, as the firmware does it -------------------------------------------
+    def _still_reading(self, rotation: np.ndarray) -> object:
+        assert self.sensors is not None
+        q = self.sim.joint_angles()
+        angles = (self.act.motor_angle(0, q[0]), self.act.motor_angle(1, q[1]))
+        return self.sensors.read(rotation, np.zeros(3), np.zeros(3), *angles)
+
+    def _calibrate(self) -> None:
+        """Level calibration: average the IMU on a level jig before the run.
+
+        The firmware takes the accelerometer's upright tilt (mounting error, zero-g
+        offsets, scale errors at 1 g) and the gyro's zero-rate offset as its zero
+        (``params.estimator.calibration_s``; 0 disables it). Noise averages down by
+        √n; the bias random walk after calibration is not removed.
+        """
+        assert self.sensors is not None and self.estimator is not None
+        n = round(self.params.estimator.calibration_s / self.params.timing.control_dt)
+        if n == 0:
+            return
+        readings = [self._still_reading(np.eye(3)).imu for _ in range(n)]  # type: ignore[attr-defined]
+        self.estimator.calibrate(np.asarray(readings))
+
+    def _warm_up(self) -> None:
+        """Run the estimator on the robot held still at its initial pose (no physics).
+
+        The firmware's filter runs while the robot is held before release; without this
+        the first samples' large gain lets the release transient's linear acceleration
+        into the angle and bias estimates.
+        """
+        assert self.sensors is not None and self.estimator is not None
+        n = round(self.params.estimator.warmup_s / self.params.timing.control_dt)
+        rotation = self.sim.body_kinematics().rotation
+        for _ in range(n):
+            reading = self._still_reading(rotation)
+            self.estimator.update(reading.imu, reading.enc_rw, reading.enc_wheel)  # type: ignore[attr-defined]
+
+    def _point_velocity(self) -> tuple[object, np.ndarray]:
+        assert self.sensors is not None
+        kin = self.sim.body_kinematics()
+        r = kin.rotation @ self.sensors.mount
+        return kin, kin.velocity + kinematics.cross3(kin.omega, r)
+
+    # --- one control period --------------------------------------------------------
     def step(self) -> np.void:
         """Run one control period and return its log row."""
-        p = self.params
-        sim = self.sim
-        x = sim.true_state()
-        duty = np.asarray(self.controller(x), dtype=float)
-        duty_rw, duty_wheel = float(duty[0]), float(duty[1])
+        p, sim, act = self.params, self.sim, self.act
+        x_true = sim.true_state()
+        values: dict[str, float | int] = dict(zip(self._true_fields, x_true.tolist(),
+                                                  strict=True))
+        if self.sensors is None or self.estimator is None:
+            x_ctrl = x_true
+        else:
+            kin, v_point = self._point_velocity()
+            accel = (v_point - self._v_prev) / p.timing.physics_dt
+            q_rw, q_wheel = sim.joint_angles()
+            reading = self.sensors.read(kin.rotation, kin.omega, accel,  # type: ignore[attr-defined]
+                                        act.motor_angle(0, q_rw), act.motor_angle(1, q_wheel))
+            x_ctrl = self.estimator.update(reading.imu, reading.enc_rw, reading.enc_wheel)
+            values.update(zip(self._est_fields, x_ctrl.tolist(), strict=True))
+            values.update(zip(self._imu_fields, (int(c) for c in reading.imu), strict=True))
+            values["enc_rw"], values["enc_wheel"] = int(reading.enc_rw), int(reading.enc_wheel)
+        duty_cmd = np.asarray(self.controller(x_ctrl), dtype=float)
+        duty = act.command(duty_cmd)
+        torque_rw, torque_wheel = self._run_physics(float(duty[0]), float(duty[1]))
+        values.update({
+            "t_us": self.k * p.timing.control_dt_us,
+            "seq": self.k,
+            "duty_rw": float(duty_cmd[0]),
+            "duty_wheel": float(duty_cmd[1]),
+            "torque_rw": torque_rw,
+            "torque_wheel": torque_wheel,
+            "battery_v": act.voltage,
+        })
+        self.k += 1
+        if abs(x_true[1]) > self._limit or abs(x_true[4]) > self._limit:
+            self.fell = True
+        return runlog.make_row(values)
+
+    def _run_physics(self, duty_rw: float, duty_wheel: float) -> tuple[float, float]:
+        """The physics steps of one control period; returns the mean motor torques."""
+        p, sim, act = self.params, self.sim, self.act
+        n = p.timing.substeps
+        dt = p.timing.physics_dt
+        motor_rw, motor_wheel = p.motor_rw, p.motor_wheel
+        filter_rw, filter_wheel = self.filters
+        backlash = act.has_backlash
+        battery = act.battery.model != "constant"
+        impulses = self.scenario.impulses
         sum_rw = sum_wheel = 0.0
-        for _ in range(p.timing.substeps):
+        for i in range(n):
             w_rw, w_wheel = sim.joint_speeds()
-            tau_rw = motor_torque(p.motor_rw, self.rw_filter(duty_rw), w_rw)
-            tau_wheel = motor_torque(p.motor_wheel, self.wheel_filter(duty_wheel), w_wheel)
-            sim.apply_joint_torques(tau_rw, tau_wheel)
+            if backlash:
+                w_rw, w_wheel = act.motor_speed(0, w_rw), act.motor_speed(1, w_wheel)
+            v = act.voltage
+            tau_rw = motor_torque(motor_rw, filter_rw(duty_rw), w_rw, v)
+            tau_wheel = motor_torque(motor_wheel, filter_wheel(duty_wheel), w_wheel, v)
+            if backlash:
+                self._apply_through_backlash(tau_rw, tau_wheel, dt)
+            else:
+                sim.apply_joint_torques(tau_rw, tau_wheel)
+            if impulses:
+                self._apply_impulses((self.k * p.timing.control_dt_us
+                                      + i * p.timing.physics_dt_us) * 1e-6)
+            if battery:
+                act.draw((w_rw, w_wheel), dt)
             sim.step()
             sum_rw += tau_rw
             sum_wheel += tau_wheel
-        n = p.timing.substeps
-        values = {
-            "t_us": self.k * p.timing.control_dt_us,
-            "seq": self.k,
-            **dict(zip(self._true_fields, x.tolist(), strict=True)),
-            "duty_rw": duty_rw,
-            "duty_wheel": duty_wheel,
-            "torque_rw": sum_rw / n,
-            "torque_wheel": sum_wheel / n,
-            "battery_v": p.motor_rw.supply_voltage,
-        }
-        row = runlog.make_row(values)
-        self.k += 1
-        roll, pitch = x[1], x[4]
-        if abs(roll) > self._fall_limit or abs(pitch) > self._fall_limit:
-            self.fell = True
-        return row
+            if self.sensors is not None and i == n - 2:
+                self._v_prev = self._point_velocity()[1]
+        if self.sensors is not None and n == 1:
+            self._v_prev = self._point_velocity()[1]
+        return sum_rw / n, sum_wheel / n
+
+    def _apply_through_backlash(self, tau_rw: float, tau_wheel: float, dt: float) -> None:
+        """Motor torques through the backlash transmissions; the stator reacts on the body."""
+        sim, act = self.sim, self.act
+        speeds = sim.joint_speeds()
+        angles = sim.joint_angles()
+        taus = [tau_rw, tau_wheel]
+        joint = [0.0, 0.0]
+        for j in (0, 1):
+            joint[j] = act.joint_torque(j, taus[j], angles[j], speeds[j], dt)
+            if joint[j] != taus[j]:
+                axis = sim.body_kinematics().rotation[:, 0 if j == 0 else 1]
+                sim.apply_body_torque(-(taus[j] - joint[j]) * axis)
+        sim.apply_joint_torques(joint[0], joint[1])
+
+    def _apply_impulses(self, t: float) -> None:
+        p, sim = self.params, self.sim
+        for imp in self.scenario.active(t):
+            if imp.kind == "force":
+                h = p.robot.body_com_height if imp.height is None else imp.height
+                sim.apply_body_force(imp.vector, np.array([0.0, 0.0, h]))
+            else:
+                sim.apply_body_torque(imp.vector)
 
     def close(self) -> None:
         """Release the simulation if this loop created it."""
@@ -106,19 +254,19 @@ class ClosedLoop:
 
 def stream(params: Params | None = None, *, seconds: float, seed: int = 0,
            roll0_deg: float = -5.0, pitch0_deg: float = 5.0,
-           controller: Controller | None = None) -> Iterator[np.void]:
+           controller: str | Controller = "lqr", sensors: str = "gy86",
+           scenario: Scenario | None = None) -> Iterator[np.void]:
     """Yield one run-log row per control step for ``seconds`` of simulated time.
 
     Stops early (after yielding the row that crossed the limit) when the robot falls.
-    ``seed`` seeds the stochastic parts (sensors, when enabled); the true-state loop is
-    deterministic.
+    ``scenario`` replaces ``roll0_deg``/``pitch0_deg`` when given.
     """
     params = params or Params()
-    del seed  # the true-state loop has no stochastic part
-    loop = ClosedLoop(params, controller=controller, x0=initial_state(roll0_deg, pitch0_deg))
+    scenario = scenario if scenario is not None else paper_scenario(roll0_deg, pitch0_deg)
+    loop = ClosedLoop(params, controller=controller, sensors=sensors, seed=seed,
+                      scenario=scenario)
     try:
-        n = round(seconds * 1e6 / params.timing.control_dt_us)
-        for _ in range(n):
+        for _ in range(round(seconds * 1e6 / params.timing.control_dt_us)):
             yield loop.step()
             if loop.fell:
                 return
@@ -144,17 +292,18 @@ class RunResult:
 
 def simulate(params: Params | None = None, *, seconds: float = 10.0, seed: int = 0,
              roll0_deg: float = -5.0, pitch0_deg: float = 5.0,
-             controller: Controller | None = None) -> RunResult:
+             controller: str | Controller = "lqr", sensors: str = "gy86",
+             scenario: Scenario | None = None) -> RunResult:
     """Run the closed loop and return the whole log (the paper's scenario by default)."""
     params = params or Params()
     start = time.perf_counter()
     rows = list(stream(params, seconds=seconds, seed=seed, roll0_deg=roll0_deg,
-                       pitch0_deg=pitch0_deg, controller=controller))
+                       pitch0_deg=pitch0_deg, controller=controller, sensors=sensors,
+                       scenario=scenario))
     wall = time.perf_counter() - start
     table = np.array(rows, dtype=runlog.DTYPE) if rows else runlog.empty(0)
     limit = np.deg2rad(params.run.fall_angle_deg)
     fell = bool(len(table)) and bool(
         np.any(np.abs(table["true_roll"]) > limit) or np.any(np.abs(table["true_pitch"]) > limit)
     )
-    simulated = len(table) * params.timing.control_dt
-    return RunResult(table, fell, simulated, wall, params)
+    return RunResult(table, fell, len(table) * params.timing.control_dt, wall, params)

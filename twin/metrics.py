@@ -30,6 +30,16 @@ def settling_time(t: np.ndarray, y: np.ndarray, band: float = SETTLING_BAND) -> 
     return float(t[last + 1])
 
 
+def estimator_rms_deg(rows: np.ndarray) -> dict[str, float | None]:
+    """RMS of estimate minus truth [deg] for roll and pitch; None without an estimate."""
+    out: dict[str, float | None] = {}
+    for a in AXES:
+        err = rows[f"est_{a}"] - rows[f"true_{a}"]
+        out[a] = float(np.degrees(np.sqrt(np.mean(err**2)))) if len(rows) and np.all(
+            np.isfinite(err)) else None
+    return out
+
+
 def summarize(rows: np.ndarray, *, fell: bool, seconds: float,
               rt_factor: float) -> dict[str, Any]:
     """The run summary of the ``twin simulate --json`` contract (angles in degrees)."""

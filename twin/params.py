@@ -327,12 +327,14 @@ class Lqr(Section):
     max_motor_speed_rpm: float = positive(118.0, "rpm", "both wheels' speeds", "Sec. IV")
     max_duty: float = positive(1.0, "-", "both PWM duties (100 %)", "Sec. IV")
     gain_source: str = param(
-        "paper-model",
+        "derived",
         "-",
         "K of the 'lqr' controller: 'printed' (eq. 38 as published, what the robot ran), "
         "'paper-model' (DLQR on eqs. 20-22) or 'derived' (DLQR on the derived model)",
-        "Sec. IV; default paper-model because the printed roll gains do not stabilize the "
-        "physically consistent roll dynamics at 100 Hz (docs/model.md)",
+        "Sec. IV's chain (Bryson, ZOH, DLQR) on the twin's own model by default: the printed "
+        "roll gains do not stabilize the consistent roll dynamics at 100 Hz, and the gains "
+        "designed on eqs. 20-22 leave so little margin that sensor lag turns roll into a "
+        "limit cycle (docs/model.md, docs/sensors-and-control.md)",
     )
 
     def __post_init__(self) -> None:

@@ -94,6 +94,11 @@ class Scenario:
         """Impulses acting at ``time``."""
         return [i for i in self.impulses if i.active(time)]
 
+    def initial_state(self) -> np.ndarray:
+        """The initial state in the paper's order ``[θ̇r, φ, φ̇, θ̇w, ψ, ψ̇]``."""
+        return np.array([0.0, self.initial.roll, self.initial.roll_rate, 0.0,
+                         self.initial.pitch, self.initial.pitch_rate])
+
 
 _TOP = {"name", "description", "duration", "initial", "impulse"}
 _INITIAL = {"roll_deg", "pitch_deg", "roll_rate", "pitch_rate"}

@@ -226,6 +226,12 @@ class Estimator(Section):
         False, "-", "run the filter in single precision like the firmware",
         "paper Sec. IV: single precision on the FRDM-K64F",
     )
+    calibration_s: float = nonnegative(
+        1.0, "s", "level calibration before the run: the IMU averaged upright and at rest "
+        "gives the accelerometer's zero tilt and the gyro's zero-rate offset; 0 disables",
+        "assumption: the firmware calibrates on a level jig at power-up (DESIGN.md: the "
+        "gyro offset is calibrated at start-up on a real robot)",
+    )
     warmup_s: float = nonnegative(
         2.0, "s", "time the filter runs on the robot held still at its initial pose "
         "before release (not logged)",

@@ -195,7 +195,7 @@ class Simulation:
         axle_dir = rot[:, 1]
         wheel_rel = wheel_speed - pitch_rate
         omega_wheel = omega + wheel_rel * axle_dir
-        v_axle = np.cross(omega_wheel, axle - contact)
+        v_axle = kinematics.cross3(omega_wheel, axle - contact)
         wheel_rot = rot @ kinematics.rot_y(joint_angles[1])
         c = self.client
         c.resetBasePositionAndOrientation(
@@ -220,7 +220,7 @@ class Simulation:
         return BodyKinematics(
             position=com - com_offset,
             rotation=rot,
-            velocity=v_com - np.cross(omega, com_offset),
+            velocity=v_com - kinematics.cross3(omega, com_offset),
             omega=omega,
             com_position=com,
             com_velocity=v_com,

@@ -6,25 +6,26 @@ import numpy as np
 import pytest
 
 from twin.cli import run
+from twin.loop import simulate
+from twin.metrics import estimator_rms_deg
 from twin.params import Params
 from twin.runlog import to_csv_text
 from twin.scenario import Initial, Scenario
-from twin.sensed_loop import estimator_rms_deg, simulate_sensed
 
 PAPER = Scenario(initial=Initial(roll=np.radians(-5.0), pitch=np.radians(5.0)))
 
 
 def test_same_seed_byte_identical_log_other_seed_differs():
     # Gymnasium-style determinism check: two same-seed rollouts give the same bytes.
-    a = to_csv_text(simulate_sensed(seconds=1.0, seed=11, scenario=PAPER).rows)
-    b = to_csv_text(simulate_sensed(seconds=1.0, seed=11, scenario=PAPER).rows)
-    c = to_csv_text(simulate_sensed(seconds=1.0, seed=12, scenario=PAPER).rows)
+    a = to_csv_text(simulate(seconds=1.0, seed=11, scenario=PAPER).rows)
+    b = to_csv_text(simulate(seconds=1.0, seed=11, scenario=PAPER).rows)
+    c = to_csv_text(simulate(seconds=1.0, seed=12, scenario=PAPER).rows)
     assert a == b
     assert a != c
 
 
 def test_lqr_balances_with_gy86_sensors_and_logs_readings():
-    r = simulate_sensed(seconds=3.0, seed=0, scenario=PAPER)
+    r = simulate(seconds=3.0, seed=0, scenario=PAPER)
     assert not r.fell
     rows = r.rows
     # The raw readings are really in the log: az near +1 g = 16384 LSB at ±2 g.
@@ -43,7 +44,7 @@ def test_backlash_changes_behaviour():
     def rms(band):
         p = Params().replace({"actuation.backlash_rw_deg": band,
                               "actuation.backlash_wheel_deg": band})
-        rows = simulate_sensed(p, seconds=4.0, seed=3, scenario=PAPER).rows
+        rows = simulate(p, seconds=4.0, seed=3, scenario=PAPER).rows
         return (float(np.sqrt(np.mean(rows["true_pitch"][100:] ** 2))),
                 float(np.sqrt(np.mean(rows["true_roll"][100:] ** 2))))
 
