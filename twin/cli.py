@@ -1,4 +1,4 @@
-"""``twin`` command line: simulate, model, urdf. Each command parses and calls the library.
+"""``twin`` command line: simulate, model, urdf, study. Each command parses and calls the library.
 
 Exit codes: 0 success (and, for ``simulate``, balanced); 1 the robot fell; 2 bad input
 (arguments, parameter or scenario files); 3 the simulation failed (non-finite state).
@@ -77,6 +77,31 @@ def cmd_urdf(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_study(args: argparse.Namespace) -> int:
+    """Run a what-if study (docs/studies.md); exit 0 unless the spec or folder is bad."""
+    import os
+
+    from twin.study import BackendError, JournalError, SpecError, load_spec, make_backend
+    from twin.study.progress import Progress
+    from twin.study.runner import run_study
+
+    try:
+        spec = load_spec(args.spec)
+        workers = args.workers or (2 if args.dask == "local" else os.cpu_count() or 1)
+        progress = None if args.no_progress else Progress(sys.stderr)
+        result = run_study(spec, args.out, backend=make_backend(workers, args.dask),
+                           resume=args.resume, progress=progress, plots=not args.no_plot)
+    except (SpecError, JournalError, BackendError) as exc:
+        print(f"twin: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    if args.json:
+        print(json.dumps(result.as_json()))
+    else:
+        print(f"{result.runs} runs ({result.skipped} resumed, {result.failed} failed) in "
+              f"{result.seconds:.1f} s: wrote {result.table} and {result.summary}")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``twin`` argument parser."""
     parser = argparse.ArgumentParser(
@@ -111,6 +136,20 @@ def build_parser() -> argparse.ArgumentParser:
     urdf = sub.add_parser("urdf", parents=[common], help="regenerate urdf/unicycle.urdf")
     urdf.add_argument("--out", help="output path (default: the repository's urdf/unicycle.urdf)")
     urdf.set_defaults(func=cmd_urdf)
+
+    st = sub.add_parser("study", help="what-if sweeps and Monte Carlo (docs/studies.md)")
+    st.add_argument("spec", metavar="SPEC.toml", help="study spec")
+    st.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    st.add_argument("--workers", type=int, metavar="N",
+                    help="worker processes (default: all cores; 2 with --dask local)")
+    st.add_argument("--dask", metavar="ADDRESS|local",
+                    help="run on a Dask scheduler, or 'local' for a LocalCluster")
+    st.add_argument("--resume", action="store_true", help="skip runs DIR already has")
+    st.add_argument("--json", action="store_true",
+                    help='print {"runs": N, "failed": M, "seconds": S}')
+    st.add_argument("--no-plot", action="store_true", help="skip the plots")
+    st.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    st.set_defaults(func=cmd_study)
     return parser
 
 

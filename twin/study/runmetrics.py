@@ -1,0 +1,111 @@
+"""Figures of one run for a study table: did it balance, how well, at what cost.
+
+All figures come from the run log (one row per control step, Ts = ``timing.control_dt``)
+and use the *true* state, so they judge the robot, not its estimator. Angles are in
+degrees, times in seconds, torques in N m, speeds in rad/s, energy in J. A figure that a
+run cannot have (time to fall of a balanced run, settling time of a fallen one) is NaN.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from twin.metrics import settling_time
+from twin.params import Params
+
+SATURATION_FRACTION = 0.999
+"""A step is saturated when |duty| ≥ 0.999 (the PWM limit is 1) or the step's mean motor
+torque reaches 0.999 × ``max_torque`` (the gearbox limit of :mod:`twin.motor`)."""
+
+METRICS: dict[str, str] = {
+    "balanced": "1 if the run lasted its full time without falling, else 0",
+    "time_to_fall_s": "time of the first step beyond run.fall_angle_deg [s]; NaN if balanced",
+    "settling_roll_s": "2 % settling time of roll [s] (twin.metrics.settling_time); NaN "
+                       "if fell or never settled",
+    "settling_pitch_s": "2 % settling time of pitch [s]; NaN if fell or never settled",
+    "rms_roll_deg": "RMS roll over the run [deg]",
+    "rms_pitch_deg": "RMS pitch over the run [deg]",
+    "peak_roll_deg": "max |roll| [deg]",
+    "peak_pitch_deg": "max |pitch| [deg]",
+    "final_roll_deg": "|roll| at the last step [deg]",
+    "final_pitch_deg": "|pitch| at the last step [deg]",
+    "peak_torque_rw_nm": "max |step-mean reaction wheel torque| [N m]",
+    "peak_torque_wheel_nm": "max |step-mean travel wheel torque| [N m]",
+    "peak_duty_rw": "max |reaction wheel duty| [-]",
+    "peak_duty_wheel": "max |travel wheel duty| [-]",
+    "saturation_rw_s": "time the reaction wheel motor is saturated [s]",
+    "saturation_wheel_s": "time the travel wheel motor is saturated [s]",
+    "peak_rw_speed_rad_s": "max |reaction wheel speed| relative to the body [rad/s]",
+    "energy_j": "mechanical shaft work of both motors, sum over steps of |τ ω| Ts [J]",
+    "simulated_s": "simulated time of the run [s]",
+}
+"""Every per-run figure with its meaning and unit; the columns of the study table."""
+
+
+def run_metrics(rows: np.ndarray, *, fell: bool, seconds: float,
+                params: Params) -> dict[str, float]:
+    """The :data:`METRICS` of one run log.
+
+    Parameters
+    ----------
+    rows : structured array
+        The run log (:mod:`twin.runlog`), one row per control step.
+    fell : bool
+        Whether the run ended in a fall.
+    seconds : float
+        Simulated time of the run [s].
+    params : Params
+        The run's parameters (control period, fall angle, torque limits).
+
+    Notes
+    -----
+    Energy is the mechanical work at the gearbox shafts, ``Σ_k (|τ_rw,k ω_rw,k| +
+    |τ_w,k ω_w,k|) Ts``, with τ the step-mean motor torque and ω the joint speed at the
+    step's start (rectangle rule). The absolute value counts braking as effort too, so it
+    measures how hard the motors work, not the battery charge drawn (which would add the
+    I²R copper loss and subtract regeneration).
+    """
+    nan = math.nan
+    ts = params.timing.control_dt
+    n = len(rows)
+    out: dict[str, float] = {k: nan for k in METRICS}
+    out["simulated_s"] = float(seconds)
+    out["balanced"] = float(not fell and n > 0)
+    if n == 0:
+        return out
+    t = rows["t_us"] * 1e-6
+    roll = np.rad2deg(rows["true_roll"])
+    pitch = np.rad2deg(rows["true_pitch"])
+    limit = params.run.fall_angle_deg
+    if fell:
+        beyond = np.flatnonzero((np.abs(roll) > limit) | (np.abs(pitch) > limit))
+        out["time_to_fall_s"] = float(t[beyond[0]]) if len(beyond) else float(t[-1])
+    else:
+        for name, y in (("settling_roll_s", roll), ("settling_pitch_s", pitch)):
+            st = settling_time(t, y)
+            out[name] = nan if st is None else st
+    out["rms_roll_deg"] = float(np.sqrt(np.mean(roll**2)))
+    out["rms_pitch_deg"] = float(np.sqrt(np.mean(pitch**2)))
+    out["peak_roll_deg"] = float(np.max(np.abs(roll)))
+    out["peak_pitch_deg"] = float(np.max(np.abs(pitch)))
+    out["final_roll_deg"] = float(abs(roll[-1]))
+    out["final_pitch_deg"] = float(abs(pitch[-1]))
+    tau_rw, tau_w = rows["torque_rw"], rows["torque_wheel"]
+    duty_rw, duty_w = rows["duty_rw"], rows["duty_wheel"]
+    out["peak_torque_rw_nm"] = float(np.max(np.abs(tau_rw)))
+    out["peak_torque_wheel_nm"] = float(np.max(np.abs(tau_w)))
+    out["peak_duty_rw"] = float(np.max(np.abs(duty_rw)))
+    out["peak_duty_wheel"] = float(np.max(np.abs(duty_w)))
+    f = SATURATION_FRACTION
+    sat_rw = (np.abs(duty_rw) >= f) | (np.abs(tau_rw) >= f * params.motor_rw.max_torque)
+    sat_w = (np.abs(duty_w) >= f) | (np.abs(tau_w) >= f * params.motor_wheel.max_torque)
+    out["saturation_rw_s"] = float(np.count_nonzero(sat_rw) * ts)
+    out["saturation_wheel_s"] = float(np.count_nonzero(sat_w) * ts)
+    w_rw = rows["true_rw_speed"]
+    # travel wheel joint speed relative to the body: θ̇w − ψ̇ (twin.simulation.true_state)
+    w_w = rows["true_wheel_speed"] - rows["true_pitch_rate"]
+    out["peak_rw_speed_rad_s"] = float(np.max(np.abs(w_rw)))
+    out["energy_j"] = float(np.sum(np.abs(tau_rw * w_rw) + np.abs(tau_w * w_w)) * ts)
+    return out
