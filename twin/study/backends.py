@@ -12,9 +12,10 @@ import contextlib
 import multiprocessing
 from collections.abc import Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Protocol
 
-from twin.study.execute import run_one
+from twin.study.execute import failed_record, run_one
 from twin.study.spec import RunSpec
 
 
@@ -48,7 +49,8 @@ class ProcessBackend:
     ``spawn`` (not ``fork``) gives each worker a fresh interpreter: PyBullet and BLAS
     threads are not fork-safe, and spawn behaves the same on Linux, macOS and Windows.
     At most ``2 × workers`` runs are in flight, so a huge study does not queue every
-    spec in memory at once.
+    spec in memory at once. A worker that dies (a crash in C code) breaks the pool: the
+    runs in flight are recorded as failed and the rest go on in a fresh pool.
     """
 
     name = "processes"
@@ -60,27 +62,34 @@ class ProcessBackend:
 
     def map(self, runs: Iterable[RunSpec]) -> Iterator[dict[str, Any]]:
         ctx = multiprocessing.get_context("spawn")
-        pending: set[Future[dict[str, Any]]] = set()
-        todo = iter(runs)
-        with ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx) as pool:
-            try:
-                for run in todo:
-                    pending.add(pool.submit(run_one, run))
-                    if len(pending) >= 2 * self.workers:
-                        done, pending = wait(pending, return_when=FIRST_COMPLETED)
+        todo = list(runs)
+        while todo:
+            pending: dict[Future[dict[str, Any]], RunSpec] = {}
+            broken = False
+            with ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx) as pool:
+                try:
+                    while todo or pending:
+                        while todo and len(pending) < 2 * self.workers:
+                            run = todo.pop(0)
+                            pending[pool.submit(run_one, run)] = run
+                        done, _ = wait(pending, return_when=FIRST_COMPLETED)
                         for f in done:
-                            yield f.result()
-                for f in _as_done(pending):
-                    yield f.result()
-            finally:
-                for f in pending:
-                    f.cancel()
-
-
-def _as_done(pending: set[Future[dict[str, Any]]]) -> Iterator[Future[dict[str, Any]]]:
-    while pending:
-        done, pending = wait(pending, return_when=FIRST_COMPLETED)
-        yield from done
+                            run = pending.pop(f)
+                            try:
+                                yield f.result()
+                            except BrokenProcessPool as exc:
+                                broken = True
+                                yield failed_record(run, f"worker process died: {exc}")
+                        if broken:
+                            # the pool is unusable: the runs in flight fail with it
+                            for run in pending.values():
+                                yield failed_record(run, "worker process died (pool broken "
+                                                         "while this run was in flight)")
+                            pending.clear()
+                            break
+                finally:
+                    for f in pending:
+                        f.cancel()
 
 
 class DaskBackend:

@@ -43,10 +43,17 @@ def _controller_argument(name: str) -> Any:
     """What to pass as ``simulate(controller=...)`` for a controller name."""
     from twin.loop import simulate
 
-    annotation = str(inspect.signature(simulate).parameters["controller"].annotation)
-    if "str" in annotation:
+    param = inspect.signature(simulate).parameters.get("controller")
+    if param is not None and "str" in str(param.annotation):
         return name
     return None  # the loop's default, the paper's LQR
+
+
+def failed_record(run: RunSpec, reason: str) -> dict[str, Any]:
+    """The record of a run that failed with ``reason`` (figures NaN)."""
+    return {"run_id": run.run_id, "key": run.key, "status": "failed",
+            "error": reason.splitlines()[0][:300], **{k: math.nan for k in METRICS},
+            "wall_s": math.nan, "worker": ""}
 
 
 def run_one(run: RunSpec) -> dict[str, Any]:

@@ -1,0 +1,61 @@
+"""Per-run figures on hand-made logs whose answers follow in closed form."""
+
+import math
+
+import numpy as np
+import pytest
+
+from twin import runlog
+from twin.params import Params
+from twin.study.runmetrics import METRICS, run_metrics
+
+P = Params()
+TS = P.timing.control_dt  # 0.01 s (Sec. III)
+
+
+def log(n: int) -> np.ndarray:
+    rows = runlog.empty(n)
+    rows["t_us"] = np.arange(n) * P.timing.control_dt_us
+    for c in ("true_roll", "true_pitch", "true_rw_speed", "true_wheel_speed",
+              "true_pitch_rate", "duty_rw", "duty_wheel", "torque_rw", "torque_wheel"):
+        rows[c] = 0.0
+    return rows
+
+
+def test_constant_torque_and_speed_give_tau_omega_t():
+    rows = log(100)
+    rows["torque_rw"], rows["true_rw_speed"] = 0.5, -4.0  # |τ ω| = 2 W for 1 s
+    rows["torque_wheel"], rows["true_wheel_speed"] = -0.25, 2.0  # 0.5 W, pitch rate 0
+    m = run_metrics(rows, fell=False, seconds=1.0, params=P)
+    assert m["energy_j"] == pytest.approx(2.5)
+    assert m["peak_rw_speed_rad_s"] == 4.0 and m["peak_torque_wheel_nm"] == 0.25
+    assert m["balanced"] == 1.0 and math.isnan(m["time_to_fall_s"])
+    assert set(m) == set(METRICS)
+
+
+def test_rms_of_a_sine_and_saturation_time():
+    n = 400
+    rows = log(n)
+    t = rows["t_us"] * 1e-6
+    rows["true_roll"] = np.deg2rad(2.0 * np.sin(2 * np.pi * t))  # 4 whole periods
+    rows["duty_rw"][:37] = 1.0  # 37 saturated steps
+    rows["torque_wheel"][50:53] = P.motor_wheel.max_torque  # 3 at the gearbox limit
+    m = run_metrics(rows, fell=False, seconds=n * TS, params=P)
+    assert m["rms_roll_deg"] == pytest.approx(2.0 / math.sqrt(2), rel=1e-9)  # A/√2
+    assert m["peak_roll_deg"] == pytest.approx(2.0, rel=1e-3)
+    assert m["saturation_rw_s"] == pytest.approx(37 * TS)
+    assert m["saturation_wheel_s"] == pytest.approx(3 * TS)
+
+
+def test_a_fall_has_its_time_and_no_settling_time():
+    rows = log(50)
+    rows["true_pitch"] = np.deg2rad(np.linspace(0.0, 49.0, 50))  # crosses 30° at step 31
+    m = run_metrics(rows, fell=True, seconds=0.5, params=P)
+    assert m["balanced"] == 0.0
+    assert m["time_to_fall_s"] == pytest.approx(31 * TS)
+    assert math.isnan(m["settling_pitch_s"])
+
+
+def test_an_empty_log_is_all_nan_and_not_balanced():
+    m = run_metrics(log(0), fell=False, seconds=0.0, params=P)
+    assert m["balanced"] == 0.0 and math.isnan(m["rms_roll_deg"])
