@@ -1,5 +1,8 @@
 """One study run: build its parameters, simulate, reduce the log to figures.
 
+Runs use the sensed loop (:func:`twin.sensed_loop.simulate_sensed`): sensors, Kalman
+estimator and actuator non-idealities, seeded by the run seed.
+
 :func:`run_one` is what every backend calls, in a worker process or in this one. It never
 raises: a run that fails (a :class:`~twin.simulation.SimulationError` such as a NaN
 state, or any other exception) comes back as a record with ``status = "failed"`` and the
@@ -8,28 +11,23 @@ reason, so one bad point never stops a study.
 
 from __future__ import annotations
 
-import inspect
 import math
 import os
 import time
 from typing import Any
 
 from twin.params import load_params
+from twin.scenario import Initial, Scenario, load_scenario
+from twin.study.gains import GAINS, build_controller
 from twin.study.runmetrics import METRICS, run_metrics
 from twin.study.spec import RunSpec
 
-CONTROLLERS: tuple[str, ...] = ("lqr",)
-"""Controller names a spec may use without the twin's controller registry."""
-
 
 def known_controllers() -> tuple[str, ...]:
-    """The controller names :func:`twin.loop.simulate` accepts."""
-    try:
-        from twin import controllers  # type: ignore[attr-defined]
-    except ImportError:
-        return CONTROLLERS
-    names = getattr(controllers, "CONTROLLERS", None) or getattr(controllers, "NAMES", None)
-    return tuple(names) if names else CONTROLLERS
+    """The controller names the sensed loop accepts (:mod:`twin.sensed_loop`)."""
+    from twin.sensed_loop import CONTROLLERS
+
+    return CONTROLLERS
 
 
 def check_controller(name: str) -> None:
@@ -39,14 +37,12 @@ def check_controller(name: str) -> None:
         raise ValueError(f"unknown controller {name!r} (known: {', '.join(known)})")
 
 
-def _controller_argument(name: str) -> Any:
-    """What to pass as ``simulate(controller=...)`` for a controller name."""
-    from twin.loop import simulate
-
-    param = inspect.signature(simulate).parameters.get("controller")
-    if param is not None and "str" in str(param.annotation):
-        return name
-    return None  # the loop's default, the paper's LQR
+def _scenario(settings: dict[str, Any]) -> Scenario:
+    """The run's scenario: the spec's file, or a tilt from roll0_deg and pitch0_deg."""
+    if settings.get("scenario"):
+        return load_scenario(settings["scenario"])
+    return Scenario(name="initial-tilt", initial=Initial(
+        roll=math.radians(settings["roll0_deg"]), pitch=math.radians(settings["pitch0_deg"])))
 
 
 def failed_record(run: RunSpec, reason: str) -> dict[str, Any]:
@@ -63,7 +59,7 @@ def run_one(run: RunSpec) -> dict[str, Any]:
     reason, empty if ok), every :data:`~twin.study.runmetrics.METRICS` entry and, apart
     from the result proper, ``wall_s`` (wall-clock seconds) and ``worker`` (host:pid).
     """
-    from twin.loop import simulate
+    from twin.sensed_loop import simulate_sensed
 
     start = time.perf_counter()
     record: dict[str, Any] = {"run_id": run.run_id, "key": run.key, "status": "ok",
@@ -71,9 +67,10 @@ def run_one(run: RunSpec) -> dict[str, Any]:
     try:
         params = load_params(run.params_file).replace(run.overrides)
         s = run.settings
-        result = simulate(params, seconds=s["seconds"], seed=run.seed,
-                          roll0_deg=s["roll0_deg"], pitch0_deg=s["pitch0_deg"],
-                          controller=_controller_argument(s["controller"]))
+        gains = {k: v for k, v in s.items() if k in GAINS}
+        result = simulate_sensed(params, seconds=s["seconds"], seed=run.seed,
+                                 controller=build_controller(s["controller"], params, gains),
+                                 sensors=s["sensors"], scenario=_scenario(s))
         metrics = run_metrics(result.rows, fell=result.fell, seconds=result.seconds,
                               params=params)
         record.update(metrics)

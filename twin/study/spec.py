@@ -7,7 +7,8 @@ A spec is a TOML file::
     seconds = 5.0                # simulated time per run [s]
     roll0_deg = -5.0             # initial roll [deg]
     pitch0_deg = 5.0             # initial pitch [deg]
-    controller = "lqr"           # controller name (see twin.study.execute)
+    controller = "lqr"           # lqr | pid | survey-lqr (twin.sensed_loop)
+    sensors = "gy86"             # gy86 (MPU-6050 and encoder models) | ideal
     seeds = 4                    # runs per point: seeds 0..3 (or an explicit list)
     seed = 1                     # spec seed: random draws (and nothing else)
     samples = 20                 # joint draws of the random parameters (if any)
@@ -36,8 +37,11 @@ A spec is a TOML file::
 Every ``[[vary]]`` with values or a grid is one axis; all random ranges together form one
 axis of ``samples`` joint draws; the ``[[case]]`` list is one axis. The points are the
 Cartesian product of the axes, in spec order (the first axis varies slowest). A name may
-be a parameter's dotted name or a run setting (``seconds``, ``roll0_deg``,
-``pitch0_deg``, ``controller``).
+be a parameter's dotted name, a run setting (``seconds``, ``roll0_deg``,
+``pitch0_deg``, ``controller``, ``sensors``) or a controller gain
+(:mod:`twin.study.gains`, e.g. ``pid.roll_kp``, ``survey_lqr.q1``). ``[study] scenario``
+names a scenario file (:mod:`twin.scenario`) whose initial state and impulses replace
+``roll0_deg`` and ``pitch0_deg``.
 
 Random draws come from ``numpy.random.default_rng(seed)``, in spec order, so the same spec
 gives the same points. Each point runs with the same run seeds (common random numbers:
@@ -59,6 +63,7 @@ from typing import Any
 import numpy as np
 
 from twin.params import ParameterError, load_params
+from twin.study.gains import GAINS, check_gain
 from twin.study.runmetrics import METRICS
 
 RUN_SETTINGS: dict[str, type | tuple[type, ...]] = {
@@ -66,13 +71,20 @@ RUN_SETTINGS: dict[str, type | tuple[type, ...]] = {
     "roll0_deg": (int, float),
     "pitch0_deg": (int, float),
     "controller": str,
+    "sensors": str,
 }
 """Run-level settings a spec may set in ``[study]`` or vary like a parameter."""
 
+SENSORS = ("gy86", "ideal")
 _STUDY_KEYS = {"name", "description", "seeds", "seed", "samples", "params", "plot_metrics",
-               *RUN_SETTINGS}
+               "scenario", *RUN_SETTINGS}
 _DEFAULTS: dict[str, Any] = {"seconds": 5.0, "roll0_deg": -5.0, "pitch0_deg": 5.0,
-                             "controller": "lqr"}
+                             "controller": "lqr", "sensors": "gy86"}
+
+
+def is_setting(name: str) -> bool:
+    """Whether ``name`` is a run setting or a controller gain, not a Params field."""
+    return name in RUN_SETTINGS or name in GAINS
 MAX_RUNS = 1_000_000
 
 
@@ -226,6 +238,17 @@ def _parse(data: Mapping[str, Any], source: str, root: Path) -> Spec:
     samples = study.get("samples", 0)
     if not _is_int(samples) or samples < 0:
         raise SpecError(f"study.samples: expected a non-negative integer, got {samples!r}")
+    settings["scenario"] = ""
+    if "scenario" in study:
+        if not isinstance(study["scenario"], str):
+            raise SpecError("study.scenario: expected a scenario file name")
+        settings["scenario"] = str((root / study["scenario"]).resolve())
+        from twin.scenario import load_scenario
+
+        try:
+            load_scenario(settings["scenario"])
+        except ParameterError as exc:
+            raise SpecError(f"study.scenario: {exc}") from None
     params_file = None
     if "params" in study:
         if not isinstance(study["params"], str):
@@ -239,9 +262,11 @@ def _parse(data: Mapping[str, Any], source: str, root: Path) -> Spec:
     if not isinstance(plot_metrics, list) or any(m not in METRICS for m in plot_metrics):
         raise SpecError(f"study.plot_metrics: expected a list of {', '.join(METRICS)}")
     base = _flatten(_table(data.get("base", {}), "base"), "")
-    for name in base:
+    for name in list(base):
         if name in RUN_SETTINGS:
             raise SpecError(f"base.{name}: run settings go in [study]")
+        if name in GAINS:
+            settings[name] = _coerce(name, base.pop(name), GAINS[name], f"base.{name}")
     defaults = base_params.flat()
     rng = np.random.default_rng(seed)
     axes = _axes(data, defaults, rng, samples)
@@ -259,11 +284,12 @@ def _parse(data: Mapping[str, Any], source: str, root: Path) -> Spec:
         for a, k in zip(axes, combo, strict=True):
             values.update(a.entries[k])
             labels.append(a.labels[k])
-        overrides = {**base, **{k: v for k, v in values.items() if k not in RUN_SETTINGS}}
-        point_settings = {**settings, **{k: v for k, v in values.items() if k in RUN_SETTINGS}}
+        overrides = {**base, **{k: v for k, v in values.items() if not is_setting(k)}}
+        point_settings = {**settings, **{k: v for k, v in values.items() if is_setting(k)}}
         for n in names:  # a case that leaves a varied name alone has it at its base value
             if n not in values:
-                values[n] = point_settings[n] if n in RUN_SETTINGS else base.get(n, defaults[n])
+                values[n] = (point_settings.get(n, GAINS.get(n)) if is_setting(n)
+                             else base.get(n, defaults[n]))
         try:
             base_params.replace(overrides)
         except ParameterError as exc:
@@ -363,6 +389,8 @@ def _axes(data: Mapping[str, Any], defaults: Mapping[str, Any],
 def _default_of(name: str, defaults: Mapping[str, Any], where: str) -> Any:
     if name in RUN_SETTINGS:
         return _DEFAULTS[name]
+    if name in GAINS:
+        return GAINS[name]
     if name not in defaults:
         section = name.partition(".")[0]
         known = sorted({k.partition(".")[0] for k in defaults})
@@ -376,6 +404,14 @@ def _coerce(name: str, value: Any, default: Any, where: str) -> Any:
     """The value in the parameter's own type: ints stay ints, floats become floats."""
     if name in RUN_SETTINGS:
         return _setting(name, value, where)
+    if name in GAINS:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise SpecError(f"{where}: {name} expects a number, got {value!r}")
+        try:
+            check_gain(name, float(value))
+        except ValueError as exc:
+            raise SpecError(f"{where}: {exc}") from None
+        return float(value)
     if isinstance(default, (bool, str)):
         if type(value) is not type(default):
             raise SpecError(f"{where}: {name} expects a {type(default).__name__}, "
@@ -397,6 +433,8 @@ def _setting(key: str, value: Any, where: str) -> Any:
                         f"got {value!r}")
     if key == "seconds" and not (math.isfinite(value) and value > 0):
         raise SpecError(f"{where}: must be > 0 s, got {value!r}")
+    if key == "sensors" and value not in SENSORS:
+        raise SpecError(f"{where}: expected one of {', '.join(SENSORS)}, got {value!r}")
     return float(value) if kind is not str else value
 
 

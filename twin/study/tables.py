@@ -34,7 +34,7 @@ def runs_table(spec: Spec, runs: Sequence[RunSpec],
     varied = [n for n in spec.varied if n not in RUN_SETTINGS]
     cols: Table = {k: [] for k in ("run_id", "point_id", "seed_index", "seed", "label",
                                    *varied, *RUN_SETTINGS, "status", "error", *METRICS,
-                                   "overrides")}
+                                   "overrides", "settings")}
     for run in sorted(runs, key=lambda r: r.run_id):
         rec = records[run.run_id]
         cols["run_id"].append(run.run_id)
@@ -52,6 +52,7 @@ def runs_table(spec: Spec, runs: Sequence[RunSpec],
             v = rec.get(m)
             cols[m].append(math.nan if v is None else float(v))
         cols["overrides"].append(json.dumps(run.overrides, sort_keys=True))
+        cols["settings"].append(json.dumps(run.settings, sort_keys=True))
     return cols
 
 
