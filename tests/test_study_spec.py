@@ -125,3 +125,30 @@ def test_shipped_specs_validate():
     for f in files:
         spec = load_spec(f)
         assert spec.points and len(spec.runs()) <= 400, f.name
+
+
+def test_gains_are_settings_and_reproduce_the_twin_controllers():
+    from twin.controllers import SurveyLqr, SurveyPid, survey_lqr_gain
+    from twin.model import paper_model
+    from twin.study.gains import build_controller
+
+    spec = spec_of(study={"controller": "pid"},
+                   vary=[{"name": "pid.roll_kp", "values": [20.0, 2000.0]}])
+    p = spec.points[1]
+    assert p.settings["pid.roll_kp"] == 2000.0 and "pid.roll_kp" not in p.overrides
+    ctrl = build_controller("pid", Params(), {"pid.roll_kp": 2000.0})
+    assert isinstance(ctrl, SurveyPid) and ctrl.roll.g.kp == 2000.0 and ctrl.pitch.g.kp == 300.0
+    # with the default weights the study's LQR is twin.controllers' survey design
+    # (the same DLQR, another code path), to rounding
+    lqr = build_controller("survey-lqr", Params(), {"survey_lqr.q1": 350.0})
+    assert isinstance(lqr, SurveyLqr)
+    m, prm = paper_model(), Params()
+    expected = survey_lqr_gain(m.A[0:3, 0:3], m.B[0:3, 0:1], prm.motor_rw.supply_voltage,
+                               prm.timing.control_dt)
+    assert np.allclose(lqr.k[0], expected.ravel(), rtol=1e-9)
+    expected_p = survey_lqr_gain(m.A[3:6, 3:6], m.B[3:6, 1:2], prm.motor_wheel.supply_voltage,
+                                 prm.timing.control_dt)
+    assert np.allclose(lqr.k[1], expected_p.ravel(), rtol=1e-9)
+    assert build_controller("lqr", Params(), {}) == "lqr"
+    with pytest.raises(SpecError, match="R positive definite"):
+        spec_of(vary=[{"name": "survey_lqr.r1", "values": [0.0]}])
