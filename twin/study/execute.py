@@ -1,0 +1,83 @@
+"""One study run: build its parameters, simulate, reduce the log to figures.
+
+Runs use the sensed loop (:func:`twin.sensed_loop.simulate_sensed`): sensors, Kalman
+estimator and actuator non-idealities, seeded by the run seed.
+
+:func:`run_one` is what every backend calls, in a worker process or in this one. It never
+raises: a run that fails (a :class:`~twin.simulation.SimulationError` such as a NaN
+state, or any other exception) comes back as a record with ``status = "failed"`` and the
+reason, so one bad point never stops a study.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from typing import Any
+
+from twin.params import load_params
+from twin.scenario import Initial, Scenario, load_scenario
+from twin.study.gains import GAINS, build_controller
+from twin.study.runmetrics import METRICS, run_metrics
+from twin.study.spec import RunSpec
+
+
+def known_controllers() -> tuple[str, ...]:
+    """The controller names the sensed loop accepts (:mod:`twin.sensed_loop`)."""
+    from twin.sensed_loop import CONTROLLERS
+
+    return CONTROLLERS
+
+
+def check_controller(name: str) -> None:
+    """Raise ValueError if ``name`` is not a controller the twin knows."""
+    known = known_controllers()
+    if name not in known:
+        raise ValueError(f"unknown controller {name!r} (known: {', '.join(known)})")
+
+
+def _scenario(settings: dict[str, Any]) -> Scenario:
+    """The run's scenario: the spec's file, or a tilt from roll0_deg and pitch0_deg."""
+    if settings.get("scenario"):
+        return load_scenario(settings["scenario"])
+    return Scenario(name="initial-tilt", initial=Initial(
+        roll=math.radians(settings["roll0_deg"]), pitch=math.radians(settings["pitch0_deg"])))
+
+
+def failed_record(run: RunSpec, reason: str) -> dict[str, Any]:
+    """The record of a run that failed with ``reason`` (figures NaN)."""
+    return {"run_id": run.run_id, "key": run.key, "status": "failed",
+            "error": reason.splitlines()[0][:300], **{k: math.nan for k in METRICS},
+            "wall_s": math.nan, "worker": ""}
+
+
+def run_one(run: RunSpec) -> dict[str, Any]:
+    """Simulate one run and return its record (never raises).
+
+    The record holds ``run_id``, ``key``, ``status`` ("ok" or "failed"), ``error`` (the
+    reason, empty if ok), every :data:`~twin.study.runmetrics.METRICS` entry and, apart
+    from the result proper, ``wall_s`` (wall-clock seconds) and ``worker`` (host:pid).
+    """
+    from twin.sensed_loop import simulate_sensed
+
+    start = time.perf_counter()
+    record: dict[str, Any] = {"run_id": run.run_id, "key": run.key, "status": "ok",
+                              "error": ""}
+    try:
+        params = load_params(run.params_file).replace(run.overrides)
+        s = run.settings
+        gains = {k: v for k, v in s.items() if k in GAINS}
+        result = simulate_sensed(params, seconds=s["seconds"], seed=run.seed,
+                                 controller=build_controller(s["controller"], params, gains),
+                                 sensors=s["sensors"], scenario=_scenario(s))
+        metrics = run_metrics(result.rows, fell=result.fell, seconds=result.seconds,
+                              params=params)
+        record.update(metrics)
+    except Exception as exc:  # a failed run is data, not a crash (module docstring)
+        record.update({k: math.nan for k in METRICS})
+        record["status"] = "failed"
+        record["error"] = f"{type(exc).__name__}: {exc}".splitlines()[0][:300]
+    record["wall_s"] = time.perf_counter() - start
+    record["worker"] = f"{os.uname().nodename}:{os.getpid()}"
+    return record
