@@ -1,0 +1,129 @@
+"""Load a log for replay: run-log rows, firmware header, and host receive times.
+
+Any file ``telemetry decode`` reads works here (journal, raw stream, run-log CSV), plus a
+run-log Parquet file. For a recorder journal each decoded row also gets the host time
+[s, UNIX] of the journal record that completed its frame, which is what the clock-drift
+fit (:mod:`telemetry.replay.align`) needs. Decoder rejects are kept as data in
+``decode``: replay goes on with the frames that survived.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from telemetry.decoder import StreamDecoder
+from telemetry.journal import EVENT, JournalSummary, is_journal, read_journal
+from telemetry.sources import InputError, decode_file
+from telemetry.wire import HeaderInfo
+from twin import runlog
+
+
+@dataclass
+class ReplayLog:
+    """A log ready for replay.
+
+    Attributes
+    ----------
+    rows
+        Run-log table (``twin.runlog.DTYPE``), in logged order.
+    host_s
+        Host receive time of each row [s, UNIX], or None when the file has none.
+    header
+        The last firmware header seen, or None.
+    decode
+        The decoder's statistics (JSON-ready), empty for in-memory tables.
+    path
+        Where it came from (``"<memory>"`` for tables).
+    """
+
+    rows: np.ndarray
+    host_s: np.ndarray | None = None
+    header: HeaderInfo | None = None
+    decode: dict[str, Any] = field(default_factory=dict)
+    path: str = "<memory>"
+
+    @property
+    def has_truth(self) -> bool:
+        """Whether every row has a finite true state (a twin-made log)."""
+        x = runlog.states(self.rows, "true")
+        return bool(len(x)) and bool(np.all(np.isfinite(x)))
+
+    @property
+    def has_estimate(self) -> bool:
+        """Whether every row has a finite onboard estimate."""
+        x = runlog.states(self.rows, "est")
+        return bool(len(x)) and bool(np.all(np.isfinite(x)))
+
+
+def from_table(rows: np.ndarray, host_s: np.ndarray | None = None) -> ReplayLog:
+    """Wrap an in-memory run-log table."""
+    return ReplayLog(np.asarray(rows), host_s)
+
+
+def load_log(path: str | Path) -> ReplayLog:
+    """Read a log file of any supported kind.
+
+    Raises
+    ------
+    InputError
+        Missing or unusable file, or one with no decodable sample.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such file")
+    if path.suffix.lower() in (".parquet", ".pq"):
+        from telemetry.output import read_parquet
+
+        try:
+            rows = read_parquet(path)
+        except Exception as exc:  # pyarrow raises many kinds; one line for the user
+            raise InputError(f"{path}: not a run-log Parquet file ({exc})") from None
+        log = ReplayLog(rows, path=str(path))
+    else:
+        with path.open("rb") as fh:
+            journal = is_journal(fh.read(16))
+        log = _load_journal(path) if journal else _load_other(path)
+    if not len(log.rows):
+        raise InputError(f"{path}: no decodable sample rows")
+    return log
+
+
+def _load_other(path: Path) -> ReplayLog:
+    result = decode_file(path)
+    header = result.headers[-1].info if result.headers else None
+    return ReplayLog(result.rows, None, header, result.to_json(), str(path))
+
+
+def _load_journal(path: Path) -> ReplayLog:
+    dec = StreamDecoder()
+    summary = JournalSummary()
+    chunks: list[np.ndarray] = []
+    times: list[np.ndarray] = []
+    with path.open("rb") as fh:
+        try:
+            for rec in read_journal(fh, summary):
+                if rec.kind == EVENT:
+                    dec.break_stream()
+                    continue
+                dec.feed(rec.payload)
+                rows = dec.take_rows()
+                if len(rows):
+                    chunks.append(rows)
+                    times.append(np.full(len(rows), rec.host_ns * 1e-9))
+        except ValueError as exc:
+            raise InputError(f"{path}: {exc}") from None
+    dec.finish()
+    rows = dec.take_rows()
+    if len(rows):  # completed by the end of input: no receive time better than the last
+        chunks.append(rows)
+        times.append(np.full(len(rows), (summary.last_ns or 0) * 1e-9))
+    table = np.concatenate(chunks) if chunks else runlog.empty(0)
+    host = np.concatenate(times) if times else np.zeros(0)
+    header = dec.headers[-1].info if dec.headers else None
+    stats: dict[str, Any] = {"file": str(path), "kind": "journal", **dec.stats.to_json(),
+                             "journal": summary.to_json()}
+    return ReplayLog(table, host, header, stats, str(path))

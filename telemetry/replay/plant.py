@@ -1,0 +1,211 @@
+"""Plant replay: k-step-ahead prediction of the logged motion from the logged duties.
+
+The robot is open-loop unstable (a pole near +4.5 1/s), so one long open-loop run of
+the logged duties diverges whatever the twin's quality. Instead the twin is restarted
+from the logged state at the start of every window and driven with the logged duties;
+its state after h control periods is compared with the logged state h periods later
+(DESIGN.md section 5).
+
+Per window:
+
+* the PyBullet twin is :meth:`twin.simulation.Simulation.reset` to the logged state (the
+  true state when the log has it, else the onboard estimate), with rolling without slip;
+* each logged duty is held for its control period (zero-order hold) and goes through the
+  motor model (:func:`twin.motor.motor_torque`) at every physics step, as in
+  :class:`twin.loop.ClosedLoop`;
+* the reaction wheel's eq. 1 low-pass starts from the value it has at that instant when
+  run over every logged duty since the start of the contiguous segment, from 0 (which is
+  how the twin starts it). Its time constant is 33 ms, so after ~0.2 s of log the start
+  value no longer matters; a window at a segment's very start gets 0.
+* an optional extra delay ``delay_us`` shifts the duties later at the physics rate
+  (to replay with the estimated command-to-motion lag).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from telemetry.replay.align import contiguous_segments
+from twin import runlog
+from twin.motor import motor_torque
+from twin.params import Params
+from twin.simulation import Simulation, SimulationError
+
+HORIZONS_MS: tuple[int, ...] = (10, 50, 100, 200)
+"""Prediction horizons [ms] (DESIGN.md section 5)."""
+
+
+@dataclass(frozen=True)
+class PlantPrediction:
+    """Every window's predicted trajectory and the logged one it predicts.
+
+    Attributes
+    ----------
+    starts
+        Row index of each window's start, (W,).
+    predicted
+        Twin state after 0..H control periods, (W, H + 1, 6), ``STATE_NAMES`` order;
+        NaN after a window's simulation failed.
+    reference
+        Logged state at the same rows, (W, H + 1, 6).
+    reference_kind
+        ``"true"`` or ``"est"``: which logged state the twin starts from and is scored on.
+    torques
+        Mean twin motor torques over each period [N m], (W, H, 2).
+    skipped
+        Windows that could not be formed, by reason (e.g. ``gap``).
+    wall_s
+        Wall time spent simulating [s].
+    """
+
+    starts: np.ndarray
+    predicted: np.ndarray
+    reference: np.ndarray
+    reference_kind: str
+    torques: np.ndarray
+    skipped: dict[str, int]
+    wall_s: float
+    control_dt_us: int
+
+    @property
+    def simulated_s(self) -> float:
+        """Simulated seconds over all windows."""
+        n = self.predicted.shape[0] * (self.predicted.shape[1] - 1)
+        return n * self.control_dt_us * 1e-6
+
+
+def reference_states(rows: np.ndarray) -> tuple[np.ndarray, str]:
+    """The logged state to restart from and score against: true if finite, else est."""
+    true = runlog.states(rows, "true")
+    if len(true) and np.all(np.isfinite(true)):
+        return true, "true"
+    return runlog.states(rows, "est"), "est"
+
+
+def _lpf_states(duty: np.ndarray, params: Params) -> np.ndarray:
+    """The eq. 1 filter output at each control instant, run from 0 over ``duty``."""
+    cutoff = params.motor_rw.lpf_cutoff
+    out = np.zeros(len(duty))
+    if cutoff <= 0.0:
+        return out
+    alpha = math.exp(-cutoff * params.timing.physics_dt)
+    per_period = alpha ** params.timing.substeps
+    y = 0.0
+    for k in range(len(duty)):
+        out[k] = y
+        y = per_period * y + (1.0 - per_period) * min(1.0, max(-1.0, float(duty[k])))
+    return out
+
+
+def window_starts(rows: np.ndarray, params: Params, steps: int, stride: int
+                  ) -> tuple[np.ndarray, dict[str, int]]:
+    """Window start rows: inside one contiguous segment, with finite states and duties."""
+    x, _ = reference_states(rows)
+    finite = np.all(np.isfinite(x), axis=1) & np.isfinite(rows["duty_rw"]) & np.isfinite(
+        rows["duty_wheel"])
+    starts: list[int] = []
+    skipped = {"gap": 0, "non_finite": 0}
+    for seg in contiguous_segments(rows["t_us"], params.timing.control_dt_us):
+        n = seg.stop - seg.start
+        if n <= steps:
+            skipped["gap"] += 1
+            continue
+        for s in range(seg.start, seg.stop - steps, stride):
+            if np.all(finite[s : s + steps + 1]):
+                starts.append(s)
+            else:
+                skipped["non_finite"] += 1
+    return np.asarray(starts, dtype=np.int64), skipped
+
+
+def predict(rows: np.ndarray, params: Params, *, horizon_ms: int = max(HORIZONS_MS),
+            stride: int | None = None, max_windows: int | None = None,
+            delay_us: float = 0.0, sim: Simulation | None = None) -> PlantPrediction:
+    """Run the k-step-ahead plant replay (module docstring).
+
+    Parameters
+    ----------
+    rows
+        Run-log table.
+    params
+        The twin's parameters (the ones being tested).
+    horizon_ms
+        Longest horizon [ms]; windows are that long.
+    stride
+        Rows between window starts; default the window length (no overlap).
+    max_windows
+        Keep at most this many windows, evenly spread over the log.
+    delay_us
+        Extra command-to-motion delay applied to the logged duties [µs].
+    sim
+        A simulation built from ``params`` to reuse (it is reset per window).
+    """
+    import time
+
+    dt_us = params.timing.control_dt_us
+    steps = max(1, round(horizon_ms * 1000 / dt_us))
+    stride = stride or steps
+    starts, skipped = window_starts(rows, params, steps, stride)
+    if max_windows is not None and len(starts) > max_windows:
+        pick = np.linspace(0, len(starts) - 1, max_windows).round().astype(int)
+        skipped["thinned"] = len(starts) - max_windows
+        starts = starts[np.unique(pick)]
+    x_ref, kind = reference_states(rows)
+    duty = np.column_stack([rows["duty_rw"], rows["duty_wheel"]])
+    lpf0 = _lpf_states(duty[:, 0], params)
+    own = sim is None
+    sim = sim if sim is not None else Simulation(params)
+    n_sub = params.timing.substeps
+    phys_us = params.timing.physics_dt_us
+    alpha = math.exp(-params.motor_rw.lpf_cutoff * params.timing.physics_dt)
+    has_lpf = params.motor_rw.lpf_cutoff > 0.0
+    pred = np.full((len(starts), steps + 1, 6), np.nan)
+    torques = np.full((len(starts), steps, 2), np.nan)
+    ref = np.stack([x_ref[s : s + steps + 1] for s in starts]) if len(starts) else np.zeros(
+        (0, steps + 1, 6))
+    shift = delay_us / phys_us  # physics steps
+    t0 = time.perf_counter()
+    try:
+        for w, s in enumerate(starts):
+            sim.reset(x_ref[s])
+            y = lpf0[s] if shift == 0 else lpf0[max(0, s - math.ceil(delay_us / dt_us))]
+            pred[w, 0] = x_ref[s]
+            try:
+                for k in range(steps):
+                    acc = np.zeros(2)
+                    for i in range(n_sub):
+                        j = (k * n_sub + i) - shift  # physics step, delayed
+                        kk = s + math.floor(j / n_sub) if shift else s + k
+                        d = duty[max(kk, 0)]
+                        d_rw = min(1.0, max(-1.0, float(d[0])))
+                        y = alpha * y + (1.0 - alpha) * d_rw if has_lpf else d_rw
+                        w_rw, w_wh = sim.joint_speeds()
+                        tau_rw = motor_torque(params.motor_rw, y, w_rw)
+                        tau_wh = motor_torque(params.motor_wheel, float(d[1]), w_wh)
+                        sim.apply_joint_torques(tau_rw, tau_wh)
+                        sim.step()
+                        acc += (tau_rw, tau_wh)
+                    torques[w, k] = acc / n_sub
+                    pred[w, k + 1] = sim.true_state()
+            except SimulationError:
+                skipped["sim_error"] = skipped.get("sim_error", 0) + 1
+    finally:
+        if own:
+            sim.close()
+    return PlantPrediction(starts, pred, ref, kind, torques, skipped,
+                           time.perf_counter() - t0, dt_us)
+
+
+def horizon_steps(horizons_ms: tuple[int, ...], control_dt_us: int) -> list[int]:
+    """Control periods per horizon."""
+    return [max(1, round(h * 1000 / control_dt_us)) for h in horizons_ms]
+
+
+def prediction_errors(p: PlantPrediction, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(error, increment)`` at ``steps`` ahead: twin - log, and the log's change, (W, 6)."""
+    err = p.predicted[:, steps] - p.reference[:, steps]
+    inc = p.reference[:, steps] - p.reference[:, 0]
+    return err, inc

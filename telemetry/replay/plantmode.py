@@ -1,0 +1,92 @@
+"""The ``plant`` replay mode: k-step prediction metrics and the aligned table."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from telemetry.replay import plant
+from telemetry.replay.metrics import Metric, Thresholds, error_stats
+from twin import runlog
+from twin.params import Params
+
+UNITS = {"rw_speed": "rad/s", "roll": "rad", "roll_rate": "rad/s",
+         "wheel_speed": "rad/s", "pitch": "rad", "pitch_rate": "rad/s"}
+STAT_UNITS = {"rmse": None, "max": None, "bias": None, "fit_pct": "%"}
+
+
+def plant_metrics(pred: plant.PlantPrediction, thresholds: Thresholds,
+                  horizons_ms: tuple[int, ...] = plant.HORIZONS_MS) -> list[Metric]:
+    """Per channel and horizon: rmse, max, bias, fit_pct (``plant.<state>.h<ms>ms.<stat>``)."""
+    out: list[Metric] = []
+    steps_all = plant.horizon_steps(horizons_ms, pred.control_dt_us)
+    for h_ms, steps in zip(horizons_ms, steps_all, strict=True):
+        if steps >= pred.predicted.shape[1]:
+            continue
+        err, inc = plant.prediction_errors(pred, steps)
+        for j, name in enumerate(runlog.STATE_NAMES):
+            st = error_stats(err[:, j], inc[:, j])
+            for stat, value in st.items():
+                unit = STAT_UNITS[stat] or UNITS[name]
+                out.append(thresholds.metric(f"plant.{name}.h{h_ms}ms.{stat}", value, unit))
+    return out
+
+
+def aligned_table(rows: np.ndarray, pred: plant.PlantPrediction, t_s: np.ndarray
+                  ) -> dict[str, np.ndarray]:
+    """One row per log row: ``real.*`` logged, ``twin.*`` the window's prediction.
+
+    ``window`` is the window a row's twin values come from (-1: none) and ``k_steps``
+    how many control periods after that window's restart the row is.
+    """
+    n = len(rows)
+    x_ref, _ = plant.reference_states(rows)
+    table: dict[str, np.ndarray] = {"t_s": t_s, "t_us": rows["t_us"].astype(np.int64),
+                                    "seq": rows["seq"].astype(np.int64)}
+    for j, s in enumerate(runlog.STATE_NAMES):
+        table[f"real.{s}"] = x_ref[:, j]
+    for name in ("duty_rw", "duty_wheel", "torque_rw", "torque_wheel"):
+        table[f"real.{name}"] = rows[name].astype(float)
+    twin = np.full((n, 6), np.nan)
+    tq = np.full((n, 2), np.nan)
+    window = np.full(n, -1, dtype=np.int64)
+    kk = np.full(n, -1, dtype=np.int64)
+    steps = pred.predicted.shape[1] - 1
+    for w, s in enumerate(pred.starts):
+        last = w == len(pred.starts) - 1
+        for k in range(steps + 1 if last else steps):
+            i = s + k
+            if i >= n or (window[i] >= 0 and k == steps):
+                continue
+            twin[i] = pred.predicted[w, k]
+            if k < steps:
+                tq[i] = pred.torques[w, k]
+            window[i] = w
+            kk[i] = k
+    for j, s in enumerate(runlog.STATE_NAMES):
+        table[f"twin.{s}"] = twin[:, j]
+    table["twin.torque_rw"], table["twin.torque_wheel"] = tq[:, 0], tq[:, 1]
+    table["window"] = window
+    table["k_steps"] = kk
+    return table
+
+
+def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarray, *,
+        delay_us: float = 0.0, max_windows: int | None = None, stride: int | None = None
+        ) -> tuple[list[Metric], dict[str, np.ndarray], list[str], plant.PlantPrediction]:
+    """Plant replay of a whole log: metrics, aligned table, notes, the raw prediction."""
+    pred = plant.predict(rows, params, delay_us=delay_us, max_windows=max_windows,
+                         stride=stride)
+    notes = [f"plant: {len(pred.starts)} windows of {max(plant.HORIZONS_MS)} ms, restarted "
+             f"from the logged {pred.reference_kind} state; "
+             f"{pred.simulated_s / pred.wall_s if pred.wall_s else float('inf'):.1f}x real "
+             "time"]
+    skipped = {k: v for k, v in pred.skipped.items() if v}
+    if skipped:
+        notes.append("plant: windows not formed: " + ", ".join(
+            f"{k} {v}" for k, v in skipped.items()))
+    if pred.reference_kind == "est":
+        notes.append("plant: the log has no true state; the twin restarts from and is "
+                     "scored on the onboard estimate, whose own error is in the metrics")
+    metrics = plant_metrics(pred, thresholds)
+    metrics.append(thresholds.metric("plant.windows", float(len(pred.starts)), "-"))
+    return metrics, aligned_table(rows, pred, t_s), notes, pred
