@@ -2,7 +2,8 @@
 
 Each subcommand parses its arguments and calls one library function. Exit codes:
 0 success, 1 the input held no usable frame, 2 usage error or unusable input file,
-3 a serial port or device problem, 130 interrupted before anything was recorded.
+3 a serial port or device problem, 4 a replay threshold failed
+(:mod:`telemetry.replay.commands`), 130 interrupted before anything was recorded.
 """
 
 from __future__ import annotations
@@ -210,6 +211,10 @@ def parser() -> argparse.ArgumentParser:
     po = sub.add_parser("ports", help="list serial ports")
     po.add_argument("--json", action="store_true")
     po.set_defaults(func=cmd_ports)
+
+    from telemetry.replay.commands import add_commands  # replay, fit
+
+    add_commands(sub)
     return ap
 
 

@@ -143,8 +143,6 @@ def predict(rows: np.ndarray, params: Params, *, horizon_ms: int = max(HORIZONS_
     sim
         A simulation built from ``params`` to reuse (it is reset per window).
     """
-    import time
-
     dt_us = params.timing.control_dt_us
     steps = max(1, round(horizon_ms * 1000 / dt_us))
     stride = stride or steps
@@ -153,6 +151,18 @@ def predict(rows: np.ndarray, params: Params, *, horizon_ms: int = max(HORIZONS_
         pick = np.linspace(0, len(starts) - 1, max_windows).round().astype(int)
         skipped["thinned"] = len(starts) - max_windows
         starts = starts[np.unique(pick)]
+    return predict_windows(rows, params, starts, steps, delay_us=delay_us, sim=sim,
+                           skipped=skipped)
+
+
+def predict_windows(rows: np.ndarray, params: Params, starts: np.ndarray, steps: int, *,
+                    delay_us: float = 0.0, sim: Simulation | None = None,
+                    skipped: dict[str, int] | None = None) -> PlantPrediction:
+    """Plant prediction of ``steps`` control periods from each row in ``starts``."""
+    import time
+
+    skipped = dict(skipped or {})
+    dt_us = params.timing.control_dt_us
     x_ref, kind = reference_states(rows)
     duty = np.column_stack([rows["duty_rw"], rows["duty_wheel"]])
     lpf0 = _lpf_states(duty[:, 0], params)

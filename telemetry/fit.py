@@ -1,0 +1,226 @@
+"""Fit the twin's physical parameters to a log by least squares over plant-replay windows.
+
+The residuals are the plant replay's k-step prediction errors (:mod:`telemetry.replay.plant`)
+at every step of every window, each channel divided by the spread of its logged values
+(so a rad/s channel and a rad channel weigh alike), stacked; scipy's
+``least_squares`` (trust-region reflective, finite-difference Jacobian) moves the free
+parameters, each scaled by its nominal value, within [0.2, 5] times nominal.
+
+Uncertainty: windows are the independent units (errors inside one window are strongly
+correlated, so treating every sample as independent would understate it), so the
+standard errors are the cluster-robust sandwich over windows,
+
+    cov = (JᵀJ)⁻¹ (Σ_w J_wᵀ r_w r_wᵀ J_w) (JᵀJ)⁻¹ · W / (W - 1),
+
+with J the Jacobian at the optimum, r_w and J_w one window's residuals and rows. The
+classical ``s² (JᵀJ)⁻¹`` is kept as ``stderr_iid`` for comparison.
+
+Coupled parameter: Table I's J_br (``robot.body_rw_pitch_inertia``) is the body *plus*
+the reaction wheel's diametral moment J_r/2. When ``robot.rw_inertia`` is free and J_br
+is not, J_br follows by half of J_r's change, so the body link's own moment stays fixed
+(a heavier wheel plate, not a lighter body). Without this a larger J_r lowers the body's
+pitch moment until PyBullet zeroes the tensor.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from telemetry.replay import plant
+from telemetry.replay.api import ReplayError, check_inertia
+from telemetry.replay.logs import ReplayLog
+from twin.params import ParameterError, Params
+from twin.simulation import Simulation
+
+DEFAULT_FREE: tuple[str, ...] = ("robot.rw_inertia", "motor_rw.viscous_friction")
+"""Free parameters by default: the reaction wheel's inertia and its motor's friction."""
+BOUNDS = (0.2, 5.0)
+"""Allowed range of each free parameter, as a multiple of its nominal value."""
+
+
+class FitError(ValueError):
+    """A fit that cannot run; the message is one line."""
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """One fitted parameter [its own unit]."""
+
+    name: str
+    value: float
+    stderr: float
+    nominal: float
+    stderr_iid: float
+
+    def to_json(self) -> dict[str, float]:
+        return {"value": self.value, "stderr": self.stderr, "nominal": self.nominal,
+                "stderr_iid": self.stderr_iid}
+
+
+@dataclass
+class FitResult:
+    """The fit: estimates, the fitted parameters, and how it went."""
+
+    estimates: list[Estimate]
+    params: Params
+    cost_nominal: float
+    cost: float
+    windows: int
+    evaluations: int
+    wall_s: float
+    message: str
+    notes: list[str] = field(default_factory=list)
+
+    def to_json(self) -> dict[str, Any]:
+        """``{"params": {NAME: {"value", "stderr", "nominal"}}, ...}``."""
+        return {
+            "params": {e.name: e.to_json() for e in self.estimates},
+            "cost_nominal": self.cost_nominal,
+            "cost": self.cost,
+            "windows": self.windows,
+            "evaluations": self.evaluations,
+            "wall_s": self.wall_s,
+            "message": self.message,
+            "notes": self.notes,
+        }
+
+    def to_toml(self) -> str:
+        """A full parameter file (``twin.params.load_params`` reads it), estimates noted."""
+        head = ["# Fitted by `telemetry fit` (least squares over plant-replay windows).",
+                f"# {self.windows} windows, cost {self.cost_nominal:.4g} -> {self.cost:.4g}"]
+        head += [f"# {e.name} = {e.value:.6g} +- {e.stderr:.2g} (nominal {e.nominal:.6g})"
+                 for e in self.estimates]
+        return "\n".join(head) + "\n\n" + self.params.to_toml()
+
+
+def _overrides(base: Params, free: Sequence[str], values: np.ndarray) -> dict[str, float]:
+    flat = base.flat()
+    out = {name: float(v) for name, v in zip(free, values, strict=True)}
+    if "robot.rw_inertia" in out and "robot.body_rw_pitch_inertia" not in out:
+        d = out["robot.rw_inertia"] - flat["robot.rw_inertia"]
+        out["robot.body_rw_pitch_inertia"] = flat["robot.body_rw_pitch_inertia"] + d / 2.0
+    return out
+
+
+def apply(base: Params, free: Sequence[str], values: np.ndarray) -> Params:
+    """``base`` with the free parameters set (and J_br coupled, module docstring)."""
+    return base.replace(_overrides(base, free, values))
+
+
+def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFAULT_FREE, *,
+        windows: int = 12, horizon_ms: int = 100, max_nfev: int = 30) -> FitResult:
+    """Fit ``free`` parameters to ``log`` (module docstring).
+
+    Parameters
+    ----------
+    log
+        The log; its windows are chosen as in the plant replay.
+    params
+        Nominal parameters (the starting point and the fixed ones).
+    free
+        Dotted parameter names, e.g. ``motor_rw.torque_constant``.
+    windows
+        Number of windows, spread evenly over the log.
+    horizon_ms
+        Window length [ms].
+    max_nfev
+        Most residual evaluations of the optimizer.
+
+    Raises
+    ------
+    FitError
+        Unknown or non-numeric parameter, or too few usable windows.
+    """
+    base = params or Params()
+    flat = base.flat()
+    free = list(dict.fromkeys(free))
+    if not free:
+        raise FitError("no free parameters")
+    for name in free:
+        if name not in flat:
+            raise FitError(f"{name}: unknown parameter (see `twin params`)")
+        v = flat[name]
+        if isinstance(v, bool) or not isinstance(v, float) or v == 0.0:
+            raise FitError(f"{name}: not a non-zero real parameter, cannot be fitted")
+    nominal = np.array([flat[n] for n in free], dtype=float)
+    steps = max(1, round(horizon_ms * 1000 / base.timing.control_dt_us))
+    starts, _ = plant.window_starts(log.rows, base, steps, steps)
+    if len(starts) < 3:
+        raise FitError(f"only {len(starts)} usable windows of {horizon_ms} ms (need 3)")
+    if len(starts) > windows:
+        starts = starts[np.unique(np.linspace(0, len(starts) - 1, windows).round().astype(int))]
+    x_ref, kind = plant.reference_states(log.rows)
+    scale = np.nanstd(x_ref, axis=0)
+    scale[~(scale > 0)] = 1.0
+    rows = log.rows
+    sims: dict[tuple[Any, ...], Simulation] = {}
+    evaluations = 0
+
+    def simulate(theta: np.ndarray) -> np.ndarray:
+        nonlocal evaluations
+        evaluations += 1
+        try:
+            p = apply(base, free, theta * nominal)
+            check_inertia(p)
+        except (ParameterError, ReplayError) as exc:
+            raise FitError(f"parameters left the valid range: {exc}") from None
+        key = (p.robot, p.contact, p.timing)
+        if key not in sims:
+            for old in sims.values():
+                old.close()
+            sims.clear()
+            sims[key] = Simulation(p)
+        pred = plant.predict_windows(rows, p, starts, steps, sim=sims[key])
+        err = (pred.predicted[:, 1:] - pred.reference[:, 1:]) / scale
+        return np.nan_to_num(err, nan=1e3)  # a failed window is a large residual
+
+    def residuals(theta: np.ndarray) -> np.ndarray:
+        return simulate(theta).ravel()
+
+    t0 = time.perf_counter()
+    try:
+        r0 = residuals(np.ones(len(free)))
+        res = least_squares(residuals, np.ones(len(free)), bounds=BOUNDS, x_scale=1.0,
+                            diff_step=1e-3, max_nfev=max_nfev, method="trf")
+        theta = res.x
+        jac = res.jac
+        r = res.fun
+    finally:
+        for s in sims.values():
+            s.close()
+    wall = time.perf_counter() - t0
+    n_w = len(starts)
+    per_w = len(r) // n_w
+    jtj_inv = np.linalg.pinv(jac.T @ jac)
+    meat = np.zeros((len(free), len(free)))
+    for w in range(n_w):
+        sl = slice(w * per_w, (w + 1) * per_w)
+        g = jac[sl].T @ r[sl]
+        meat += np.outer(g, g)
+    cov = jtj_inv @ meat @ jtj_inv * n_w / max(1, n_w - 1)
+    dof = max(1, len(r) - len(free))
+    cov_iid = jtj_inv * float(r @ r) / dof
+    se = np.sqrt(np.clip(np.diag(cov), 0, None)) * nominal
+    se_iid = np.sqrt(np.clip(np.diag(cov_iid), 0, None)) * nominal
+    estimates = [Estimate(n, float(v), float(s), float(nom), float(si))
+                 for n, v, s, nom, si in zip(free, theta * nominal, se, nominal, se_iid,
+                                             strict=True)]
+    notes = [f"{n_w} windows of {horizon_ms} ms, scored on the logged {kind} state"]
+    if "robot.rw_inertia" in free and "robot.body_rw_pitch_inertia" not in free:
+        notes.append("robot.body_rw_pitch_inertia follows robot.rw_inertia by half its "
+                     "change (body link's own moment fixed)")
+    at_bound = [n for n, t in zip(free, theta, strict=True)
+                if math.isclose(t, BOUNDS[0], rel_tol=1e-3) or math.isclose(t, BOUNDS[1],
+                                                                              rel_tol=1e-3)]
+    if at_bound:
+        notes.append("at a bound (estimate not trustworthy): " + ", ".join(at_bound))
+    fitted = apply(base, free, theta * nominal)
+    return FitResult(estimates, fitted, 0.5 * float(r0 @ r0), float(res.cost), n_w,
+                     evaluations, wall, str(res.message), notes)

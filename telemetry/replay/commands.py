@@ -1,0 +1,127 @@
+"""The ``telemetry replay`` and ``telemetry fit`` subcommands (thin: parse, call, print).
+
+Exit codes (on top of :mod:`telemetry.cli`'s): 0 every threshold passed (or the fit
+converged), 4 at least one threshold failed, 2 unusable input, parameter or threshold
+file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+EXIT_THRESHOLD = 4
+"""Replay ran, and at least one threshold failed."""
+
+
+def _params(path: str | None) -> Any:
+    from telemetry.cli import CliError
+    from twin.params import ParameterError, Params, load_params
+
+    if path is None:
+        return Params()
+    try:
+        return load_params(path)
+    except (ParameterError, OSError, ValueError) as exc:
+        raise CliError(f"{path}: {exc}") from None
+
+
+def _log(path: str) -> Any:
+    from telemetry.cli import CliError
+    from telemetry.replay import load_log
+    from telemetry.sources import InputError
+
+    try:
+        return load_log(path)
+    except InputError as exc:
+        raise CliError(str(exc)) from None
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from telemetry.cli import CliError
+    from telemetry.replay import ReplayError, ThresholdError, load_thresholds, replay, write_report
+
+    try:
+        thresholds = load_thresholds(args.thresholds)
+    except ThresholdError as exc:
+        raise CliError(str(exc)) from None
+    params = _params(args.params)
+    log = _log(args.log)
+    try:
+        result = replay(log, args.mode, params, thresholds, apply_lag=args.apply_lag,
+                        max_windows=args.max_windows, controller=args.controller)
+    except ReplayError as exc:
+        raise CliError(str(exc)) from None
+    write_report(result, args.out)
+    if args.json:
+        print(json.dumps(result.to_json()))
+    else:
+        verdict = "passed" if result.passed else f"FAILED {len(result.failed)} thresholds"
+        print(f"replay {args.mode}: {verdict}; report {args.out}/report.html", file=sys.stderr)
+        for note in result.notes:
+            print(f"  {note}", file=sys.stderr)
+        for m in result.failed[:20]:
+            op = ">=" if m.at_least else "<="
+            print(f"  FAIL {m.name} = {m.value:.4g} {m.unit} (threshold {op} {m.threshold:g})",
+                  file=sys.stderr)
+    return 0 if result.passed else EXIT_THRESHOLD
+
+
+def cmd_fit(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from telemetry.cli import CliError
+    from telemetry.fit import DEFAULT_FREE, FitError, fit
+
+    params = _params(args.params)
+    log = _log(args.log)
+    try:
+        result = fit(log, params, args.free or DEFAULT_FREE, windows=args.windows,
+                     horizon_ms=args.horizon_ms)
+    except FitError as exc:
+        raise CliError(str(exc)) from None
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(result.to_toml(), encoding="utf-8")
+    if args.json:
+        print(json.dumps(result.to_json()))
+    else:
+        for e in result.estimates:
+            print(f"{e.name} = {e.value:.6g} +- {e.stderr:.2g}  (nominal {e.nominal:.6g})")
+        print(f"fit: cost {result.cost_nominal:.4g} -> {result.cost:.4g}, "
+              f"{result.evaluations} evaluations, {result.wall_s:.1f} s; wrote {out}",
+              file=sys.stderr)
+    return 0
+
+
+def add_commands(sub: Any) -> None:
+    """Register ``replay`` and ``fit`` on the ``telemetry`` subparsers."""
+    from telemetry.fit import DEFAULT_FREE
+    from telemetry.replay.result import MODES
+
+    rp = sub.add_parser("replay", help="replay a log against the twin and compare")
+    rp.add_argument("log", help="journal, raw stream, run-log CSV or Parquet")
+    rp.add_argument("--mode", choices=MODES, required=True)
+    rp.add_argument("--out", required=True, help="report directory")
+    rp.add_argument("--params", help="twin parameter TOML (default: Table I)")
+    rp.add_argument("--thresholds", help="TOML [thresholds] overrides (docs/replay.md)")
+    rp.add_argument("--controller", default="lqr", help="twin controller (estimator, "
+                    "closed-loop modes)")
+    rp.add_argument("--apply-lag", action="store_true",
+                    help="plant: delay the duties by the estimated lag")
+    rp.add_argument("--max-windows", type=int, default=None, help="plant: at most N windows")
+    rp.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    rp.set_defaults(func=cmd_replay)
+
+    ft = sub.add_parser("fit", help="fit physical parameters to a log (least squares)")
+    ft.add_argument("log")
+    ft.add_argument("--free", nargs="+", metavar="NAME",
+                    help=f"dotted parameter names (default: {' '.join(DEFAULT_FREE)})")
+    ft.add_argument("--params", help="nominal parameter TOML (default: Table I)")
+    ft.add_argument("--out", default="runs/fit/params.toml", help="fitted parameter TOML")
+    ft.add_argument("--windows", type=int, default=12, help="plant-replay windows")
+    ft.add_argument("--horizon-ms", type=int, default=100, help="window length [ms]")
+    ft.add_argument("--json", action="store_true")
+    ft.set_defaults(func=cmd_fit)
