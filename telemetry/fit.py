@@ -156,7 +156,7 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
         raise FitError(f"only {len(starts)} usable windows of {horizon_ms} ms (need 3)")
     if len(starts) > windows:
         starts = starts[np.unique(np.linspace(0, len(starts) - 1, windows).round().astype(int))]
-    x_ref, kind = plant.reference_states(log.rows)
+    x_ref, kind = plant.reference_states(log.rows, base)
     scale = np.nanstd(x_ref, axis=0)
     scale[~(scale > 0)] = 1.0
     rows = log.rows

@@ -54,8 +54,28 @@ DEFAULT_THRESHOLDS: dict[str, float | bool] = {
     "controller.duty_wheel.max_abs": 1e-3,
     # closed loop, relative difference of twin vs log statistics
     "closed_loop.*.rel_diff": 0.25,
+    "closed_loop.twin_fell": 0.5,  # 0 or 1: the twin must not fall
 }
 """Default thresholds by glob pattern (module docstring for the direction rule)."""
+
+MEASURED_PLANT_THRESHOLDS: dict[str, float | bool] = {
+    "plant.*": False,
+    "plant.rw_speed.h10ms.fit_pct": 72.0,
+    "plant.rw_speed.h50ms.fit_pct": 94.0,
+    "plant.rw_speed.h100ms.fit_pct": 96.5,
+    "plant.rw_speed.h200ms.fit_pct": 98.2,
+    "plant.roll_rate.h10ms.fit_pct": 76.0,
+    "plant.roll_rate.h50ms.fit_pct": 80.0,
+    "plant.roll_rate.h100ms.fit_pct": 80.0,
+    "plant.roll_rate.h200ms.fit_pct": 79.0,
+}
+"""Plant defaults for logs without a true state (the reference rebuilt from measurements,
+:func:`telemetry.replay.plant.reference_states`): only the channels measured with
+little lag gate (reaction wheel speed from the encoder, roll rate from the gyro); the
+Kalman angles and the pitch channels carry the estimator's own error, reported only.
+Set between the nominal twin's sensed logs (seeds 1, 2, 7: rw_speed fit >= 81.5, 96.9,
+98.1, 99.1 %; roll_rate >= 78.4, 86.0, 86.2, 81.2 %) and the +15 % J_r example robot
+(<= 65.9, 90.1, 94.4, 97.0 %; <= 74.7, 76.3, 76.9, 77.0 %)."""
 
 AT_LEAST_SUFFIXES = (".fit_pct", ".peak")
 
@@ -104,14 +124,21 @@ def at_least(name: str) -> bool:
 class Thresholds:
     """Ordered glob patterns -> threshold (or False: no gate)."""
 
-    def __init__(self, entries: dict[str, float | bool] | None = None) -> None:
-        self.entries: list[tuple[str, float | bool]] = list(
-            (entries if entries is not None else DEFAULT_THRESHOLDS).items())
+    def __init__(self, entries: dict[str, float | bool] | None = None,
+                 overrides: dict[str, float | bool] | None = None) -> None:
+        self.defaults = dict(entries if entries is not None else DEFAULT_THRESHOLDS)
+        self.overrides = dict(overrides or {})
+
+    @property
+    def entries(self) -> list[tuple[str, float | bool]]:
+        return [*self.defaults.items(), *self.overrides.items()]
 
     def with_overrides(self, overrides: dict[str, float | bool]) -> Thresholds:
-        out = Thresholds({})
-        out.entries = [*self.entries, *overrides.items()]
-        return out
+        return Thresholds(self.defaults, {**self.overrides, **overrides})
+
+    def measured_profile(self) -> Thresholds:
+        """The same overrides on the defaults for logs without a true state."""
+        return Thresholds({**self.defaults, **MEASURED_PLANT_THRESHOLDS}, self.overrides)
 
     def lookup(self, name: str) -> float | None:
         """The threshold for a metric name, or None."""

@@ -77,12 +77,36 @@ class PlantPrediction:
         return n * self.control_dt_us * 1e-6
 
 
-def reference_states(rows: np.ndarray) -> tuple[np.ndarray, str]:
-    """The logged state to restart from and score against: true if finite, else est."""
+def reference_states(rows: np.ndarray, params: Params | None = None
+                     ) -> tuple[np.ndarray, str]:
+    """The logged state to restart from and score against, and its kind.
+
+    ``"true"``: the log's true state (a twin-made log). Otherwise, with the encoder
+    resolution known, ``"measured"``: the state rebuilt from the measurements with the
+    least lag: wheel speeds from *central* differences of the raw encoder counts (the
+    onboard speed filter lags ~16 ms, which would dominate any prediction error),
+    rates and angles from the onboard estimate (gyro minus estimated bias; Kalman angle).
+    A replay may look ahead, so the non-causal difference is fair. Without encoder
+    resolution: ``"est"``, the onboard estimate as logged.
+    """
     true = runlog.states(rows, "true")
     if len(true) and np.all(np.isfinite(true)):
         return true, "true"
-    return runlog.states(rows, "est"), "est"
+    est = runlog.states(rows, "est").astype(float)
+    enc = getattr(params, "encoders", None) if params is not None else None
+    if enc is None or len(rows) < 3:
+        return est, "est"
+    ts = params.timing.control_dt if params is not None else 0.01
+    x = est.copy()
+    idx = {s: i for i, s in enumerate(runlog.STATE_NAMES)}
+    for col, cpr, name in (("enc_rw", enc.rw_counts_per_rev, "rw_speed"),
+                           ("enc_wheel", enc.wheel_counts_per_rev, "wheel_speed")):
+        c = rows[col].astype(np.int64).astype(float) * (2.0 * math.pi / cpr)
+        v = np.gradient(c, ts)  # central inside, one-sided at the ends
+        if name == "wheel_speed":
+            v = v + est[:, idx["pitch_rate"]]
+        x[:, idx[name]] = v
+    return x, "measured"
 
 
 def _lpf_states(duty: np.ndarray, params: Params) -> np.ndarray:
@@ -103,7 +127,7 @@ def _lpf_states(duty: np.ndarray, params: Params) -> np.ndarray:
 def window_starts(rows: np.ndarray, params: Params, steps: int, stride: int
                   ) -> tuple[np.ndarray, dict[str, int]]:
     """Window start rows: inside one contiguous segment, with finite states and duties."""
-    x, _ = reference_states(rows)
+    x, _ = reference_states(rows, params)
     finite = np.all(np.isfinite(x), axis=1) & np.isfinite(rows["duty_rw"]) & np.isfinite(
         rows["duty_wheel"])
     starts: list[int] = []
@@ -163,7 +187,7 @@ def predict_windows(rows: np.ndarray, params: Params, starts: np.ndarray, steps:
 
     skipped = dict(skipped or {})
     dt_us = params.timing.control_dt_us
-    x_ref, kind = reference_states(rows)
+    x_ref, kind = reference_states(rows, params)
     duty = np.column_stack([rows["duty_rw"], rows["duty_wheel"]])
     lpf0 = _lpf_states(duty[:, 0], params)
     own = sim is None

@@ -31,15 +31,15 @@ def plant_metrics(pred: plant.PlantPrediction, thresholds: Thresholds,
     return out
 
 
-def aligned_table(rows: np.ndarray, pred: plant.PlantPrediction, t_s: np.ndarray
-                  ) -> dict[str, np.ndarray]:
+def aligned_table(rows: np.ndarray, pred: plant.PlantPrediction, t_s: np.ndarray,
+                  params: Params) -> dict[str, np.ndarray]:
     """One row per log row: ``real.*`` logged, ``twin.*`` the window's prediction.
 
     ``window`` is the window a row's twin values come from (-1: none) and ``k_steps``
     how many control periods after that window's restart the row is.
     """
     n = len(rows)
-    x_ref, _ = plant.reference_states(rows)
+    x_ref, _ = plant.reference_states(rows, params)
     table: dict[str, np.ndarray] = {"t_s": t_s, "t_us": rows["t_us"].astype(np.int64),
                                     "seq": rows["seq"].astype(np.int64)}
     for j, s in enumerate(runlog.STATE_NAMES):
@@ -85,8 +85,15 @@ def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarra
         notes.append("plant: windows not formed: " + ", ".join(
             f"{k} {v}" for k, v in skipped.items()))
     if pred.reference_kind == "est":
-        notes.append("plant: the log has no true state; the twin restarts from and is "
-                     "scored on the onboard estimate, whose own error is in the metrics")
+        notes.append("plant: the log has no true state and no encoder resolution; the "
+                     "twin restarts from and is scored on the onboard estimate, whose own "
+                     "error and lag are in the metrics")
+    elif pred.reference_kind == "measured":
+        notes.append("plant: no true state in the log; the reference is rebuilt from the "
+                     "measurements (central-difference encoder speeds, estimated angles "
+                     "and rates)")
+    if pred.reference_kind != "true":
+        thresholds = thresholds.measured_profile()
     metrics = plant_metrics(pred, thresholds)
     metrics.append(thresholds.metric("plant.windows", float(len(pred.starts)), "-"))
-    return metrics, aligned_table(rows, pred, t_s), notes, pred
+    return metrics, aligned_table(rows, pred, t_s, params), notes, pred

@@ -1,0 +1,138 @@
+"""The ``closed-loop`` replay mode: the twin's own loop against the log, by statistics.
+
+Two closed loops started alike drift apart sample by sample (noise, an unstable plant),
+so they are compared by envelopes and distributions (DESIGN.md section 5): the twin runs
+its controller from the log's initial state (true if logged, else the onboard estimate)
+for the log's duration, with the sensed loop when the log has readings (its own seeded
+sensor noise) and the true-state loop otherwise. Disturbances a field log does not
+record cannot be replayed; a log made from a scenario should be compared with the same
+scenario in the twin.
+
+Statistics, each on the log and on the twin, and their relative difference
+``|twin - log| / max(|log|, floor)``:
+
+* ``rms_<angle>``, ``peak_<angle>`` [rad] for roll and pitch;
+* ``recovery_<angle>`` [s]: first time after which |angle| stays inside
+  max(0.5°, 10 % of its peak) (the run's length if it never does);
+* ``envelope_<wheel>`` [rad/s]: the 99th percentile of |speed| of each wheel;
+* ``spectral_peak_<angle>`` [Hz]: the frequency of the largest Welch PSD bin above 0.2 Hz.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from scipy.signal import welch
+
+from telemetry.replay.metrics import Metric, Thresholds
+from telemetry.replay.plant import reference_states
+from twin import runlog
+from twin.params import Params
+
+FLOORS = {"rms": math.radians(0.1), "peak": math.radians(0.1), "recovery": 0.1,
+          "envelope": 0.5, "spectral_peak": 0.2}
+"""Smallest denominators of the relative differences, per statistic kind (SI)."""
+
+
+def statistics(t_s: np.ndarray, x: np.ndarray, dt: float) -> dict[str, float]:
+    """The closed-loop statistics of one run (module docstring); ``x`` is (n, 6)."""
+    out: dict[str, float] = {}
+    idx = {s: i for i, s in enumerate(runlog.STATE_NAMES)}
+    for a in ("roll", "pitch"):
+        y = x[:, idx[a]]
+        y = y[np.isfinite(y)]
+        if not len(y):
+            continue
+        out[f"rms_{a}"] = float(np.sqrt(np.mean(y * y)))
+        peak = float(np.max(np.abs(y)))
+        out[f"peak_{a}"] = peak
+        band = max(math.radians(0.5), 0.1 * peak)
+        outside = np.flatnonzero(np.abs(y) > band)
+        if not len(outside):
+            out[f"recovery_{a}"] = 0.0
+        else:  # never back inside the band: the whole run
+            last = min(int(outside[-1]) + 1, len(y) - 1)
+            out[f"recovery_{a}"] = float(t_s[last] - t_s[0])
+        if len(y) >= 64:
+            f, pxx = welch(y - y.mean(), fs=1.0 / dt, nperseg=min(256, len(y)))
+            sel = f > 0.2
+            out[f"spectral_peak_{a}"] = float(f[sel][np.argmax(pxx[sel])]) if sel.any() \
+                else math.nan
+    for w in ("rw_speed", "wheel_speed"):
+        y = np.abs(x[:, idx[w]])
+        y = y[np.isfinite(y)]
+        if len(y):
+            out[f"envelope_{w}"] = float(np.percentile(y, 99))
+    return out
+
+
+def _twin_run(rows: np.ndarray, params: Params, controller: str, seconds: float
+              ) -> tuple[np.ndarray, str]:
+    x_ref, _ = reference_states(rows, params)
+    x0 = np.nan_to_num(x_ref[0])
+    sensed = bool(np.all(np.isfinite(runlog.states(rows[:1], "est"))))
+    if sensed:
+        from twin.scenario import Initial, Scenario
+        from twin.sensed_loop import simulate_sensed
+
+        i = {s: j for j, s in enumerate(runlog.STATE_NAMES)}
+        sc = Scenario(initial=Initial(roll=float(x0[i["roll"]]), pitch=float(x0[i["pitch"]]),
+                                      roll_rate=float(x0[i["roll_rate"]]),
+                                      pitch_rate=float(x0[i["pitch_rate"]])))
+        run = simulate_sensed(params, seconds=seconds, controller=controller, scenario=sc)
+        return run.rows, "sensed"
+    from twin.loop import ClosedLoop
+
+    loop = ClosedLoop(params, x0=x0)
+    try:
+        out = [loop.step() for _ in range(round(seconds / params.timing.control_dt))]
+    finally:
+        loop.close()
+    return np.array(out, dtype=runlog.DTYPE), "true-state"
+
+
+def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarray, *,
+        controller: str = "lqr") -> tuple[list[Metric], dict[str, np.ndarray], list[str],
+                                          dict[str, Any]]:
+    """Closed-loop mode: metrics, aligned table, notes, extras."""
+    dt = params.timing.control_dt
+    seconds = len(rows) * dt
+    twin_rows, loop_kind = _twin_run(rows, params, controller, seconds)
+    x_log, kind = reference_states(rows, params)
+    # compare like with like: the twin's run seen through the same reconstruction
+    seen = twin_rows.copy()
+    if kind != "true":
+        for s in runlog.STATE_NAMES:
+            seen[f"true_{s}"] = np.nan
+    x_twin, _ = reference_states(seen, params)
+    t_twin = np.arange(len(twin_rows)) * dt
+    s_log = statistics(t_s, x_log, dt)
+    s_twin = statistics(t_twin, x_twin, dt)
+    metrics: list[Metric] = []
+    for name, v_log in s_log.items():
+        v_twin = s_twin.get(name, math.nan)
+        kind_name = name.rsplit("_", 2)[0] if name.startswith("spectral") else name.split("_")[0]
+        floor = FLOORS.get(kind_name, 1e-9)
+        rel = abs(v_twin - v_log) / max(abs(v_log), floor)
+        unit = "Hz" if name.startswith("spectral") else (
+            "s" if name.startswith("recovery") else ("rad/s" if "speed" in name else "rad"))
+        metrics.append(Metric(f"closed_loop.{name}.log", v_log, unit))
+        metrics.append(Metric(f"closed_loop.{name}.twin", v_twin, unit))
+        metrics.append(thresholds.metric(f"closed_loop.{name}.rel_diff", rel, "-"))
+    fell = len(twin_rows) < len(rows)
+    metrics.append(thresholds.metric("closed_loop.twin_fell", float(fell), "-"))
+    notes = [f"closed loop: twin ({loop_kind} loop, controller {controller}) from the "
+             f"logged initial {kind} state for {seconds:.2f} s; compared on the {kind} "
+             "state by statistics, not sample by sample"]
+    n = len(rows)
+    table: dict[str, np.ndarray] = {"t_s": t_s, "t_us": rows["t_us"].astype(np.int64),
+                                    "seq": rows["seq"].astype(np.int64)}
+    for j, s in enumerate(runlog.STATE_NAMES):
+        table[f"real.{s}"] = x_log[:, j]
+        tw = np.full(n, np.nan)
+        m = min(n, len(x_twin))
+        tw[:m] = x_twin[:m, j]
+        table[f"twin.{s}"] = tw
+    return metrics, table, notes, {"twin_rows": twin_rows}

@@ -1,0 +1,72 @@
+"""Make the shipped synthetic field log: the emulator on a deliberately perturbed robot.
+
+``python -m telemetry.replay.example OUT.journal [--seconds S] [--seed N]`` runs the
+twin's sensed closed loop (GY-86 sensors, Kalman estimator, LQR) on a robot that differs
+from Table I by :data:`PERTURBATION`, streams it through the emulated firmware
+(:func:`telemetry.emulator.firmware_frames`, 115200 baud) and writes what a recorder
+would have journalled, with host receive times that include a clock drift of
+:data:`DRIFT_PPM` and a random USB latency of 1–4 ms. The log is synthetic: no robot
+produced it. Replayed against the nominal twin it must fail named thresholds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from telemetry import emulator
+from telemetry.journal import JournalWriter
+from twin.params import Params
+
+PERTURBATION: dict[str, float] = {
+    "robot.rw_inertia": 0.013472 * 1.15,  # +15 % reaction wheel inertia
+    "robot.body_rw_pitch_inertia": 0.03937 + 0.15 * 0.013472 / 2,  # J_br includes J_r/2
+    "actuation.backlash_rw_deg": 0.5,  # reaction wheel gearbox backlash
+    "imu.gyro_bias_sigma": 2.0,  # poorly calibrated gyro [deg/s]
+}
+"""How the example robot differs from the nominal parameters."""
+DRIFT_PPM = 40.0
+"""MCU clock runs this much fast against the host [ppm]."""
+HOST_T0_NS = 1_700_000_000_000_000_000
+
+
+def make_example(path: str | Path, seconds: float = 6.0, seed: int = 7,
+                 drift_ppm: float = DRIFT_PPM) -> int:
+    """Write the example journal; returns the number of samples."""
+    from twin.scenario import Initial, Scenario
+    from twin.sensed_loop import simulate_sensed
+
+    p = Params().replace(PERTURBATION)
+    sc = Scenario(initial=Initial(roll=np.deg2rad(-4.0), pitch=np.deg2rad(3.0)))
+    run = simulate_sensed(p, seconds=seconds, seed=seed, scenario=sc)
+    rng = np.random.default_rng([seed, 0x1A7E])
+    header = emulator.header_from_twin(p)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.unlink(missing_ok=True)
+    with JournalWriter(path) as jw:
+        jw.event("open", host_ns=HOST_T0_NS, port="emulator")
+        for ch in emulator.firmware_frames(iter(run.rows), header):
+            host_s = ch.t / (1.0 + drift_ppm * 1e-6) + rng.uniform(1e-3, 4e-3)
+            jw.data(ch.data, host_ns=HOST_T0_NS + int(host_s * 1e9))
+    return len(run.rows)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m telemetry.replay.example",
+                                 description=__doc__.splitlines()[0])
+    ap.add_argument("out")
+    ap.add_argument("--seconds", type=float, default=6.0)
+    ap.add_argument("--seed", type=int, default=7)
+    args = ap.parse_args(argv)
+    n = make_example(args.out, args.seconds, args.seed)
+    print(f"example: {n} samples -> {args.out}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,157 @@
+"""The ``estimator`` replay mode: estimator and controller parity on the logged readings.
+
+The logged raw readings (IMU counts, encoder counts), in logged order, go through the
+twin's :class:`twin.estimator.Estimator` and controller; the result is compared with the
+logged onboard estimate and the logged duties. Single precision (``estimator.float32``
+in the parameters) mirrors single-precision firmware.
+
+Start: the twin's loop (and the robot) run the filter for ``estimator.warmup_s`` on the
+robot held still before the log starts, on readings that are not logged. So:
+
+* ``warmup_s = 0``: the filter starts from reset at the first row, as the twin's did:
+  a twin-made log is reproduced *exactly* (bit for bit in float64);
+* otherwise the filter is seeded from the first logged row: angles from the logged
+  estimate, gyro biases from the first gyro reading minus the logged rates, the encoder
+  speed filters from the first counts and logged speeds, and the covariances P by running
+  the (data-independent) Riccati recursion for the warm-up's number of updates. Rows
+  after the first then match to rounding.
+
+Mismatch is reported per channel as max and RMS |twin - log| and the first row where
+it exceeds the channel's threshold.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from telemetry.replay.metrics import Metric, Thresholds
+from twin import runlog
+from twin.params import Params
+
+UNITS = {"rw_speed": "rad/s", "roll": "rad", "roll_rate": "rad/s",
+         "wheel_speed": "rad/s", "pitch": "rad", "pitch_rate": "rad/s"}
+
+
+class ParityUnavailable(RuntimeError):
+    """The log lacks what the estimator replay needs."""
+
+
+def _seed_from_row(est: Any, row: np.void, params: Params) -> None:
+    """Put the estimator in the state the logged row implies (module docstring)."""
+    n_warm = round(params.estimator.warmup_s / params.timing.control_dt)
+    counts = np.array([row[f"imu_{a}"] for a in runlog.IMU_AXES], dtype=est.dtype)
+    si = counts * est._per_count
+    w = est._body_from_sensor @ si[3:]
+    raw_rates = (float(w[0]), float(w[1]))
+    for filt, angle, rate_name, raw in (
+            (est.roll_filter, "roll", "roll_rate", raw_rates[0]),
+            (est.pitch_filter, "pitch", "pitch_rate", raw_rates[1])):
+        for _ in range(n_warm + 1):  # P only: the Riccati recursion ignores the data
+            filt.step(0.0, 0.0)
+        bias = raw - float(row[f"est_{rate_name}"])
+        filt._kf.x = np.array([[row[f"est_{angle}"]], [bias]], dtype=filt.dtype)
+        filt._last_rate = raw
+        filt.initialized = True
+    est.rw_speed._last = int(row["enc_rw"])
+    est.rw_speed.speed = float(row["est_rw_speed"])
+    est.wheel_speed._last = int(row["enc_wheel"])
+    est.wheel_speed.speed = float(row["est_wheel_speed"] - row["est_pitch_rate"])
+
+
+def replay_estimator(rows: np.ndarray, params: Params, controller: str = "lqr",
+                     init: str = "auto") -> tuple[np.ndarray, np.ndarray, str]:
+    """``(estimates (n, 6), duties (n, 2), init used)`` from the logged readings.
+
+    ``init``: ``"reset"``, ``"log"`` (seed from the first row) or ``"auto"`` (reset when
+    ``estimator.warmup_s`` is 0, else log).
+
+    Raises
+    ------
+    ParityUnavailable
+        The twin has no estimator, or the log has no readings or estimates.
+    """
+    try:
+        from twin.estimator import Estimator
+        from twin.sensed_loop import make_controller
+    except ImportError as exc:
+        raise ParityUnavailable(f"the twin has no estimator ({exc})") from None
+    if not len(rows):
+        raise ParityUnavailable("empty log")
+    x_log = runlog.states(rows, "est")
+    if not np.all(np.isfinite(x_log[0])):
+        raise ParityUnavailable("the log has no onboard estimate (est_* are NaN): "
+                                "estimator replay needs a sensed log")
+    if init == "auto":
+        init = "reset" if params.estimator.warmup_s == 0 else "log"
+    est = Estimator(params)
+    ctrl = make_controller(controller, params)
+    n = len(rows)
+    x = np.full((n, 6), np.nan)
+    u = np.full((n, 2), np.nan)
+    imu = np.column_stack([rows[f"imu_{a}"] for a in runlog.IMU_AXES])
+    enc_rw, enc_wh = rows["enc_rw"], rows["enc_wheel"]
+    first = 0
+    if init == "log":
+        _seed_from_row(est, rows[0], params)
+        x[0] = x_log[0]
+        u[0] = np.asarray(ctrl(x_log[0]), dtype=float)
+        first = 1
+    for i in range(first, n):
+        x[i] = est.update(imu[i], int(enc_rw[i]), int(enc_wh[i]))
+        u[i] = np.asarray(ctrl(x[i]), dtype=float)
+    return x, u, init
+
+
+def parity_metrics(x_twin: np.ndarray, u_twin: np.ndarray, rows: np.ndarray,
+                   thresholds: Thresholds) -> tuple[list[Metric], list[str]]:
+    """max_abs, rms and first_divergence (row index, -1 none) per channel."""
+    out: list[Metric] = []
+    notes: list[str] = []
+    x_log = runlog.states(rows, "est")
+    u_log = np.column_stack([rows[n] for n in runlog.INPUT_NAMES])
+    chans = [(f"estimator.{s}", x_twin[:, j], x_log[:, j], UNITS[s])
+             for j, s in enumerate(runlog.STATE_NAMES)]
+    chans += [(f"controller.{s}", u_twin[:, j], u_log[:, j], "-")
+              for j, s in enumerate(runlog.INPUT_NAMES)]
+    for name, a, b, unit in chans:
+        d = np.abs(a - b)
+        ok = np.isfinite(d)
+        mx = float(np.max(d[ok])) if ok.any() else math.nan
+        rms = float(np.sqrt(np.mean(d[ok] ** 2))) if ok.any() else math.nan
+        m = thresholds.metric(f"{name}.max_abs", mx, unit)
+        out.append(m)
+        out.append(thresholds.metric(f"{name}.rms", rms, unit))
+        tol = m.threshold
+        first = -1
+        if tol is not None:
+            over = np.flatnonzero(~(d <= tol))
+            first = int(over[0]) if len(over) else -1
+            if first >= 0:
+                notes.append(f"{name}: first beyond {tol:g} {unit} at row {first} "
+                             f"(t_us {int(rows['t_us'][first])})")
+        out.append(Metric(f"{name}.first_divergence", float(first), "row"))
+    return out, notes
+
+
+def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarray, *,
+        controller: str = "lqr") -> tuple[list[Metric], dict[str, np.ndarray], list[str],
+                                          dict[str, Any]]:
+    """Estimator mode: metrics, aligned table, notes, extras."""
+    x, u, init = replay_estimator(rows, params, controller)
+    metrics, notes = parity_metrics(x, u, rows, thresholds)
+    prec = "float32" if params.estimator.float32 else "float64"
+    notes.insert(0, f"estimator: {prec}, controller {controller}, "
+                 + ("started from reset at row 0" if init == "reset" else
+                    "seeded from the logged estimate at row 0 (warm-up not logged)"))
+    table: dict[str, np.ndarray] = {"t_s": t_s, "t_us": rows["t_us"].astype(np.int64),
+                                    "seq": rows["seq"].astype(np.int64)}
+    for j, s in enumerate(runlog.STATE_NAMES):
+        table[f"real.{s}"] = rows[f"est_{s}"].astype(float)
+        table[f"twin.{s}"] = x[:, j]
+    for j, s in enumerate(runlog.INPUT_NAMES):
+        table[f"real.{s}"] = rows[s].astype(float)
+        table[f"twin.{s}"] = u[:, j]
+    return metrics, table, notes, {"init": init}

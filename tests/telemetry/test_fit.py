@@ -1,0 +1,66 @@
+"""``telemetry fit`` recovers injected perturbations within its stated uncertainty.
+
+Expected values: the log is made by the twin with known perturbed parameters (+15 %
+reaction wheel inertia, +20 % reaction wheel friction); the fit starts from the nominal
+values and must land within 3 standard errors (a 99.7 % interval if the errors were
+Gaussian; the cluster-robust errors are what the fit states) and much closer than the
+perturbation itself.
+"""
+
+from __future__ import annotations
+
+import json
+import tomllib
+
+import numpy as np
+import pytest
+
+from telemetry.cli import main
+from telemetry.fit import FitError, fit
+from telemetry.replay import from_table
+from twin.loop import simulate
+from twin.params import Params, load_params
+from twin.runlog import write_csv
+
+NOMINAL = Params()
+TRUTH = {"robot.rw_inertia": 0.013472 * 1.15, "motor_rw.viscous_friction": 0.12}
+
+
+@pytest.fixture(scope="module")
+def perturbed_rows() -> np.ndarray:
+    p = NOMINAL.replace({**TRUTH, "robot.body_rw_pitch_inertia": 0.03937 + 0.15 * 0.013472 / 2})
+    return simulate(p, seconds=4.0).rows
+
+
+def test_fit_recovers_perturbation_within_3_sigma(perturbed_rows):
+    r = fit(from_table(perturbed_rows), NOMINAL, windows=10)
+    for e in r.estimates:
+        truth = TRUTH[e.name]
+        assert e.stderr > 0
+        assert abs(e.value - truth) < 3 * e.stderr, (e, truth)
+        assert abs(e.value - truth) < 0.25 * abs(truth - e.nominal)
+    assert r.cost < 0.2 * r.cost_nominal
+    fitted = r.params.flat()
+    # J_br followed J_r by half its change (telemetry.fit docstring)
+    assert fitted["robot.body_rw_pitch_inertia"] == pytest.approx(
+        0.03937 + (fitted["robot.rw_inertia"] - 0.013472) / 2)
+
+
+def test_fit_cli_json_and_toml(perturbed_rows, tmp_path, capsys):
+    log = tmp_path / "log.csv"
+    write_csv(perturbed_rows, log)
+    out = tmp_path / "fitted.toml"
+    code = main(["fit", str(log), "--free", "robot.rw_inertia", "--windows", "6",
+                 "--out", str(out), "--json"])
+    assert code == 0
+    doc = json.loads(capsys.readouterr().out)
+    est = doc["params"]["robot.rw_inertia"]
+    assert set(est) >= {"value", "stderr", "nominal"}
+    assert est["nominal"] == 0.013472
+    tomllib.loads(out.read_text())
+    assert load_params(out).robot.rw_inertia == pytest.approx(est["value"])
+
+
+def test_fit_rejects_unknown_parameter(perturbed_rows):
+    with pytest.raises(FitError, match="unknown parameter"):
+        fit(from_table(perturbed_rows), NOMINAL, ["robot.nope"])

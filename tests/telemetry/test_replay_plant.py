@@ -1,0 +1,85 @@
+"""Plant replay: a log from the twin's own parameters passes, a perturbed robot fails.
+
+Expected values: a log made by the twin with the parameters it is replayed with can
+only differ by the restart (rolling-without-slip placement at the static contact depth),
+so every default threshold passes; +15 % reaction wheel inertia (J_br moved by half the
+change so the body link is unchanged) makes the wheel respond 13 % slower to the same
+torque, which the named fit-of-change and RMSE thresholds catch (margins measured in
+docs/replay.md).
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from telemetry.replay import ReplayError, Thresholds, from_table, replay, write_report
+from telemetry.replay.example import PERTURBATION
+from twin.loop import simulate
+from twin.params import Params
+
+NOMINAL = Params()
+HEAVY_RW = NOMINAL.replace({k: v for k, v in PERTURBATION.items() if k.startswith("robot.")})
+
+
+@pytest.fixture(scope="module")
+def nominal_log() -> np.ndarray:
+    return simulate(NOMINAL, seconds=3.0).rows
+
+
+@pytest.fixture(scope="module")
+def heavy_log() -> np.ndarray:
+    return simulate(HEAVY_RW, seconds=3.0).rows
+
+
+def test_same_parameters_pass(nominal_log, tmp_path):
+    r = replay(from_table(nominal_log), "plant", NOMINAL)
+    assert r.passed, [m.name for m in r.failed]
+    assert r.metric("plant.windows").value >= 10
+    # the twin predicts itself: roll after 200 ms within 0.05 deg
+    assert r.metric("plant.roll.h200ms.rmse").value < np.radians(0.05)
+    write_report(r, tmp_path)
+    assert {p.name for p in tmp_path.iterdir()} >= {"report.html", "metrics.json",
+                                                   "aligned.csv", "traces.png"}
+    doc = json.loads((tmp_path / "metrics.json").read_text())
+    assert doc["passed"] is True and doc["mode"] == "plant"
+    html = (tmp_path / "report.html").read_text()
+    assert "data:image/png;base64," in html and "<img" in html
+
+
+def test_perturbed_robot_fails_named_thresholds(heavy_log):
+    r = replay(from_table(heavy_log), "plant", NOMINAL)
+    failed = {m.name for m in r.failed}
+    assert not r.passed
+    assert {"plant.rw_speed.h10ms.fit_pct", "plant.roll.h200ms.rmse"} <= failed
+    # pitch dynamics do not involve J_r: its short-horizon fit still passes
+    assert "plant.pitch.h10ms.fit_pct" not in failed
+
+
+def test_aligned_table_columns(nominal_log):
+    r = replay(from_table(nominal_log), "plant", NOMINAL)
+    t = r.table
+    assert {"t_s", "real.roll", "twin.roll", "real.duty_rw", "window", "k_steps"} <= set(t)
+    n = len(nominal_log)
+    assert all(len(v) == n for v in t.values())
+    # at each window start the twin is the logged state (it restarts from it)
+    starts = t["k_steps"] == 0
+    np.testing.assert_array_equal(t["twin.roll"][starts], t["real.roll"][starts])
+
+
+def test_threshold_override_and_invalid_inertia(heavy_log):
+    loose = Thresholds().with_overrides({"plant.*": False})
+    r = replay(from_table(heavy_log), "plant", NOMINAL, loose)
+    assert r.passed
+    bad = NOMINAL.replace({"robot.rw_inertia": 0.0155})  # J_br not moved: body tensor invalid
+    with pytest.raises(ReplayError, match="triangle inequality"):
+        replay(from_table(heavy_log), "plant", bad)
+
+
+def test_gap_in_log_is_reported_not_raised(nominal_log):
+    rows = np.delete(nominal_log, np.arange(100, 103))  # three lost frames
+    r = replay(from_table(rows), "plant", NOMINAL)
+    assert r.metric("plant.windows").value >= 8
+    assert any("gap" in n or "windows" in n for n in r.notes)
