@@ -16,8 +16,8 @@ import time
 
 from telemetry.replay import plant
 from telemetry.replay.parity import replay_estimator
+from twin.loop import simulate
 from twin.params import Params
-from twin.sensed_loop import simulate_sensed
 
 
 def main() -> None:
@@ -26,7 +26,7 @@ def main() -> None:
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     p = Params()
-    rows = simulate_sensed(p, seconds=args.seconds, seed=1).rows
+    rows = simulate(p, seconds=args.seconds, seed=1).rows
     logged = len(rows) * p.timing.control_dt
     t0 = time.perf_counter()
     replay_estimator(rows, p)

@@ -30,24 +30,29 @@ def controller_table(seeds: range) -> str:
     lines = ["| controller | sensors | scenario | balanced (of seeds) | RMS roll deg (t>1 s) "
              "| RMS pitch deg (t>1 s) | est. RMS roll deg | est. RMS pitch deg |",
              "|---|---|---|---|---|---|---|---|"]
+    variants = [("lqr", "derived"), ("lqr", "paper-model"), ("lqr", "printed"),
+                ("pid", "derived"), ("survey-lqr", "derived")]
     for scen, secs in ((TILT, 5.0), (push, 6.0)):
-        for c in ("lqr", "pid", "survey-lqr"):
-            for s in ("gy86", "ideal"):
+        for c, gains in variants:
+            params = Params().replace({"lqr.gain_source": gains})
+            label = c if c != "lqr" else f"lqr ({gains} gains)"
+            for s in ("gy86", "ideal", "truth"):
                 ok, rr, rp, er, ep = 0, [], [], [], []
                 for seed in seeds:
-                    r = simulate(seconds=secs, controller=c, sensors=s, seed=seed,
-                                        scenario=scen)
+                    r = simulate(params, seconds=secs, controller=c, sensors=s, seed=seed,
+                                 scenario=scen)
                     ok += not r.fell
                     tail = r.rows[100:] if not r.fell else r.rows
                     rr.append(np.degrees(np.sqrt(np.mean(tail["true_roll"] ** 2))))
                     rp.append(np.degrees(np.sqrt(np.mean(tail["true_pitch"] ** 2))))
                     e = estimator_rms_deg(r.rows)
-                    er.append(e["roll"])
-                    ep.append(e["pitch"])
+                    er.append(np.nan if e["roll"] is None else e["roll"])
+                    ep.append(np.nan if e["pitch"] is None else e["pitch"])
                 note = "" if ok == len(seeds) else " (fell: RMS until the fall)"
-                lines.append(f"| {c} | {s} | {scen.name} | {ok}/{len(seeds)} | "
-                             f"{np.mean(rr):.2f}{note} | {np.mean(rp):.2f} | {np.mean(er):.2f} | "
-                             f"{np.mean(ep):.2f} |")
+                est = ("- | -" if s == "truth" else
+                       f"{np.mean(er):.2f} | {np.mean(ep):.2f}")
+                lines.append(f"| {label} | {s} | {scen.name} | {ok}/{len(seeds)} | "
+                             f"{np.mean(rr):.2f}{note} | {np.mean(rp):.2f} | {est} |")
     return "\n".join(lines)
 
 

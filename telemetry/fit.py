@@ -34,7 +34,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from telemetry.replay import plant
-from telemetry.replay.api import ReplayError, check_inertia
+from telemetry.replay.api import ReplayError
 from telemetry.replay.logs import ReplayLog
 from twin.params import ParameterError, Params
 from twin.simulation import Simulation
@@ -167,8 +167,7 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
         nonlocal evaluations
         evaluations += 1
         try:
-            p = apply(base, free, theta * nominal)
-            check_inertia(p)
+            p = apply(base, free, theta * nominal)  # validates, triangle inequality included
         except (ParameterError, ReplayError) as exc:
             raise FitError(f"parameters left the valid range: {exc}") from None
         key = (p.robot, p.contact, p.timing)

@@ -22,9 +22,9 @@ def test_defaults_are_table_one():
 
 
 def test_derived_values_are_properties():
-    p = Params().replace({"robot.rw_inertia": 0.02})
+    p = Params().replace({"robot.rw_inertia": 0.0136})
     # J_br - J_r/2 with the overridden J_r: derived, never a stale copy.
-    assert p.robot.body_pitch_inertia == pytest.approx(0.03937 - 0.01)
+    assert p.robot.body_pitch_inertia == pytest.approx(0.03937 - 0.0068)
     assert p.motor_rw.stall_torque == pytest.approx(0.3383 * 12 / 0.6)
 
 
@@ -76,3 +76,13 @@ def test_missing_file_is_a_parameter_error(tmp_path):
 def test_rim_must_be_smaller_than_wheel():
     with pytest.raises(ParameterError, match="rim_radius: must be smaller"):
         Params().replace({"robot.rim_radius": 0.08})
+
+
+def test_body_inertia_must_obey_the_triangle_inequality():
+    # +15 % J_r alone takes J_r/2 more from the body's pitch moment (J_br - J_r/2):
+    # 0.03186 + 0.00207 < 0.03420 (roll), not a rigid body; PyBullet would zero it.
+    with pytest.raises(ParameterError, match="triangle inequality"):
+        Params().replace({"robot.rw_inertia": 0.013472 * 1.15})
+    # Moving J_br by the same half keeps the body valid.
+    Params().replace({"robot.rw_inertia": 0.013472 * 1.15,
+                      "robot.body_rw_pitch_inertia": 0.03937 + 0.013472 * 0.15 / 2})

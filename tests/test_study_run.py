@@ -136,9 +136,9 @@ def test_an_existing_or_different_study_is_not_overwritten(reference, spec, tmp_
 
 
 def test_a_failing_run_is_recorded_and_the_study_goes_on(monkeypatch, tmp_path):
-    import twin.sensed_loop
+    import twin.loop
 
-    real = twin.sensed_loop.simulate_sensed
+    real = twin.loop.simulate
 
     def flaky(params, **kw):
         if params.motor_rw.lpf_cutoff == 20.0:
@@ -147,7 +147,7 @@ def test_a_failing_run_is_recorded_and_the_study_goes_on(monkeypatch, tmp_path):
             raise ZeroDivisionError("boom")
         return real(params, **kw)
 
-    monkeypatch.setattr(twin.sensed_loop, "simulate_sensed", flaky)
+    monkeypatch.setattr(twin.loop, "simulate", flaky)
     spec = parse_spec({"study": {"seconds": 0.3},
                        "vary": [{"name": "motor_rw.lpf_cutoff",
                                  "values": [10.0, 20.0, 25.0, 30.0]}]})

@@ -129,7 +129,7 @@ def test_shipped_specs_validate():
 
 def test_gains_are_settings_and_reproduce_the_twin_controllers():
     from twin.controllers import SurveyLqr, SurveyPid, survey_lqr_gain
-    from twin.model import paper_model
+    from twin.model import derived_model
     from twin.study.gains import build_controller
 
     spec = spec_of(study={"controller": "pid"},
@@ -142,7 +142,8 @@ def test_gains_are_settings_and_reproduce_the_twin_controllers():
     # (the same DLQR, another code path), to rounding
     lqr = build_controller("survey-lqr", Params(), {"survey_lqr.q1": 350.0})
     assert isinstance(lqr, SurveyLqr)
-    m, prm = paper_model(), Params()
+    # designed on the model lqr.gain_source names: the derived one by default
+    m, prm = derived_model(Params()), Params()
     expected = survey_lqr_gain(m.A[0:3, 0:3], m.B[0:3, 0:1], prm.motor_rw.supply_voltage,
                                prm.timing.control_dt)
     assert np.allclose(lqr.k[0], expected.ravel(), rtol=1e-9)

@@ -69,11 +69,15 @@ class ClosedLoop:
         Initial condition and impulses (default: the paper's −5°/+5° release).
     sim
         Reuse an existing simulation (it is reset here).
+    x0
+        Full initial state (paper's order, wheel speeds included), replacing the
+        scenario's initial condition; used to restart the twin from a logged state.
     """
 
     def __init__(self, params: Params | None = None, *,
                  controller: str | Controller = "lqr", sensors: str = "gy86", seed: int = 0,
-                 scenario: Scenario | None = None, sim: Simulation | None = None) -> None:
+                 scenario: Scenario | None = None, sim: Simulation | None = None,
+                 x0: np.ndarray | None = None) -> None:
         if sensors not in SENSOR_MODES:
             raise ValueError(f"sensors: expected one of {', '.join(SENSOR_MODES)}, "
                              f"got {sensors!r}")
@@ -88,7 +92,7 @@ class ClosedLoop:
         dt = p.timing.physics_dt
         self.filters = (DutyFilter(p.motor_rw.lpf_cutoff, dt),
                         DutyFilter(p.motor_wheel.lpf_cutoff, dt))
-        self.sim.reset(self.scenario.initial_state())
+        self.sim.reset(self.scenario.initial_state() if x0 is None else x0)
         self.act.reset(self.sim.joint_angles())
         self.k = 0
         self.fell = False

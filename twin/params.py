@@ -165,15 +165,25 @@ class Robot(Section):
                 f"rim_radius: must be smaller than wheel_radius "
                 f"({self.wheel_radius} m), got {self.rim_radius!r}"
             )
-        if self.body_yaw_inertia > self.body_roll_inertia + self.body_pitch_inertia:
-            raise ParameterError(
-                "body_yaw_inertia: violates the triangle inequality of a rigid body"
-            )
         for name in ("body_roll_inertia", "body_pitch_inertia"):
             if getattr(self, name) <= 0:
                 raise ParameterError(
                     f"{name}: derived per-link inertia is not positive; "
                     "J_bw must exceed J_w/2 and J_br must exceed J_r/2"
+                )
+        # A rigid body's principal moments obey the triangle inequality; PyBullet
+        # silently zeroes an inertia that does not, which would change the physics.
+        moments = {"body roll (J_bw - J_w/2)": self.body_roll_inertia,
+                   "body pitch (J_br - J_r/2)": self.body_pitch_inertia,
+                   "body_yaw_inertia": self.body_yaw_inertia}
+        for name, value in moments.items():
+            others = sum(v for n, v in moments.items() if n != name)
+            if value > others:
+                listed = ", ".join(f"{v:.5g}" for v in moments.values())
+                raise ParameterError(
+                    f"body_yaw_inertia: the body's moments {listed} kg m^2 violate the "
+                    f"triangle inequality ({name} exceeds the sum of the others); change "
+                    "J_bw, J_br, J_r, J_w or body_yaw_inertia together"
                 )
 
     # --- derived per-link tensors (docs/model.md, "Per-link inertia tensors") -------

@@ -29,31 +29,6 @@ class ReplayError(ValueError):
     """A replay that cannot run at all; the message is one line."""
 
 
-def check_inertia(params: Params) -> None:
-    """Every URDF link tensor must satisfy the triangle inequality.
-
-    PyBullet silently replaces a tensor that violates it by zero (``Bad inertia tensor
-    properties``), which would make the replay compare against a different robot.
-
-    Raises
-    ------
-    ReplayError
-        Naming the link and the parameters to change.
-    """
-    rb = params.robot
-    links = {
-        "body": (rb.body_roll_inertia, rb.body_pitch_inertia, rb.body_yaw_inertia),
-        "reaction_wheel": (rb.rw_inertia, rb.rw_diametral_inertia, rb.rw_diametral_inertia),
-        "wheel": (rb.wheel_diametral_inertia, rb.wheel_inertia, rb.wheel_diametral_inertia),
-    }
-    for link, (a, b, c) in links.items():
-        if a + b < c or b + c < a or a + c < b:
-            raise ReplayError(
-                f"{link} link inertia ({a:.6g}, {b:.6g}, {c:.6g}) kg m^2 violates the "
-                "triangle inequality (PyBullet would zero it); with robot.rw_inertia "
-                "changed, change robot.body_rw_pitch_inertia by half as much")
-
-
 def encoder_cpr(params: Params, log: ReplayLog) -> int | None:
     """Reaction wheel encoder counts per revolution: the parameters', else the header's."""
     enc = getattr(params, "encoders", None)
@@ -92,7 +67,6 @@ def replay(log: ReplayLog, mode: str, params: Params | None = None,
         raise ReplayError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
     params = params or Params()
     thresholds = thresholds or Thresholds()
-    check_inertia(params)
     rows = log.rows
     if not len(rows):
         raise ReplayError("the log has no rows")

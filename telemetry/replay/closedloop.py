@@ -74,18 +74,18 @@ def _twin_run(rows: np.ndarray, params: Params, controller: str, seconds: float
     x0 = np.nan_to_num(x_ref[0])
     sensed = bool(np.all(np.isfinite(runlog.states(rows[:1], "est"))))
     if sensed:
+        from twin.loop import simulate
         from twin.scenario import Initial, Scenario
-        from twin.sensed_loop import simulate_sensed
 
         i = {s: j for j, s in enumerate(runlog.STATE_NAMES)}
         sc = Scenario(initial=Initial(roll=float(x0[i["roll"]]), pitch=float(x0[i["pitch"]]),
                                       roll_rate=float(x0[i["roll_rate"]]),
                                       pitch_rate=float(x0[i["pitch_rate"]])))
-        run = simulate_sensed(params, seconds=seconds, controller=controller, scenario=sc)
+        run = simulate(params, seconds=seconds, controller=controller, scenario=sc)
         return run.rows, "sensed"
     from twin.loop import ClosedLoop
 
-    loop = ClosedLoop(params, x0=x0)
+    loop = ClosedLoop(params, controller=controller, sensors="truth", x0=x0)
     try:
         out = [loop.step() for _ in range(round(seconds / params.timing.control_dt))]
     finally:

@@ -37,12 +37,12 @@ HOST_T0_NS = 1_700_000_000_000_000_000
 def make_example(path: str | Path, seconds: float = 6.0, seed: int = 7,
                  drift_ppm: float = DRIFT_PPM) -> int:
     """Write the example journal; returns the number of samples."""
+    from twin.loop import simulate
     from twin.scenario import Initial, Scenario
-    from twin.sensed_loop import simulate_sensed
 
     p = Params().replace(PERTURBATION)
     sc = Scenario(initial=Initial(roll=np.deg2rad(-4.0), pitch=np.deg2rad(3.0)))
-    run = simulate_sensed(p, seconds=seconds, seed=seed, scenario=sc)
+    run = simulate(p, seconds=seconds, seed=seed, scenario=sc)
     rng = np.random.default_rng([seed, 0x1A7E])
     header = emulator.header_from_twin(p)
     path = Path(path)

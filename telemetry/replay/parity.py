@@ -74,8 +74,8 @@ def replay_estimator(rows: np.ndarray, params: Params, controller: str = "lqr",
         The twin has no estimator, or the log has no readings or estimates.
     """
     try:
+        from twin.controllers import make_controller
         from twin.estimator import Estimator
-        from twin.sensed_loop import make_controller
     except ImportError as exc:
         raise ParityUnavailable(f"the twin has no estimator ({exc})") from None
     if not len(rows):

@@ -15,7 +15,7 @@ import pytest
 from telemetry.replay import ThresholdError, load_thresholds
 from telemetry.replay.align import estimate_drift, estimate_lag
 from twin import runlog
-from twin.loop import ClosedLoop, initial_state
+from twin.loop import ClosedLoop, paper_scenario
 from twin.motor import DutyFilter, motor_torque
 from twin.params import Params
 
@@ -28,7 +28,7 @@ def delayed_run(delay_us: int, seconds: float = 3.0) -> np.ndarray:
     Delays at physics resolution (1 ms): each physics step applies the duty logged
     ``delay_us`` earlier (zero-order hold).
     """
-    loop = ClosedLoop(P, x0=initial_state(-5.0, 5.0))
+    loop = ClosedLoop(P, sensors="truth", scenario=paper_scenario(-5.0, 5.0))
     sim = loop.sim
     n_sub, phys_us = P.timing.substeps, P.timing.physics_dt_us
     lpf = DutyFilter(P.motor_rw.lpf_cutoff, P.timing.physics_dt)

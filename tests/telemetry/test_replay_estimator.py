@@ -21,15 +21,16 @@ from telemetry.replay.parity import replay_estimator
 from twin import runlog
 from twin.loop import simulate
 from twin.params import Params
-from twin.sensed_loop import simulate_sensed
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples/logs/perturbed-rw-inertia.journal"
 
 
 @pytest.mark.parametrize("warmup", [0.0, 1.0])
 def test_twin_log_reproduced_exactly_in_float64(warmup):
-    p = Params().replace({"estimator.warmup_s": warmup})
-    rows = simulate_sensed(p, seconds=2.0, seed=3).rows
+    # The level calibration's offsets are not carried in the log yet (docs/replay.md), so
+    # this twin log is made without one, as a firmware without calibration would.
+    p = Params().replace({"estimator.warmup_s": warmup, "estimator.calibration_s": 0.0})
+    rows = simulate(p, seconds=2.0, seed=3).rows
     x, u, init = replay_estimator(rows, p)
     assert init == ("reset" if warmup == 0 else "log")
     np.testing.assert_array_equal(x, runlog.states(rows, "est"))
@@ -41,8 +42,9 @@ def test_twin_log_reproduced_exactly_in_float64(warmup):
 
 
 def test_float32_mode_matches_float32_firmware_not_float64():
-    p32 = Params().replace({"estimator.float32": True, "estimator.warmup_s": 0.0})
-    rows = simulate_sensed(p32, seconds=1.0, seed=4).rows
+    p32 = Params().replace({"estimator.float32": True, "estimator.warmup_s": 0.0,
+                            "estimator.calibration_s": 0.0})
+    rows = simulate(p32, seconds=1.0, seed=4).rows
     x32, _, _ = replay_estimator(rows, p32)
     np.testing.assert_array_equal(x32, runlog.states(rows, "est"))
     x64, _, _ = replay_estimator(rows, p32.replace({"estimator.float32": False}))
@@ -51,7 +53,7 @@ def test_float32_mode_matches_float32_firmware_not_float64():
 
 
 def test_true_state_log_has_no_estimate():
-    rows = simulate(Params(), seconds=0.2).rows
+    rows = simulate(Params(), seconds=0.2, sensors="truth").rows
     with pytest.raises(ReplayError, match="no onboard estimate"):
         replay(from_table(rows), "estimator", Params())
 

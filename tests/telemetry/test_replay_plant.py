@@ -15,10 +15,10 @@ import json
 import numpy as np
 import pytest
 
-from telemetry.replay import ReplayError, Thresholds, from_table, replay, write_report
+from telemetry.replay import Thresholds, from_table, replay, write_report
 from telemetry.replay.example import PERTURBATION
 from twin.loop import simulate
-from twin.params import Params
+from twin.params import ParameterError, Params
 
 NOMINAL = Params()
 HEAVY_RW = NOMINAL.replace({k: v for k, v in PERTURBATION.items() if k.startswith("robot.")})
@@ -73,9 +73,9 @@ def test_threshold_override_and_invalid_inertia(heavy_log):
     loose = Thresholds().with_overrides({"plant.*": False})
     r = replay(from_table(heavy_log), "plant", NOMINAL, loose)
     assert r.passed
-    bad = NOMINAL.replace({"robot.rw_inertia": 0.0155})  # J_br not moved: body tensor invalid
-    with pytest.raises(ReplayError, match="triangle inequality"):
-        replay(from_table(heavy_log), "plant", bad)
+    # J_r up with J_br not moved: the body tensor is invalid, and Params says so.
+    with pytest.raises(ParameterError, match="triangle inequality"):
+        NOMINAL.replace({"robot.rw_inertia": 0.0155})
 
 
 def test_gap_in_log_is_reported_not_raised(nominal_log):

@@ -1,6 +1,6 @@
 """One study run: build its parameters, simulate, reduce the log to figures.
 
-Runs use the sensed loop (:func:`twin.sensed_loop.simulate_sensed`): sensors, Kalman
+Runs use the closed loop (:func:`twin.loop.simulate`): sensors, Kalman
 estimator and actuator non-idealities, seeded by the run seed.
 
 :func:`run_one` is what every backend calls, in a worker process or in this one. It never
@@ -24,8 +24,8 @@ from twin.study.spec import RunSpec
 
 
 def known_controllers() -> tuple[str, ...]:
-    """The controller names the sensed loop accepts (:mod:`twin.sensed_loop`)."""
-    from twin.sensed_loop import CONTROLLERS
+    """The controller names the loop accepts (:data:`twin.controllers.CONTROLLERS`)."""
+    from twin.controllers import CONTROLLERS
 
     return CONTROLLERS
 
@@ -59,7 +59,7 @@ def run_one(run: RunSpec) -> dict[str, Any]:
     reason, empty if ok), every :data:`~twin.study.runmetrics.METRICS` entry and, apart
     from the result proper, ``wall_s`` (wall-clock seconds) and ``worker`` (host:pid).
     """
-    from twin.sensed_loop import simulate_sensed
+    from twin import loop
 
     start = time.perf_counter()
     record: dict[str, Any] = {"run_id": run.run_id, "key": run.key, "status": "ok",
@@ -68,9 +68,9 @@ def run_one(run: RunSpec) -> dict[str, Any]:
         params = load_params(run.params_file).replace(run.overrides)
         s = run.settings
         gains = {k: v for k, v in s.items() if k in GAINS}
-        result = simulate_sensed(params, seconds=s["seconds"], seed=run.seed,
-                                 controller=build_controller(s["controller"], params, gains),
-                                 sensors=s["sensors"], scenario=_scenario(s))
+        result = loop.simulate(params, seconds=s["seconds"], seed=run.seed,
+                               controller=build_controller(s["controller"], params, gains),
+                               sensors=s["sensors"], scenario=_scenario(s))
         metrics = run_metrics(result.rows, fell=result.fell, seconds=result.seconds,
                               params=params)
         record.update(metrics)

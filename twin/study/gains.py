@@ -83,7 +83,7 @@ def build_controller(name: str, params: Params, gains: Mapping[str, float]
     """The controller for ``name`` with ``gains`` (names of :data:`GAINS`) applied.
 
     With no gains for the named controller, returns ``name`` itself so the loop builds
-    its own (:func:`twin.sensed_loop.make_controller`); otherwise the same design as
+    its own (:func:`twin.controllers.make_controller`); otherwise the same design as
     that function with the study's numbers.
     """
     from twin.model import derived_model, paper_model

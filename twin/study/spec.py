@@ -7,7 +7,7 @@ A spec is a TOML file::
     seconds = 5.0                # simulated time per run [s]
     roll0_deg = -5.0             # initial roll [deg]
     pitch0_deg = 5.0             # initial pitch [deg]
-    controller = "lqr"           # lqr | pid | survey-lqr (twin.sensed_loop)
+    controller = "lqr"           # lqr | pid | survey-lqr (twin.controllers)
     sensors = "gy86"             # gy86 (MPU-6050 and encoder models) | ideal
     seeds = 4                    # runs per point: seeds 0..3 (or an explicit list)
     seed = 1                     # spec seed: random draws (and nothing else)
