@@ -35,11 +35,8 @@ def _rows(source: str, seconds: float, seed: int) -> Iterator[np.void]:
         from telemetry import synthetic
 
         return synthetic.stream(seconds, seed)
-    try:
-        from twin.loop import stream  # type: ignore[import-not-found]
-    except ImportError as exc:
-        raise CliError(f"the twin's row stream is not available ({exc}); "
-                       "use --source synthetic") from None
+    from twin.loop import stream
+
     return stream(None, seconds=seconds, seed=seed)
 
 
@@ -52,6 +49,8 @@ def cmd_emulate(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise CliError(str(exc)) from None
     link = emulator.Link(baud=args.baud, tx_buffer=args.tx_buffer)
+    header = emulator.header_from_twin()
+    rows = _rows(args.source, args.seconds, args.seed)
     sink: emulator.Sink
     if args.out:
         sink = emulator.FileSink(args.out)
@@ -65,8 +64,6 @@ def cmd_emulate(args: argparse.Namespace) -> int:
             print(path, flush=True)
 
         sink = emulator.PtySink(link=args.link, on_open=announce)
-    rows = _rows(args.source, args.seconds, args.seed)
-    header = emulator.header_from_twin()
     fw, ps = emulator.emulate(rows, sink, header=header, link=link, faults=faults,
                               seed=args.seed, speed=0.0 if args.out else args.speed,
                               start_delay=0.0 if args.out else args.wait)
@@ -179,7 +176,8 @@ def parser() -> argparse.ArgumentParser:
     em.add_argument("--wait", type=float, default=0.0,
                     help="seconds to wait after opening the port before streaming")
     em.add_argument("--tx-buffer", type=int, default=1024, help="firmware TX buffer [bytes]")
-    em.add_argument("--source", choices=("twin", "synthetic"), default="twin")
+    em.add_argument("--source", choices=("twin", "synthetic"), default="twin",
+                    help="rows from the PyBullet twin (default) or synthetic test data")
     em.add_argument("--corrupt-rate", type=float, default=0.0, help="bit flips per byte")
     em.add_argument("--drop-rate", type=float, default=0.0, help="lost bytes per byte")
     em.add_argument("--disconnect-every", type=float, default=0.0,

@@ -369,24 +369,21 @@ def play(
 
 
 def header_from_twin(params: Any = None) -> wire.HeaderInfo:
-    """The header the emulated firmware sends: control period and the twin's gains.
+    """The header the emulated firmware sends: the twin's control period and LQR gain.
 
-    Uses the twin's DLQR gains if the twin exposes them, zeros otherwise.
+    ``params`` is a ``twin.params.Params`` (default: the paper's). The gain is the one the
+    twin's controller uses (``twin.lqr.lqr_gain``); the IMU scales are those of
+    :mod:`telemetry.synthetic` (MPU-6050 style), for readers of the header.
     """
+    from telemetry import synthetic
+    from twin.lqr import lqr_gain
     from twin.params import Params
 
     p = params if params is not None else Params()
-    gains = np.zeros((2, 6))
-    with contextlib.suppress(ImportError, AttributeError):
-        from twin import control  # type: ignore[attr-defined]
-
-        gains = np.asarray(control.gains(p), dtype=float).reshape(2, 6)
-    from telemetry import synthetic
-
     return wire.HeaderInfo(
         control_dt_us=int(p.timing.control_dt_us),
         firmware="twin-emulator",
-        gains=gains,
+        gains=np.asarray(lqr_gain(p), dtype=float).reshape(2, 6),
         params={
             "acc_lsb_g": synthetic.ACC_LSB_PER_G,
             "gyro_lsb_dps": synthetic.GYRO_LSB_PER_DPS,

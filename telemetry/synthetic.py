@@ -60,3 +60,11 @@ def table(n: int, seed: int = 0, dt_us: int = 10000, t0_us: int = 0) -> np.ndarr
 def stream(seconds: float, seed: int = 0, dt_us: int = 10000) -> Iterator[np.void]:
     """Rows of :func:`table` one at a time, like ``twin.loop.stream`` yields them."""
     yield from table(round(seconds * 1e6 / dt_us), seed, dt_us)
+
+
+def frames(n: int, seed: int = 0) -> tuple[np.ndarray, list[bytes]]:
+    """``n`` rows of :func:`table` and one encoded sample frame per row (seq = row index)."""
+    from telemetry import wire
+
+    rows = table(n, seed)
+    return rows, wire.encode_samples(rows, np.arange(n))

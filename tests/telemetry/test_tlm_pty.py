@@ -8,11 +8,13 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Iterable
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from telemetry import emulator, synthetic
+from telemetry import emulator, synthetic, wire
 from telemetry.recorder import PortError, record
 from telemetry.sources import decode_file
 
@@ -24,7 +26,8 @@ def reference(tmp_path: Path, seconds: float, link: emulator.Link) -> Path:
 
 
 def run_pty(tmp_path: Path, seconds: float, link: emulator.Link, speed: float,
-            faults: emulator.Faults = emulator.Faults(), **rec_kw: float) -> Path:  # noqa: B008
+            faults: emulator.Faults = emulator.Faults(), rows: Iterable | None = None,  # noqa: B008
+            header: wire.HeaderInfo | None = None, **rec_kw: float) -> Path:
     """Emulator in a thread on a pty (behind a symlink), recorder here; the journal path."""
     dev = tmp_path / "robot"
     sink = emulator.PtySink(link=dev)
@@ -33,7 +36,8 @@ def run_pty(tmp_path: Path, seconds: float, link: emulator.Link, speed: float,
 
     def emulate() -> None:
         try:
-            emulator.emulate(synthetic.stream(seconds), sink, link=link, faults=faults,
+            source = synthetic.stream(seconds) if rows is None else rows
+            emulator.emulate(source, sink, link=link, faults=faults, header=header,
                              speed=speed, start_delay=0.3)  # the recorder opens meanwhile
         finally:
             done.set()
@@ -94,3 +98,24 @@ def test_missing_port_is_a_port_error(tmp_path: Path) -> None:
     with pytest.raises(PortError, match="cannot open"):
         record(str(tmp_path / "no-such-tty"), 115200, tmp_path / "j.tlmj", seconds=0.1)
     assert not (tmp_path / "j.tlmj").exists()
+
+
+def test_twin_rows_over_pty(tmp_path: Path) -> None:
+    # the emulator's real row source: the PyBullet twin's closed loop (deterministic)
+    from twin.loop import stream
+    from twin.runlog import DTYPE
+
+    twin_rows = np.array(list(stream(seconds=2.0)), dtype=DTYPE)
+    link = emulator.Link(baud=115200)
+    journal = run_pty(tmp_path, 2.0, link, speed=0.0, rows=iter(twin_rows),
+                      header=emulator.header_from_twin())
+    got = decode_file(journal)
+    assert got.stats.rejected == 0 and got.stats.dropped_frames == 0
+    assert len(got.rows) == len(twin_rows) == 200
+    assert got.headers and got.headers[0].info.gains.shape == (2, 6)
+    assert np.abs(got.headers[0].info.gains).sum() > 0  # the twin's LQR gain, not zeros
+    # what the wire carries comes back at its wire precision (float32 duties)
+    assert got.rows["t_us"].tolist() == twin_rows["t_us"].tolist()
+    np.testing.assert_array_equal(got.rows["duty_rw"], twin_rows["duty_rw"].astype(np.float32))
+    np.testing.assert_array_equal(got.rows["battery_v"], twin_rows["battery_v"].astype(np.float32))
+    assert np.isnan(got.rows["true_roll"]).all()  # truth is twin-only

@@ -13,13 +13,12 @@ from pathlib import Path
 from telemetry import emulator, synthetic
 from telemetry.journal import JournalSummary, JournalWriter, read_journal
 from telemetry.sources import decode_file
-from tests.telemetry.conftest import frames_for
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_round_trip_and_truncation_anywhere(tmp_path: Path) -> None:
-    _, frames = frames_for(20)
+    _, frames = synthetic.frames(20)
     path = tmp_path / "j.tlmj"
     with JournalWriter(path) as j:
         for k, f in enumerate(frames):

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from telemetry import framing, wire
+from telemetry import framing, synthetic, wire
 from telemetry.decoder import StreamDecoder, decode_bytes
-from tests.telemetry.conftest import frames_for
 
-ROWS, FRAMES = frames_for(10)
+ROWS, FRAMES = synthetic.frames(10)
 
 
 def body(k: int) -> bytes:

@@ -12,12 +12,11 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from telemetry import wire
+from telemetry import synthetic, wire
 from telemetry.decoder import MAX_FRAME, StreamDecoder, decode_bytes
-from tests.telemetry.conftest import frames_for
 
 N = 30
-ROWS, FRAMES = frames_for(N, seed=3)
+ROWS, FRAMES = synthetic.frames(N, seed=3)
 STREAM = b"\x00" + b"".join(FRAMES)
 SPANS = []  # (first byte incl. the preceding delimiter, own delimiter), per frame
 _pos = 1

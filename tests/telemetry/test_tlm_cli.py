@@ -119,7 +119,7 @@ def test_emulate_record_decode_commands_over_a_pty(tmp_path: Path) -> None:
     assert device.startswith("/dev/")
     journal = tmp_path / "j.tlmj"
     rec = subprocess.Popen([sys.executable, "-m", "telemetry", "record", "--port", str(link),
-                            "--baud", "921600", "--out", str(journal), "--seconds", "4"],
+                            "--baud", "921600", "--out", str(journal), "--seconds", "5"],
                            env=ENV, stderr=subprocess.PIPE, text=True)
     emu.wait(30)
     _, err = rec.communicate(timeout=30)
