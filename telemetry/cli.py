@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 import threading
 from collections.abc import Iterator, Sequence
@@ -73,6 +74,21 @@ def cmd_emulate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _stop_on_signals() -> None:
+    """Ctrl-C and SIGTERM end a recording cleanly (KeyboardInterrupt in the main thread).
+
+    SIGINT is set explicitly because a process started in the background by a
+    non-interactive shell inherits it ignored.
+    """
+
+    def interrupt(signum: int, frame: object) -> None:
+        del signum, frame
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, interrupt)
+
+
 def cmd_record(args: argparse.Namespace) -> int:
     from telemetry import recorder
 
@@ -81,6 +97,7 @@ def cmd_record(args: argparse.Namespace) -> int:
             print("\r" + st.line(), end="", file=sys.stderr, flush=True)
 
     stop = threading.Event()
+    _stop_on_signals()
     try:
         status = recorder.record(args.port, args.baud, args.out, seconds=args.seconds,
                                  stop=stop.is_set, on_status=show)

@@ -10,6 +10,8 @@ import threading
 import time
 from pathlib import Path
 
+import pytest
+
 from telemetry import emulator, synthetic
 from telemetry.journal import JournalSummary, JournalWriter, read_journal
 from telemetry.sources import decode_file
@@ -71,3 +73,29 @@ def test_killed_recorder_leaves_a_readable_journal(tmp_path: Path) -> None:
     assert result.journal is not None and result.stats.rejected <= 1  # at most a cut frame
     # >= 1.5 s - 0.5 s flush period - 0.3 s slack of 100 Hz samples
     assert result.stats.frames_by_type.get("sample", 0) >= 70
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_record_stops_cleanly_on_signal(tmp_path: Path, sig: signal.Signals) -> None:
+    dev = tmp_path / "robot"
+    sink = emulator.PtySink(link=dev)
+    journal = tmp_path / "j.tlmj"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([sys.executable, "-m", "telemetry", "record", "--port", str(dev),
+                             "--out", str(journal), "--quiet"], env=env,
+                            stderr=subprocess.PIPE, text=True)
+    stop = threading.Event()
+    th = threading.Thread(target=emulator.emulate, args=(synthetic.stream(30.0), sink),
+                          kwargs={"stop": stop.is_set, "speed": 0.0, "start_delay": 1.0},
+                          daemon=True)
+    th.start()
+    time.sleep(2.0)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=5)
+    stop.set()
+    th.join(5)
+    assert proc.returncode == 0 and "Traceback" not in err
+    result = decode_file(journal)
+    assert result.journal is not None
+    assert [e["event"] for e in result.journal.events][-1] == "close"  # closed, not killed
+    assert result.frames > 0
