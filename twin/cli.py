@@ -1,4 +1,4 @@
-"""``twin`` command line: simulate, model, urdf. Each command parses and calls the library.
+"""``twin`` command line: simulate, model, urdf, study. Each command parses and calls the library.
 
 Exit codes: 0 success (and, for ``simulate``, balanced); 1 the robot fell; 2 bad input
 (arguments, parameter or scenario files); 3 the simulation failed (non-finite state).
@@ -16,6 +16,8 @@ from twin.params import ParameterError, Params, load_params
 from twin.simulation import SimulationError
 
 EXIT_OK, EXIT_FELL, EXIT_INPUT, EXIT_SIM = 0, 1, 2, 3
+CONTROLLERS = ("lqr", "pid", "survey-lqr")
+SENSOR_MODES = ("gy86", "ideal", "truth")
 
 
 def _params(args: argparse.Namespace) -> Params:
@@ -24,17 +26,29 @@ def _params(args: argparse.Namespace) -> Params:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Run the closed loop, print a summary, write the run log and the plot."""
-    from twin.loop import simulate
-    from twin.metrics import format_summary, summarize
+    from twin.loop import paper_scenario, simulate
+    from twin.metrics import estimator_rms_deg, format_summary, summarize
     from twin.plots import plot_run
     from twin.runlog import write_csv
+    from twin.scenario import load_scenario
 
     params = _params(args)
-    result = simulate(params, seconds=args.seconds, seed=args.seed,
-                      roll0_deg=args.roll0, pitch0_deg=args.pitch0)
+    if args.scenario:
+        scenario = load_scenario(args.scenario)
+    else:
+        scenario = paper_scenario(args.roll0, args.pitch0)
+    seconds = scenario.duration if scenario.duration is not None else args.seconds
+    result = simulate(params, seconds=seconds, seed=args.seed, controller=args.controller,
+                      sensors=args.sensors, scenario=scenario)
     summary = summarize(result.rows, fell=result.fell, seconds=result.seconds,
                         rt_factor=result.rt_factor)
-    summary["seed"] = args.seed
+    summary.update({
+        "controller": args.controller,
+        "seed": args.seed,
+        "sensors": args.sensors,
+        "scenario": scenario.name,
+        "estimator_rms_deg": estimator_rms_deg(result.rows),
+    })
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     log_path = out / "run.csv"
@@ -42,7 +56,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     summary["log"] = str(log_path)
     if not args.no_plot:
         summary["plot"] = str(plot_run(result.rows, out / "run.png",
-                                       title=f"roll0 {args.roll0}°, pitch0 {args.pitch0}°"))
+                                       title=f"{scenario.name}, {args.controller}, "
+                                             f"sensors {args.sensors}, seed {args.seed}"))
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     if args.json:
         print(json.dumps(summary))
@@ -77,6 +92,31 @@ def cmd_urdf(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_study(args: argparse.Namespace) -> int:
+    """Run a what-if study (docs/studies.md); exit 0 unless the spec or folder is bad."""
+    import os
+
+    from twin.study import BackendError, JournalError, SpecError, load_spec, make_backend
+    from twin.study.progress import Progress
+    from twin.study.runner import run_study
+
+    try:
+        spec = load_spec(args.spec)
+        workers = args.workers or (2 if args.dask == "local" else os.cpu_count() or 1)
+        progress = None if args.no_progress else Progress(sys.stderr)
+        result = run_study(spec, args.out, backend=make_backend(workers, args.dask),
+                           resume=args.resume, progress=progress, plots=not args.no_plot)
+    except (SpecError, JournalError, BackendError) as exc:
+        print(f"twin: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    if args.json:
+        print(json.dumps(result.as_json()))
+    else:
+        print(f"{result.runs} runs ({result.skipped} resumed, {result.failed} failed) in "
+              f"{result.seconds:.1f} s: wrote {result.table} and {result.summary}")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``twin`` argument parser."""
     parser = argparse.ArgumentParser(
@@ -94,6 +134,15 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--roll0", type=float, default=-5.0, help="initial roll φ0 [deg]")
     sim.add_argument("--pitch0", type=float, default=5.0, help="initial pitch ψ0 [deg]")
     sim.add_argument("--seed", type=int, default=0, help="run seed (stochastic parts)")
+    sim.add_argument("--controller", choices=CONTROLLERS, default="lqr",
+                     help="lqr: the paper's DLQR (default); pid, survey-lqr: the survey's")
+    sim.add_argument("--sensors", choices=SENSOR_MODES, default="gy86",
+                     help="gy86: MPU-6050 and encoder models (default); ideal: exact "
+                          "readings through the estimator; truth: the controller sees the "
+                          "true state")
+    sim.add_argument("--scenario", metavar="FILE.toml",
+                     help="initial condition and impulses (examples/scenarios/); its "
+                          "[initial] replaces --roll0/--pitch0, its duration --seconds")
     sim.add_argument("--out", default="runs/latest", help="output folder (default runs/latest)")
     sim.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     sim.add_argument("--no-plot", action="store_true", help="skip the PNG")
@@ -111,6 +160,20 @@ def build_parser() -> argparse.ArgumentParser:
     urdf = sub.add_parser("urdf", parents=[common], help="regenerate urdf/unicycle.urdf")
     urdf.add_argument("--out", help="output path (default: the repository's urdf/unicycle.urdf)")
     urdf.set_defaults(func=cmd_urdf)
+
+    st = sub.add_parser("study", help="what-if sweeps and Monte Carlo (docs/studies.md)")
+    st.add_argument("spec", metavar="SPEC.toml", help="study spec")
+    st.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    st.add_argument("--workers", type=int, metavar="N",
+                    help="worker processes (default: all cores; 2 with --dask local)")
+    st.add_argument("--dask", metavar="ADDRESS|local",
+                    help="run on a Dask scheduler, or 'local' for a LocalCluster")
+    st.add_argument("--resume", action="store_true", help="skip runs DIR already has")
+    st.add_argument("--json", action="store_true",
+                    help='print {"runs": N, "failed": M, "seconds": S}')
+    st.add_argument("--no-plot", action="store_true", help="skip the plots")
+    st.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    st.set_defaults(func=cmd_study)
     return parser
 
 

@@ -27,7 +27,10 @@ import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from twin.sensor_params import Actuation, Encoders, Estimator, Imu
 
 
 class ParameterError(ValueError):
@@ -324,12 +327,14 @@ class Lqr(Section):
     max_motor_speed_rpm: float = positive(118.0, "rpm", "both wheels' speeds", "Sec. IV")
     max_duty: float = positive(1.0, "-", "both PWM duties (100 %)", "Sec. IV")
     gain_source: str = param(
-        "paper-model",
+        "derived",
         "-",
         "K of the 'lqr' controller: 'printed' (eq. 38 as published, what the robot ran), "
         "'paper-model' (DLQR on eqs. 20-22) or 'derived' (DLQR on the derived model)",
-        "Sec. IV; default paper-model because the printed roll gains do not stabilize the "
-        "physically consistent roll dynamics at 100 Hz (docs/model.md)",
+        "Sec. IV's chain (Bryson, ZOH, DLQR) on the twin's own model by default: the printed "
+        "roll gains do not stabilize the consistent roll dynamics at 100 Hz, and the gains "
+        "designed on eqs. 20-22 leave so little margin that sensor lag turns roll into a "
+        "limit cycle (docs/model.md, docs/sensors-and-control.md)",
     )
 
     def __post_init__(self) -> None:
@@ -350,6 +355,13 @@ class Run(Section):
     )
 
 
+def _sensor_section(name: str) -> Any:
+    # twin.sensor_params imports this module's helpers, so its sections load lazily.
+    from twin import sensor_params
+
+    return getattr(sensor_params, name)()
+
+
 @dataclass(frozen=True)
 class Params:
     """All parameter sections of the twin."""
@@ -361,6 +373,10 @@ class Params:
     timing: Timing = field(default_factory=Timing)
     lqr: Lqr = field(default_factory=Lqr)
     run: Run = field(default_factory=Run)
+    imu: Imu = field(default_factory=lambda: _sensor_section("Imu"))
+    encoders: Encoders = field(default_factory=lambda: _sensor_section("Encoders"))
+    estimator: Estimator = field(default_factory=lambda: _sensor_section("Estimator"))
+    actuation: Actuation = field(default_factory=lambda: _sensor_section("Actuation"))
 
     def replace(self, overrides: Mapping[str, Any]) -> Params:
         """A copy with dotted-name overrides applied, e.g. ``{"robot.rim_radius": 0.01}``."""
