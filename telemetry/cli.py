@@ -246,7 +246,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         return EXIT_OK
-    except OSError as exc:
+    except (OSError, ValueError) as exc:  # bad files, bad option values: one line
         print(f"telemetry {args.command}: {exc}", file=sys.stderr)
         return EXIT_INPUT
 

@@ -369,25 +369,35 @@ def play(
 
 
 def header_from_twin(params: Any = None) -> wire.HeaderInfo:
-    """The header the emulated firmware sends: the twin's control period and LQR gain.
+    """The header the emulated firmware sends: the twin's control period, LQR gain and
+    sensor scales.
 
     ``params`` is a ``twin.params.Params`` (default: the paper's). The gain is the one the
-    twin's controller uses (``twin.lqr.lqr_gain``); the IMU scales are those of
-    :mod:`telemetry.synthetic` (MPU-6050 style), for readers of the header.
+    twin's controller uses (``twin.lqr.lqr_gain``). Parameters: ``acc_lsb_g`` [counts/g],
+    ``gyro_lsb_dps`` [counts/(deg/s)], ``enc_cpr_rw``, ``enc_cpr_whl`` [counts/rev].
     """
+    import math
+
     from telemetry import synthetic
     from twin.lqr import lqr_gain
     from twin.params import Params
 
     p = params if params is not None else Params()
+    values = {"acc_lsb_g": synthetic.ACC_LSB_PER_G, "gyro_lsb_dps": synthetic.GYRO_LSB_PER_DPS}
+    imu = getattr(p, "imu", None)
+    if imu is not None:
+        g = p.robot.gravity
+        values = {"acc_lsb_g": imu.accel_lsb_per_m_s2(g) * g,
+                  "gyro_lsb_dps": imu.gyro_lsb_per_rad_s * math.pi / 180.0}
+    enc = getattr(p, "encoders", None)
+    if enc is not None:
+        values["enc_cpr_rw"] = float(enc.rw_counts_per_rev)
+        values["enc_cpr_whl"] = float(enc.wheel_counts_per_rev)
     return wire.HeaderInfo(
         control_dt_us=int(p.timing.control_dt_us),
         firmware="twin-emulator",
         gains=np.asarray(lqr_gain(p), dtype=float).reshape(2, 6),
-        params={
-            "acc_lsb_g": synthetic.ACC_LSB_PER_G,
-            "gyro_lsb_dps": synthetic.GYRO_LSB_PER_DPS,
-        },
+        params=values,
     )
 
 

@@ -127,7 +127,7 @@ class HeaderInfo:
     params
         Filter and sensor parameters by name (keys at most 12 ASCII characters), e.g.
         ``acc_lsb_g`` (counts per g), ``gyro_lsb_dps`` (counts per deg/s),
-        ``enc_cpr_rw`` (counts per rev), ``kf_q``, ``kf_r``.
+        ``enc_cpr_rw``, ``enc_cpr_whl`` (counts per rev), ``kf_q``, ``kf_r``.
     """
 
     control_dt_us: int = 10000
