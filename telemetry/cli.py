@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 import threading
 from collections.abc import Iterator, Sequence
@@ -36,11 +37,8 @@ def _rows(source: str, seconds: float, seed: int) -> Iterator[np.void]:
         from telemetry import synthetic
 
         return synthetic.stream(seconds, seed)
-    try:
-        from twin.loop import stream  # type: ignore[import-not-found]
-    except ImportError as exc:
-        raise CliError(f"the twin's row stream is not available ({exc}); "
-                       "use --source synthetic") from None
+    from twin.loop import stream
+
     return stream(None, seconds=seconds, seed=seed)
 
 
@@ -53,6 +51,8 @@ def cmd_emulate(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise CliError(str(exc)) from None
     link = emulator.Link(baud=args.baud, tx_buffer=args.tx_buffer)
+    header = emulator.header_from_twin()
+    rows = _rows(args.source, args.seconds, args.seed)
     sink: emulator.Sink
     if args.out:
         sink = emulator.FileSink(args.out)
@@ -66,8 +66,6 @@ def cmd_emulate(args: argparse.Namespace) -> int:
             print(path, flush=True)
 
         sink = emulator.PtySink(link=args.link, on_open=announce)
-    rows = _rows(args.source, args.seconds, args.seed)
-    header = emulator.header_from_twin()
     fw, ps = emulator.emulate(rows, sink, header=header, link=link, faults=faults,
                               seed=args.seed, speed=0.0 if args.out else args.speed,
                               start_delay=0.0 if args.out else args.wait)
@@ -75,6 +73,21 @@ def cmd_emulate(args: argparse.Namespace) -> int:
           f"{ps.bytes} bytes, {ps.disconnects} disconnects, {ps.wall_s:.2f} s",
           file=sys.stderr)
     return EXIT_OK
+
+
+def _stop_on_signals() -> None:
+    """Ctrl-C and SIGTERM end a recording cleanly (KeyboardInterrupt in the main thread).
+
+    SIGINT is set explicitly because a process started in the background by a
+    non-interactive shell inherits it ignored.
+    """
+
+    def interrupt(signum: int, frame: object) -> None:
+        del signum, frame
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, interrupt)
 
 
 def cmd_record(args: argparse.Namespace) -> int:
@@ -85,6 +98,7 @@ def cmd_record(args: argparse.Namespace) -> int:
             print("\r" + st.line(), end="", file=sys.stderr, flush=True)
 
     stop = threading.Event()
+    _stop_on_signals()
     try:
         status = recorder.record(args.port, args.baud, args.out, seconds=args.seconds,
                                  stop=stop.is_set, on_status=show)
@@ -180,7 +194,8 @@ def parser() -> argparse.ArgumentParser:
     em.add_argument("--wait", type=float, default=0.0,
                     help="seconds to wait after opening the port before streaming")
     em.add_argument("--tx-buffer", type=int, default=1024, help="firmware TX buffer [bytes]")
-    em.add_argument("--source", choices=("twin", "synthetic"), default="twin")
+    em.add_argument("--source", choices=("twin", "synthetic"), default="twin",
+                    help="rows from the PyBullet twin (default) or synthetic test data")
     em.add_argument("--corrupt-rate", type=float, default=0.0, help="bit flips per byte")
     em.add_argument("--drop-rate", type=float, default=0.0, help="lost bytes per byte")
     em.add_argument("--disconnect-every", type=float, default=0.0,
@@ -231,7 +246,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         return EXIT_OK
-    except OSError as exc:
+    except (OSError, ValueError) as exc:  # bad files, bad option values: one line
         print(f"telemetry {args.command}: {exc}", file=sys.stderr)
         return EXIT_INPUT
 
