@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from twin.attitude import world_from_body
 from twin.estimator import Estimator
 from twin.imu import Mpu6050, specific_force
+from twin.kinematics import body_rotation as world_from_body
 from twin.params import Params
 
 G = 9.8

@@ -6,8 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from twin.attitude import tilt_from_specific_force, world_from_body
 from twin.imu import INT16_MAX, Mpu6050, point_acceleration, specific_force
+from twin.kinematics import body_rotation as world_from_body
+from twin.kinematics import tilt_from_specific_force
 from twin.sensor_params import Imu
 
 G = 9.8

@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -13,10 +14,16 @@ ROOT = Path(__file__).resolve().parent.parent
 
 @pytest.mark.slow
 def test_non_editable_install_runs_simulate(tmp_path):
+    # Build from a copy of the sources so the build leaves nothing in the checkout.
+    src = tmp_path / "src"
+    src.mkdir()
+    for name in ("pyproject.toml", "README.md", "twin", "telemetry"):
+        copy = shutil.copytree if (ROOT / name).is_dir() else shutil.copy2
+        copy(ROOT / name, src / name)
     target = tmp_path / "site"
     res = subprocess.run(
         [sys.executable, "-m", "pip", "install", "--no-deps", "--quiet", "--target",
-         str(target), str(ROOT)],
+         str(target), str(src)],
         capture_output=True, text=True, timeout=600,
     )
     assert res.returncode == 0, res.stderr

@@ -36,9 +36,9 @@ from dataclasses import dataclass
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
-from twin.attitude import tilt_from_specific_force
 from twin.encoders import SpeedEstimator
 from twin.imu import body_from_sensor
+from twin.kinematics import tilt_from_specific_force
 from twin.params import Params
 
 
@@ -197,7 +197,7 @@ class Estimator:
         roll_acc -= float(self.level_offset[0])
         pitch_acc -= float(self.level_offset[1])
         # Per-axis gyro (the classic filter): φ̇ ≈ ω_x, ψ̇ = ω_y. The exact
-        # φ̇ = cos ψ ω_x + sin ψ ω_z (twin.attitude.tilt_rates) would mix the unestimated
+        # φ̇ = cos ψ ω_x + sin ψ ω_z (twin.kinematics.tilt_rates) would mix the unestimated
         # z-gyro bias into the roll bias as pitch varies; the small-angle error is
         # (1 - cos ψ) φ̇, second order.
         roll_rate_raw = float(w[0]) - float(self.gyro_offset[0])

@@ -28,7 +28,7 @@ from collections import deque
 
 import numpy as np
 
-from twin.attitude import rot_x, rot_y, rot_z
+from twin.kinematics import rot_x, rot_y, rot_z
 from twin.sensor_params import Imu
 
 INT16_MIN = -32768

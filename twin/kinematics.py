@@ -97,3 +97,21 @@ def quaternion_from_rotation(r: np.ndarray) -> tuple[float, float, float, float]
         w, x = (r[1, 0] - r[0, 1]) / s, (r[0, 2] + r[2, 0]) / s
         y, z = (r[1, 2] + r[2, 1]) / s, 0.25 * s
     return (float(x), float(y), float(z), float(w))
+
+
+def tilt_from_specific_force(fx: float, fy: float, fz: float) -> tuple[float, float]:
+    """Roll and pitch [rad] of a body at rest from its body-frame specific force.
+
+    Inverts ``f = g (-sin ψ cos φ, sin φ, cos ψ cos φ)``:
+    ``φ = atan2(f_y, sqrt(f_x² + f_z²))``, ``ψ = atan2(-f_x, f_z)``. Any linear
+    acceleration of the sensor appears as an angle error.
+    """
+    return math.atan2(fy, math.sqrt(fx * fx + fz * fz)), math.atan2(-fx, fz)
+
+
+def tilt_rates(wx: float, wy: float, wz: float, pitch: float) -> tuple[float, float]:
+    """Roll and pitch rates [rad/s] from body rates (ignoring yaw rate).
+
+    From ``ω = (cos ψ φ̇, ψ̇, sin ψ φ̇)``: ``φ̇ = cos ψ ω_x + sin ψ ω_z``, ``ψ̇ = ω_y``.
+    """
+    return math.cos(pitch) * wx + math.sin(pitch) * wz, wy
