@@ -26,7 +26,6 @@ numbers, never fatal. Without a ``seq`` column, seq is the data line's index.
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,6 +35,7 @@ import numpy as np
 
 from telemetry.decoder import FIRST_OFFSETS, Tally
 from twin import runlog
+from twin.tomlfile import read_toml
 
 UNITS: dict[str, dict[str, float]] = {
     "us": {"us": 1.0, "ms": 1e3, "s": 1e6},
@@ -111,10 +111,7 @@ def parse_column_map(doc: Mapping[str, Any], where: str = "column map") -> Colum
 def load_column_map(path: str | Path) -> ColumnMap:
     """Read a TOML column map file."""
     path = Path(path)
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise CsvMapError(f"{path}: not valid TOML: {exc}") from None
+    doc = read_toml(path, "column map", CsvMapError)
     return parse_column_map(doc, str(path))
 
 

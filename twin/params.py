@@ -23,11 +23,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
+
+from twin.tomlfile import read_toml
 
 if TYPE_CHECKING:
     from twin.sensor_params import Actuation, Encoders, Estimator, Imu
@@ -462,14 +463,7 @@ def load_params(path: str | Path | None = None, base: Params | None = None) -> P
     if path is None:
         return params
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ParameterError(f"{path}: cannot read parameter file ({exc.strerror})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"{path}: not valid TOML ({exc})") from None
+    data = read_toml(path, "parameter file", ParameterError)
     try:
         return params._replace_nested(data)
     except ParameterError as exc:

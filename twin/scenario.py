@@ -29,7 +29,6 @@ with one line naming the problem.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -37,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from twin.params import ParameterError
+from twin.tomlfile import read_toml
 
 
 class ScenarioError(ParameterError):
@@ -176,12 +176,7 @@ def load_scenario(path: str | Path) -> Scenario:
         Missing, unreadable or invalid file.
     """
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read scenario ({exc.strerror})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid TOML ({exc})") from None
+    data = read_toml(path, "scenario", ScenarioError)
     try:
         return parse_scenario(data)
     except ScenarioError as exc:

@@ -22,12 +22,13 @@ from __future__ import annotations
 
 import fnmatch
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from twin.tomlfile import read_toml
 
 DEFAULT_THRESHOLDS: dict[str, float | bool] = {
     # plant k-step prediction, fit % of the logged change over the horizon
@@ -168,12 +169,7 @@ def load_thresholds(path: str | Path | None) -> Thresholds:
     if path is None:
         return base
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ThresholdError(f"{path}: {exc.strerror or exc}") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ThresholdError(f"{path}: not valid TOML ({exc})") from None
+    data = read_toml(path, "threshold file", ThresholdError)
     table = data.get("thresholds")
     if not isinstance(table, dict):
         raise ThresholdError(f"{path}: expected a [thresholds] table of pattern = number")

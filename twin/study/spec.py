@@ -54,7 +54,6 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -65,6 +64,7 @@ import numpy as np
 from twin.params import ParameterError, load_params
 from twin.study.gains import GAINS, check_gain
 from twin.study.runmetrics import METRICS
+from twin.tomlfile import read_toml
 
 RUN_SETTINGS: dict[str, type | tuple[type, ...]] = {
     "seconds": (int, float),
@@ -193,14 +193,7 @@ def load_spec(path: str | Path) -> Spec:
         The file is missing, not TOML, or a field is wrong (one line, naming the field).
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise SpecError(f"{path}: cannot read spec ({exc.strerror})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SpecError(f"{path}: not valid TOML ({exc})") from None
+    data = read_toml(path, "spec", SpecError)
     return parse_spec(data, source=str(path), root=path.parent)
 
 
