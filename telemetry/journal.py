@@ -11,10 +11,11 @@ File layout (little-endian)::
 :data:`EVENT` (payload = one UTF-8 JSON object, e.g. ``{"event": "disconnect",
 "error": "..."}``; events are ``open``, ``disconnect``, ``reconnect``, ``close``).
 
-The file is only ever appended to, and it is flushed to the OS at least every
-``flush_s`` seconds (and fsync'ed), so a killed recorder leaves a journal whose complete
-records hold everything received up to the last flush; a record cut short by the crash is
-reported by :func:`read_journal` as ``truncated_bytes`` and skipped.
+The file is only ever appended to. Each record goes to the OS in one unbuffered write as
+soon as it is made, so a killed recorder loses nothing it had read from the port; the file
+is also fsync'ed at least every ``flush_s`` seconds, which bounds what an OS crash or a
+power cut can take. A record cut short is reported by :func:`read_journal` as
+``truncated_bytes`` and skipped.
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ def is_journal(head: bytes) -> bool:
 
 
 class JournalWriter:
-    """Append records to a journal, flushing at least every ``flush_s`` seconds.
+    """Append records to a journal: unbuffered writes, fsync at least every ``flush_s`` [s].
 
     Appending to an existing journal keeps its records (a restarted recorder continues
     the same file); a new file gets the file header.
@@ -61,7 +62,7 @@ class JournalWriter:
             with self.path.open("rb") as fh:
                 if not is_journal(fh.read(len(MAGIC))):
                     raise JournalError(f"{self.path}: exists and is not a journal")
-        self._fh: BinaryIO = self.path.open("ab")
+        self._fh: BinaryIO = self.path.open("ab", buffering=0)
         if not exists:
             self._fh.write(FILE_HEADER.pack(MAGIC, time.time_ns()))
         self._last_flush = time.monotonic()
@@ -80,7 +81,9 @@ class JournalWriter:
 
     def _record(self, kind: int, payload: bytes, host_ns: int | None) -> None:
         ns = time.time_ns() if host_ns is None else host_ns
-        self._fh.write(RECORD.pack(kind, len(payload), ns) + payload)
+        view = memoryview(RECORD.pack(kind, len(payload), ns) + payload)
+        while view:  # an unbuffered write may take only part of it
+            view = view[self._fh.write(view) or 0 :]
         self.bytes_written += len(payload)
         self.maybe_flush()
 
@@ -90,7 +93,7 @@ class JournalWriter:
             self.flush()
 
     def flush(self) -> None:
-        """Hand everything written to the OS and to the disk."""
+        """Make everything written durable on disk (fsync)."""
         self._fh.flush()
         os.fsync(self._fh.fileno())
         self._last_flush = time.monotonic()

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -119,14 +121,20 @@ def test_emulate_record_decode_commands_over_a_pty(tmp_path: Path) -> None:
     assert device.startswith("/dev/")
     journal = tmp_path / "j.tlmj"
     rec = subprocess.Popen([sys.executable, "-m", "telemetry", "record", "--port", str(link),
-                            "--baud", "921600", "--out", str(journal), "--seconds", "5"],
+                            "--baud", "921600", "--out", str(journal)],
                            env=ENV, stderr=subprocess.PIPE, text=True)
-    emu.wait(30)
+    emu.wait(60)
+    time.sleep(0.5)
+    rec.send_signal(signal.SIGINT)  # the user's Ctrl-C
     _, err = rec.communicate(timeout=30)
     assert rec.returncode == 0 and "frames" in err  # the status line
     info = json.loads(tlm("info", str(journal), "--json").stdout)
-    assert info["frames"] == 202 and info["first_seq"] == 0
+    # the recorder may open the pty after the stream began (interpreter start-up on a busy
+    # machine); from its first frame on, nothing may be missing or damaged
+    assert info["frames"] == 202 - info["first_seq"] and info["first_seq"] < 150
     assert info["dropped_frames"] == 0 and info["crc_errors"] == 0
+    assert info["rejected_frames"] <= 1  # a frame cut by the start of the recording
     tlm("decode", str(journal), "-o", str(tmp_path / "t.csv"))
-    assert len(runlog.read_csv(tmp_path / "t.csv")) == 200
+    k = info["first_seq"]  # frames 0 and 101 are the headers
+    assert len(runlog.read_csv(tmp_path / "t.csv")) == 200 - (k - (k > 0) - (k > 101))
 

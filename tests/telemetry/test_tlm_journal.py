@@ -19,6 +19,17 @@ from telemetry.sources import decode_file
 ROOT = Path(__file__).resolve().parents[2]
 
 
+def wait_until_recording(journal: Path, proc: subprocess.Popen, timeout: float = 20.0) -> None:
+    """Block until the recorder subprocess has opened its port (it then creates the
+    journal); interpreter start-up time varies a lot on a loaded machine."""
+    end = time.monotonic() + timeout
+    while not (journal.exists() and journal.stat().st_size > 16):
+        assert proc.poll() is None, "recorder exited early"
+        assert time.monotonic() < end, "recorder did not start"
+        time.sleep(0.05)
+    time.sleep(0.2)  # the signal handlers are set before the port is opened
+
+
 def test_round_trip_and_truncation_anywhere(tmp_path: Path) -> None:
     _, frames = synthetic.frames(20)
     path = tmp_path / "j.tlmj"
@@ -52,7 +63,7 @@ def test_appending_keeps_old_records(tmp_path: Path) -> None:
 
 def test_killed_recorder_leaves_a_readable_journal(tmp_path: Path) -> None:
     # a recorder subprocess is SIGKILLed after 1.5 s of a real-time stream; the journal
-    # must decode and hold what arrived up to ~0.5 s (the flush period) before the kill
+    # must decode and hold what it had read (records are written unbuffered)
     dev = tmp_path / "robot"
     sink = emulator.PtySink(link=dev)
     stop = threading.Event()
@@ -62,7 +73,7 @@ def test_killed_recorder_leaves_a_readable_journal(tmp_path: Path) -> None:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen([sys.executable, "-m", "telemetry", "record", "--port", str(dev),
                              "--out", str(journal), "--quiet"], env=env)
-    time.sleep(0.5)  # let it open the port (bytes wait in the pty meanwhile)
+    wait_until_recording(journal, proc)
     th.start()
     time.sleep(1.5)
     proc.send_signal(signal.SIGKILL)
@@ -71,8 +82,8 @@ def test_killed_recorder_leaves_a_readable_journal(tmp_path: Path) -> None:
     th.join(5)
     result = decode_file(journal)
     assert result.journal is not None and result.stats.rejected <= 1  # at most a cut frame
-    # >= 1.5 s - 0.5 s flush period - 0.3 s slack of 100 Hz samples
-    assert result.stats.frames_by_type.get("sample", 0) >= 70
+    # 1.5 s of 100 Hz samples were sent; allow 0.3 s for scheduling slack
+    assert result.stats.frames_by_type.get("sample", 0) >= 120
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
@@ -86,10 +97,10 @@ def test_record_stops_cleanly_on_signal(tmp_path: Path, sig: signal.Signals) -> 
                             stderr=subprocess.PIPE, text=True)
     stop = threading.Event()
     th = threading.Thread(target=emulator.emulate, args=(synthetic.stream(30.0), sink),
-                          kwargs={"stop": stop.is_set, "speed": 0.0, "start_delay": 1.0},
-                          daemon=True)
+                          kwargs={"stop": stop.is_set}, daemon=True)
+    wait_until_recording(journal, proc)
     th.start()
-    time.sleep(2.0)
+    time.sleep(1.0)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=5)
     stop.set()

@@ -119,3 +119,27 @@ def test_twin_rows_over_pty(tmp_path: Path) -> None:
     np.testing.assert_array_equal(got.rows["duty_rw"], twin_rows["duty_rw"].astype(np.float32))
     np.testing.assert_array_equal(got.rows["battery_v"], twin_rows["battery_v"].astype(np.float32))
     assert np.isnan(got.rows["true_roll"]).all()  # truth is twin-only
+
+
+def test_emulate_to_a_serial_device(tmp_path: Path) -> None:
+    # SerialSink opens a device path with pyserial; a pty slave is a real tty device, and
+    # its master side here reads what a robot's UART would have put on the wire
+    import os
+    import tty
+
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    link = emulator.Link(baud=921600)
+    sink = emulator.SerialSink(os.ttyname(slave), link.baud)
+    th = threading.Thread(target=emulator.emulate, args=(synthetic.stream(1.0), sink),
+                          kwargs={"link": link, "speed": 0.0}, daemon=True)
+    th.start()
+    want = reference(tmp_path, 1.0, link).read_bytes()
+    got = bytearray()
+    end = time.monotonic() + 10
+    while len(got) < len(want) and time.monotonic() < end:
+        got += os.read(master, 4096)
+    th.join(5)
+    os.close(master)
+    os.close(slave)
+    assert bytes(got) == want
