@@ -368,10 +368,21 @@ def play(
     return st
 
 
-def header_from_twin(params: Any = None) -> wire.HeaderInfo:
+def calibration_params(level_offset: Any, gyro_offset: Any) -> dict[str, float]:
+    """Header parameters (:data:`telemetry.wire.CALIBRATION_KEYS`) for a level calibration:
+    accelerometer (roll, pitch) upright [rad] and gyro (x, y) zero-rate offsets [rad/s]."""
+    values = [*np.asarray(level_offset, dtype=float).reshape(2),
+              *np.asarray(gyro_offset, dtype=float).reshape(2)]
+    return dict(zip(wire.CALIBRATION_KEYS, map(float, values), strict=True))
+
+
+def header_from_twin(params: Any = None, calibration: Any = None) -> wire.HeaderInfo:
     """The header the emulated firmware sends: control period and the twin's gains.
 
     Uses the twin's DLQR gains if the twin exposes them, zeros otherwise.
+    ``calibration``, a ``(level_offset, gyro_offset)`` pair (what
+    :meth:`twin.estimator.Estimator.calibration` returns), adds the level calibration
+    parameters (:func:`calibration_params`).
     """
     from twin.params import Params
 
@@ -383,14 +394,17 @@ def header_from_twin(params: Any = None) -> wire.HeaderInfo:
         gains = np.asarray(control.gains(p), dtype=float).reshape(2, 6)
     from telemetry import synthetic
 
+    params_out = {
+        "acc_lsb_g": synthetic.ACC_LSB_PER_G,
+        "gyro_lsb_dps": synthetic.GYRO_LSB_PER_DPS,
+    }
+    if calibration is not None:
+        params_out.update(calibration_params(*calibration))
     return wire.HeaderInfo(
         control_dt_us=int(p.timing.control_dt_us),
         firmware="twin-emulator",
         gains=gains,
-        params={
-            "acc_lsb_g": synthetic.ACC_LSB_PER_G,
-            "gyro_lsb_dps": synthetic.GYRO_LSB_PER_DPS,
-        },
+        params=params_out,
     )
 
 

@@ -73,6 +73,10 @@ INPUT_NAMES, columns STATE_NAMES), n_params (uint8)."""
 HEADER_V1_PARAM = struct.Struct("<12sf")
 """One header parameter: key (12 ASCII bytes, NUL-padded), value (float32)."""
 MAX_HEADER_PARAMS = 32
+CALIBRATION_KEYS: tuple[str, ...] = ("cal_roll", "cal_pitch", "cal_gyro_x", "cal_gyro_y")
+"""Header parameters of the firmware's level calibration: the accelerometer (roll, pitch)
+read upright [rad] and the gyro (x, y) zero-rate offsets [rad/s], both in the body frame
+(docs/telemetry-format.md, section 2.2). All four or none."""
 
 
 @dataclass(frozen=True)
@@ -127,7 +131,8 @@ class HeaderInfo:
     params
         Filter and sensor parameters by name (keys at most 12 ASCII characters), e.g.
         ``acc_lsb_g`` (counts per g), ``gyro_lsb_dps`` (counts per deg/s),
-        ``enc_cpr_rw`` (counts per rev), ``kf_q``, ``kf_r``.
+        ``enc_cpr_rw`` (counts per rev), ``kf_q``, ``kf_r``, and the level calibration
+        :data:`CALIBRATION_KEYS`.
     """
 
     control_dt_us: int = 10000

@@ -117,6 +117,20 @@ class TiltFilter:
         self._last_rate = rate
         return float(kf.x[0, 0]), float(kf.x[1, 0])
 
+    def seed(self, angle: float, bias: float, last_rate: float, updates: int) -> None:
+        """Put the filter where ``updates`` updates would have left it with this state.
+
+        P after n updates does not depend on the data (the Riccati recursion), so it is
+        reproduced by running n updates on zeros; the state is then set to
+        ``[angle, bias]`` and ``last_rate`` becomes the previous gyro rate of the
+        trapezoid. Used to resume a filter from a logged estimate.
+        """
+        self.reset()
+        for _ in range(max(1, updates)):
+            self.step(0.0, 0.0)
+        self._kf.x = np.array([[angle], [bias]], dtype=self.dtype)
+        self._last_rate = last_rate
+
     @property
     def x(self) -> np.ndarray:
         """State [angle, bias], (2,)."""
@@ -175,6 +189,50 @@ class Estimator:
         self.level_offset = tilts.mean(axis=0)
         self.gyro_offset = w.mean(axis=0)[:2]
         self.reset()
+
+    def set_calibration(self, level_offset: np.ndarray, gyro_offset: np.ndarray) -> None:
+        """Use a known level calibration, e.g. one carried in a log's header.
+
+        ``level_offset``: accelerometer (roll, pitch) read when upright [rad];
+        ``gyro_offset``: gyro (x, y) zero-rate offsets [rad/s]. Stored with the dtypes
+        :meth:`calibrate` gives them, so a calibration copied from another estimator
+        reproduces it exactly. The filter state is kept.
+        """
+        self.level_offset = np.array(level_offset, dtype=np.float64).reshape(2)
+        self.gyro_offset = np.array(gyro_offset, dtype=self.dtype).reshape(2)
+
+    def calibration(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(level_offset, gyro_offset)`` copies, as :meth:`set_calibration` takes them."""
+        return self.level_offset.copy(), self.gyro_offset.copy()
+
+    def body_rates(self, imu_counts: np.ndarray) -> tuple[float, float]:
+        """Calibrated gyro (x, y) body rates [rad/s] of one reading, as :meth:`update`
+        feeds the filters (before the bias estimate is removed)."""
+        si = np.asarray(imu_counts, dtype=self.dtype) * self._per_count
+        w = self._body_from_sensor @ si[3:]
+        return (float(w[0]) - float(self.gyro_offset[0]),
+                float(w[1]) - float(self.gyro_offset[1]))
+
+    def seed(self, x: np.ndarray, imu_counts: np.ndarray, enc_rw: int, enc_wheel: int,
+             updates: int) -> None:
+        """Resume from an estimate ``x`` (6,) made at a reading, after ``updates`` updates.
+
+        The state an onboard filter is in after it produced ``x`` from this reading:
+        angles from ``x``, gyro biases from the calibrated gyro minus the estimated
+        rates, the encoder speed filters at the counts and the estimated speeds, and
+        the covariances of ``updates`` updates (:meth:`TiltFilter.seed`). The next
+        :meth:`update` continues as the onboard filter did.
+        """
+        x = np.asarray(x, dtype=float)
+        rates = self.body_rates(imu_counts)
+        self.roll_filter.seed(float(x[1]), rates[0] - float(x[2]), rates[0], updates)
+        self.pitch_filter.seed(float(x[4]), rates[1] - float(x[5]), rates[1], updates)
+        for filt, count, speed in ((self.rw_speed, enc_rw, float(x[0])),
+                                   (self.wheel_speed, enc_wheel, float(x[3] - x[5]))):
+            filt.reset()
+            filt.update(int(count))  # takes the count as the previous one
+            filt.speed = speed
+        self.x = x.copy()
 
     def reset(self) -> None:
         """Forget the filter state (not the calibration): the next update re-initializes

@@ -104,7 +104,8 @@ def replay(log: ReplayLog, mode: str, params: Params | None = None,
         from telemetry.replay import parity
 
         try:
-            m, table, n, ex = parity.run(rows, params, thresholds, t_s, controller=controller)
+            m, table, n, ex = parity.run(rows, params, thresholds, t_s, controller=controller,
+                                         calibration=log.calibration)
         except parity.ParityUnavailable as exc:
             raise ReplayError(str(exc)) from None
         extra.update(ex)

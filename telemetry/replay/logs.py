@@ -17,6 +17,7 @@ import numpy as np
 
 from telemetry.decoder import StreamDecoder
 from telemetry.journal import EVENT, JournalSummary, is_journal, read_journal
+from telemetry.replay.calibration import Calibration, from_header
 from telemetry.sources import InputError, decode_file
 from telemetry.wire import HeaderInfo
 from twin import runlog
@@ -38,6 +39,9 @@ class ReplayLog:
         The decoder's statistics (JSON-ready), empty for in-memory tables.
     path
         Where it came from (``"<memory>"`` for tables).
+    calibration
+        The level calibration the log's estimator used: from the header's parameters
+        when it has them (:mod:`telemetry.replay.calibration`), else as given, else None.
     """
 
     rows: np.ndarray
@@ -45,6 +49,11 @@ class ReplayLog:
     header: HeaderInfo | None = None
     decode: dict[str, Any] = field(default_factory=dict)
     path: str = "<memory>"
+    calibration: Calibration | None = None
+
+    def __post_init__(self) -> None:
+        if self.calibration is None:
+            self.calibration = from_header(self.header)
 
     @property
     def has_truth(self) -> bool:
@@ -59,9 +68,12 @@ class ReplayLog:
         return bool(len(x)) and bool(np.all(np.isfinite(x)))
 
 
-def from_table(rows: np.ndarray, host_s: np.ndarray | None = None) -> ReplayLog:
-    """Wrap an in-memory run-log table."""
-    return ReplayLog(np.asarray(rows), host_s)
+def from_table(rows: np.ndarray, host_s: np.ndarray | None = None,
+               calibration: Calibration | None = None) -> ReplayLog:
+    """Wrap an in-memory run-log table; ``calibration`` is the level calibration its
+    estimator used (for a twin-made table,
+    :func:`telemetry.replay.calibration.twin_calibration`)."""
+    return ReplayLog(np.asarray(rows), host_s, calibration=calibration)
 
 
 def load_log(path: str | Path) -> ReplayLog:

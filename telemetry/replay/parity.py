@@ -10,11 +10,15 @@ robot held still before the log starts, on readings that are not logged. So:
 
 * ``warmup_s = 0``: the filter starts from reset at the first row, as the twin's did:
   a twin-made log is reproduced *exactly* (bit for bit in float64);
-* otherwise the filter is seeded from the first logged row: angles from the logged
-  estimate, gyro biases from the first gyro reading minus the logged rates, the encoder
-  speed filters from the first counts and logged speeds, and the covariances P by running
-  the (data-independent) Riccati recursion for the warm-up's number of updates. Rows
-  after the first then match to rounding.
+* otherwise the filter is seeded from the first logged row
+  (:meth:`twin.estimator.Estimator.seed`): angles from the logged estimate, gyro biases
+  from the first (calibrated) gyro reading minus the logged rates, the encoder speed
+  filters from the first counts and logged speeds, and the covariances P by running the
+  (data-independent) Riccati recursion for the warm-up's number of updates. Rows after
+  the first then match to rounding.
+
+The level calibration (:mod:`telemetry.replay.calibration`: from the log's header, or
+the twin's own for a twin-made table) is applied first, as the onboard estimator did.
 
 Mismatch is reported per channel as max and RMS |twin - log| and the first row where
 it exceeds the channel's threshold.
@@ -27,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from telemetry.replay.calibration import Calibration
 from telemetry.replay.metrics import Metric, Thresholds
 from twin import runlog
 from twin.params import Params
@@ -39,34 +44,14 @@ class ParityUnavailable(RuntimeError):
     """The log lacks what the estimator replay needs."""
 
 
-def _seed_from_row(est: Any, row: np.void, params: Params) -> None:
-    """Put the estimator in the state the logged row implies (module docstring)."""
-    n_warm = round(params.estimator.warmup_s / params.timing.control_dt)
-    counts = np.array([row[f"imu_{a}"] for a in runlog.IMU_AXES], dtype=est.dtype)
-    si = counts * est._per_count
-    w = est._body_from_sensor @ si[3:]
-    raw_rates = (float(w[0]), float(w[1]))
-    for filt, angle, rate_name, raw in (
-            (est.roll_filter, "roll", "roll_rate", raw_rates[0]),
-            (est.pitch_filter, "pitch", "pitch_rate", raw_rates[1])):
-        for _ in range(n_warm + 1):  # P only: the Riccati recursion ignores the data
-            filt.step(0.0, 0.0)
-        bias = raw - float(row[f"est_{rate_name}"])
-        filt._kf.x = np.array([[row[f"est_{angle}"]], [bias]], dtype=filt.dtype)
-        filt._last_rate = raw
-        filt.initialized = True
-    est.rw_speed._last = int(row["enc_rw"])
-    est.rw_speed.speed = float(row["est_rw_speed"])
-    est.wheel_speed._last = int(row["enc_wheel"])
-    est.wheel_speed.speed = float(row["est_wheel_speed"] - row["est_pitch_rate"])
-
-
 def replay_estimator(rows: np.ndarray, params: Params, controller: str = "lqr",
-                     init: str = "auto") -> tuple[np.ndarray, np.ndarray, str]:
+                     init: str = "auto", calibration: Calibration | None = None
+                     ) -> tuple[np.ndarray, np.ndarray, str]:
     """``(estimates (n, 6), duties (n, 2), init used)`` from the logged readings.
 
     ``init``: ``"reset"``, ``"log"`` (seed from the first row) or ``"auto"`` (reset when
-    ``estimator.warmup_s`` is 0, else log).
+    ``estimator.warmup_s`` is 0, else log). ``calibration``: the level calibration the
+    log's estimator applied (None: no offsets).
 
     Raises
     ------
@@ -87,6 +72,8 @@ def replay_estimator(rows: np.ndarray, params: Params, controller: str = "lqr",
     if init == "auto":
         init = "reset" if params.estimator.warmup_s == 0 else "log"
     est = Estimator(params)
+    if calibration is not None:
+        calibration.apply(est)
     ctrl = make_controller(controller, params)
     n = len(rows)
     x = np.full((n, 6), np.nan)
@@ -95,7 +82,8 @@ def replay_estimator(rows: np.ndarray, params: Params, controller: str = "lqr",
     enc_rw, enc_wh = rows["enc_rw"], rows["enc_wheel"]
     first = 0
     if init == "log":
-        _seed_from_row(est, rows[0], params)
+        n_warm = round(params.estimator.warmup_s / params.timing.control_dt)
+        est.seed(x_log[0], imu[0], int(enc_rw[0]), int(enc_wh[0]), updates=n_warm + 1)
         x[0] = x_log[0]
         u[0] = np.asarray(ctrl(x_log[0]), dtype=float)
         first = 1
@@ -136,16 +124,31 @@ def parity_metrics(x_twin: np.ndarray, u_twin: np.ndarray, rows: np.ndarray,
     return out, notes
 
 
+def calibration_note(calibration: Calibration | None, params: Params) -> str:
+    """One line on the level calibration a replay applies."""
+    if calibration is None:
+        if params.estimator.calibration_s > 0:
+            return ("calibration: none in the log; replayed without level offsets (the "
+                    "twin's loop calibrates for estimator.calibration_s = "
+                    f"{params.estimator.calibration_s:g} s: expect angle and rate offsets)")
+        return "calibration: none (estimator.calibration_s = 0)"
+    lvl = np.degrees(calibration.level_offset)
+    gyr = np.degrees(calibration.gyro_offset)
+    return (f"calibration ({calibration.source}): level roll {lvl[0]:+.3f} deg, pitch "
+            f"{lvl[1]:+.3f} deg; gyro zero rate x {gyr[0]:+.3f} deg/s, y {gyr[1]:+.3f} deg/s")
+
+
 def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarray, *,
-        controller: str = "lqr") -> tuple[list[Metric], dict[str, np.ndarray], list[str],
-                                          dict[str, Any]]:
+        controller: str = "lqr", calibration: Calibration | None = None
+        ) -> tuple[list[Metric], dict[str, np.ndarray], list[str], dict[str, Any]]:
     """Estimator mode: metrics, aligned table, notes, extras."""
-    x, u, init = replay_estimator(rows, params, controller)
+    x, u, init = replay_estimator(rows, params, controller, calibration=calibration)
     metrics, notes = parity_metrics(x, u, rows, thresholds)
     prec = "float32" if params.estimator.float32 else "float64"
     notes.insert(0, f"estimator: {prec}, controller {controller}, "
                  + ("started from reset at row 0" if init == "reset" else
                     "seeded from the logged estimate at row 0 (warm-up not logged)"))
+    notes.insert(1, calibration_note(calibration, params))
     table: dict[str, np.ndarray] = {"t_s": t_s, "t_us": rows["t_us"].astype(np.int64),
                                     "seq": rows["seq"].astype(np.int64)}
     for j, s in enumerate(runlog.STATE_NAMES):
@@ -154,4 +157,5 @@ def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarra
     for j, s in enumerate(runlog.INPUT_NAMES):
         table[f"real.{s}"] = rows[s].astype(float)
         table[f"twin.{s}"] = u[:, j]
-    return metrics, table, notes, {"init": init}
+    return metrics, table, notes, {
+        "init": init, "calibration": None if calibration is None else calibration.to_json()}

@@ -2,9 +2,9 @@
 
 Expected values: the twin's own sensed log holds the estimates and duties its estimator
 and controller produced from the logged readings, so replaying the readings through the
-same code must reproduce them bit for bit in float64 (no tolerance); seeded from the
-first row (warm-up not logged) the covariance recursion is data-independent, so the
-replay is still exact.
+same code must reproduce them bit for bit in float64 (no tolerance), given the twin's
+level calibration offsets; seeded from the first row (warm-up not logged) the covariance
+recursion is data-independent, so the replay is still exact.
 """
 
 from __future__ import annotations
@@ -15,8 +15,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from telemetry import emulator, wire
 from telemetry.cli import main
-from telemetry.replay import ReplayError, from_table, replay
+from telemetry.replay import ReplayError, calibration, from_table, load_log, replay
+from telemetry.replay.calibration import twin_calibration
 from telemetry.replay.parity import replay_estimator
 from twin import runlog
 from twin.loop import simulate
@@ -27,29 +29,57 @@ EXAMPLE = Path(__file__).resolve().parents[2] / "examples/logs/perturbed-rw-iner
 
 @pytest.mark.parametrize("warmup", [0.0, 1.0])
 def test_twin_log_reproduced_exactly_in_float64(warmup):
-    # The level calibration's offsets are not carried in the log yet (docs/replay.md), so
-    # this twin log is made without one, as a firmware without calibration would.
-    p = Params().replace({"estimator.warmup_s": warmup, "estimator.calibration_s": 0.0})
+    # default level calibration (1 s) on: the twin's own offsets are applied
+    p = Params().replace({"estimator.warmup_s": warmup})
+    assert p.estimator.calibration_s > 0
     rows = simulate(p, seconds=2.0, seed=3).rows
-    x, u, init = replay_estimator(rows, p)
+    cal = twin_calibration(p, seed=3)
+    assert np.all(cal.level_offset != 0) and np.all(cal.gyro_offset != 0)
+    x, u, init = replay_estimator(rows, p, calibration=cal)
     assert init == ("reset" if warmup == 0 else "log")
     np.testing.assert_array_equal(x, runlog.states(rows, "est"))
     np.testing.assert_array_equal(u, np.column_stack([rows["duty_rw"], rows["duty_wheel"]]))
-    r = replay(from_table(rows), "estimator", p)
+    r = replay(from_table(rows, calibration=cal), "estimator", p)
     assert r.passed
     assert r.metric("estimator.roll.max_abs").value == 0.0
     assert r.metric("estimator.roll.first_divergence").value == -1
+    # without the offsets the replay is off by them, and says why
+    r0 = replay(from_table(rows), "estimator", p)
+    assert r0.metric("estimator.roll.max_abs").value > 0.0
+    assert any("none in the log" in n for n in r0.notes)
 
 
 def test_float32_mode_matches_float32_firmware_not_float64():
-    p32 = Params().replace({"estimator.float32": True, "estimator.warmup_s": 0.0,
-                            "estimator.calibration_s": 0.0})
+    p32 = Params().replace({"estimator.float32": True, "estimator.warmup_s": 0.0})
     rows = simulate(p32, seconds=1.0, seed=4).rows
-    x32, _, _ = replay_estimator(rows, p32)
+    cal = twin_calibration(p32, seed=4)
+    x32, _, _ = replay_estimator(rows, p32, calibration=cal)
     np.testing.assert_array_equal(x32, runlog.states(rows, "est"))
-    x64, _, _ = replay_estimator(rows, p32.replace({"estimator.float32": False}))
+    x64, _, _ = replay_estimator(rows, p32.replace({"estimator.float32": False}),
+                                 calibration=cal)
     diff = np.nanmax(np.abs(x64 - runlog.states(rows, "est")))
     assert 0.0 < diff < 1e-3  # single-precision rounding, visible but small
+
+
+def test_calibration_travels_in_the_header(tmp_path):
+    # emulator header -> journal -> load_log: the four offsets come back (float32)
+    p = Params()
+    cal = twin_calibration(p, seed=5)
+    rows = simulate(p, seconds=1.0, seed=5).rows
+    header = emulator.header_from_twin(p, (cal.level_offset, cal.gyro_offset))
+    assert set(wire.CALIBRATION_KEYS) <= set(header.params)
+    path = tmp_path / "log.bin"
+    emulator.emulate(iter(rows), emulator.FileSink(path), header=header, speed=0.0)
+    log = load_log(path)
+    assert log.calibration is not None and log.calibration.source == "header"
+    np.testing.assert_allclose(log.calibration.level_offset, cal.level_offset, rtol=1e-6)
+    np.testing.assert_allclose(log.calibration.gyro_offset, cal.gyro_offset, rtol=1e-6)
+    r = replay(log, "estimator", p)
+    # float32 on the wire (estimates and offsets): parity to float32 rounding
+    assert r.passed, [m.name for m in r.failed]
+    assert r.metric("estimator.roll.max_abs").value < 1e-6
+    # a header without them (an older firmware) still decodes; no calibration is known
+    assert calibration.from_header(wire.HeaderInfo()) is None
 
 
 def test_true_state_log_has_no_estimate():
