@@ -98,7 +98,8 @@ def replay(log: ReplayLog, mode: str, params: Params | None = None,
         if delay:
             notes.append(f"plant: duties delayed by the estimated lag, {delay / 1e3:.2f} ms")
         m, table, n, pred = plantmode.run(rows, params, thresholds, t_s, delay_us=delay,
-                                          max_windows=max_windows)
+                                          max_windows=max_windows,
+                                          calibration=log.calibration)
         extra["prediction"] = pred
     elif mode == "estimator":
         from telemetry.replay import parity

@@ -60,22 +60,21 @@ DEFAULT_THRESHOLDS: dict[str, float | bool] = {
 
 MEASURED_PLANT_THRESHOLDS: dict[str, float | bool] = {
     "plant.*": False,
-    "plant.rw_speed.h10ms.fit_pct": 72.0,
-    "plant.rw_speed.h50ms.fit_pct": 94.0,
-    "plant.rw_speed.h100ms.fit_pct": 96.5,
-    "plant.rw_speed.h200ms.fit_pct": 98.2,
-    "plant.roll_rate.h10ms.fit_pct": 76.0,
+    "plant.rw_speed.h50ms.fit_pct": 88.0,
     "plant.roll_rate.h50ms.fit_pct": 80.0,
-    "plant.roll_rate.h100ms.fit_pct": 80.0,
-    "plant.roll_rate.h200ms.fit_pct": 79.0,
+    "plant.roll_rate.h100ms.fit_pct": 79.0,
+    "sensors.gyro_x.fit_pct": 71.0,
 }
 """Plant defaults for logs without a true state (the reference rebuilt from measurements,
-:func:`telemetry.replay.plant.reference_states`): only the channels measured with
-little lag gate (reaction wheel speed from the encoder, roll rate from the gyro); the
-Kalman angles and the pitch channels carry the estimator's own error, reported only.
-Set between the nominal twin's sensed logs (seeds 1, 2, 7: rw_speed fit >= 81.5, 96.9,
-98.1, 99.1 %; roll_rate >= 78.4, 86.0, 86.2, 81.2 %) and the +15 % J_r example robot
-(<= 65.9, 90.1, 94.4, 97.0 %; <= 74.7, 76.3, 76.9, 77.0 %)."""
+:func:`telemetry.replay.plant.reference_states`): only channels measured with little lag
+can gate (reaction wheel speed from the encoder, roll rate from the estimate and the raw
+x gyro); the Kalman angles and the pitch channels carry the estimator's own error and are
+reported only. Derived (docs/replay.md) from emulator logs of the nominal twin with the
+default (derived-model) gains, seeds 1-10, against the example robot (+15 % J_r, backlash,
+gyro bias), seeds 1-5 and 7: a metric gates only where the nominal minimum beats the
+perturbed maximum by at least 3 points, at the midpoint rounded down to 0.5 (nominal min /
+perturbed max: rw_speed h50 90.2 / 86.1; roll_rate h50 83.5 / 77.0, h100 82.7 / 75.9;
+gyro_x 75.8 / 66.8 %). Nominal seeds 11-20, not used to set them, all pass."""
 
 AT_LEAST_SUFFIXES = (".fit_pct", ".peak")
 

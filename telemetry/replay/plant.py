@@ -59,6 +59,12 @@ class PlantPrediction:
         Windows that could not be formed, by reason (e.g. ``gap``).
     wall_s
         Wall time spent simulating [s].
+    omega_body
+        Twin body angular velocity in the body frame [rad/s], (W, H + 1, 3), at the same
+        instants as ``predicted`` (what its gyro would read; :mod:`.sensorcmp`).
+    joint_angles
+        Twin joint angles (reaction wheel, travel wheel relative to the body) [rad],
+        (W, H + 1, 2) (what its encoders would count).
     """
 
     starts: np.ndarray
@@ -69,6 +75,8 @@ class PlantPrediction:
     skipped: dict[str, int]
     wall_s: float
     control_dt_us: int
+    omega_body: np.ndarray | None = None
+    joint_angles: np.ndarray | None = None
 
     @property
     def simulated_s(self) -> float:
@@ -200,6 +208,14 @@ def predict_windows(rows: np.ndarray, params: Params, starts: np.ndarray, steps:
     torques = np.full((len(starts), steps, 2), np.nan)
     ref = np.stack([x_ref[s : s + steps + 1] for s in starts]) if len(starts) else np.zeros(
         (0, steps + 1, 6))
+    omega_b = np.full((len(starts), steps + 1, 3), np.nan)
+    joints = np.full((len(starts), steps + 1, 2), np.nan)
+
+    def sense(w: int, k: int) -> None:
+        kin = sim.body_kinematics()
+        omega_b[w, k] = kin.rotation.T @ kin.omega
+        joints[w, k] = sim.joint_angles()
+
     shift = delay_us / phys_us  # physics steps
     t0 = time.perf_counter()
     try:
@@ -207,6 +223,7 @@ def predict_windows(rows: np.ndarray, params: Params, starts: np.ndarray, steps:
             sim.reset(x_ref[s])
             y = lpf0[s] if shift == 0 else lpf0[max(0, s - math.ceil(delay_us / dt_us))]
             pred[w, 0] = x_ref[s]
+            sense(w, 0)
             try:
                 for k in range(steps):
                     acc = np.zeros(2)
@@ -224,13 +241,14 @@ def predict_windows(rows: np.ndarray, params: Params, starts: np.ndarray, steps:
                         acc += (tau_rw, tau_wh)
                     torques[w, k] = acc / n_sub
                     pred[w, k + 1] = sim.true_state()
+                    sense(w, k + 1)
             except SimulationError:
                 skipped["sim_error"] = skipped.get("sim_error", 0) + 1
     finally:
         if own:
             sim.close()
     return PlantPrediction(starts, pred, ref, kind, torques, skipped,
-                           time.perf_counter() - t0, dt_us)
+                           time.perf_counter() - t0, dt_us, omega_b, joints)
 
 
 def horizon_steps(horizons_ms: tuple[int, ...], control_dt_us: int) -> list[int]:

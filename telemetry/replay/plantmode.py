@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from telemetry.replay import plant
+from telemetry.replay import plant, sensorcmp
+from telemetry.replay.calibration import Calibration
 from telemetry.replay.metrics import Metric, Thresholds, error_stats
 from twin import runlog
 from twin.params import Params
@@ -32,11 +33,15 @@ def plant_metrics(pred: plant.PlantPrediction, thresholds: Thresholds,
 
 
 def aligned_table(rows: np.ndarray, pred: plant.PlantPrediction, t_s: np.ndarray,
-                  params: Params) -> dict[str, np.ndarray]:
+                  params: Params, readings: tuple[np.ndarray, np.ndarray] | None = None
+                  ) -> dict[str, np.ndarray]:
     """One row per log row: ``real.*`` logged, ``twin.*`` the window's prediction.
 
     ``window`` is the window a row's twin values come from (-1: none) and ``k_steps``
-    how many control periods after that window's restart the row is.
+    how many control periods after that window's restart the row is. ``readings``,
+    the logged (n, 4) and twin (W, H + 1, 4) sensor readings of
+    :func:`telemetry.replay.sensorcmp.sensor_metrics`, add ``real.``/``twin.`` columns
+    ``gyro_x``, ``gyro_y`` [counts] and ``enc_rw``, ``enc_wheel`` [count increments].
     """
     n = len(rows)
     x_ref, _ = plant.reference_states(rows, params)
@@ -47,6 +52,7 @@ def aligned_table(rows: np.ndarray, pred: plant.PlantPrediction, t_s: np.ndarray
     for name in ("duty_rw", "duty_wheel", "torque_rw", "torque_wheel"):
         table[f"real.{name}"] = rows[name].astype(float)
     twin = np.full((n, 6), np.nan)
+    sens = np.full((n, 4), np.nan)
     tq = np.full((n, 2), np.nan)
     window = np.full(n, -1, dtype=np.int64)
     kk = np.full(n, -1, dtype=np.int64)
@@ -58,6 +64,8 @@ def aligned_table(rows: np.ndarray, pred: plant.PlantPrediction, t_s: np.ndarray
             if i >= n or (window[i] >= 0 and k == steps):
                 continue
             twin[i] = pred.predicted[w, k]
+            if readings is not None:
+                sens[i] = readings[1][w, k]
             if k < steps:
                 tq[i] = pred.torques[w, k]
             window[i] = w
@@ -65,15 +73,23 @@ def aligned_table(rows: np.ndarray, pred: plant.PlantPrediction, t_s: np.ndarray
     for j, s in enumerate(runlog.STATE_NAMES):
         table[f"twin.{s}"] = twin[:, j]
     table["twin.torque_rw"], table["twin.torque_wheel"] = tq[:, 0], tq[:, 1]
+    if readings is not None:
+        for j, ch in enumerate(sensorcmp.CHANNELS):
+            table[f"real.{ch}"] = readings[0][:, j]
+            table[f"twin.{ch}"] = sens[:, j]
     table["window"] = window
     table["k_steps"] = kk
     return table
 
 
 def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarray, *,
-        delay_us: float = 0.0, max_windows: int | None = None, stride: int | None = None
+        delay_us: float = 0.0, max_windows: int | None = None, stride: int | None = None,
+        calibration: Calibration | None = None
         ) -> tuple[list[Metric], dict[str, np.ndarray], list[str], plant.PlantPrediction]:
-    """Plant replay of a whole log: metrics, aligned table, notes, the raw prediction."""
+    """Plant replay of a whole log: metrics, aligned table, notes, the raw prediction.
+
+    ``calibration``: the log's level calibration, removed from the logged gyro counts in
+    the sensor comparison (:mod:`telemetry.replay.sensorcmp`)."""
     pred = plant.predict(rows, params, delay_us=delay_us, max_windows=max_windows,
                          stride=stride)
     notes = [f"plant: {len(pred.starts)} windows of {max(plant.HORIZONS_MS)} ms, restarted "
@@ -96,4 +112,23 @@ def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarra
         thresholds = thresholds.measured_profile()
     metrics = plant_metrics(pred, thresholds)
     metrics.append(thresholds.metric("plant.windows", float(len(pred.starts)), "-"))
-    return metrics, aligned_table(rows, pred, t_s, params), notes, pred
+    readings = None
+    if _has_readings(rows):
+        sm, logged, twin = sensorcmp.sensor_metrics(rows, pred, params, thresholds,
+                                                    calibration)
+        metrics += sm
+        readings = (logged, twin)
+        notes.append("sensors: twin gyro (body rates x nominal scale) and encoder "
+                     "increments vs the logged raw readings; gyro "
+                     + ("corrected by the log's zero-rate offsets" if calibration is not None
+                        else "uncorrected (no calibration known: offsets show as bias)"))
+    return metrics, aligned_table(rows, pred, t_s, params, readings), notes, pred
+
+
+def _has_readings(rows: np.ndarray) -> bool:
+    """Whether the log has raw IMU and encoder readings (a sensed or field log)."""
+    if not len(rows):
+        return False
+    est = runlog.states(rows, "est")
+    # a true-state twin log has zero readings and NaN estimates
+    return bool(np.all(np.isfinite(est[0]))) or bool(np.any(rows["imu_gx"] != 0))

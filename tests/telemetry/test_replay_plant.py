@@ -15,8 +15,9 @@ import json
 import numpy as np
 import pytest
 
-from telemetry.replay import Thresholds, from_table, replay, write_report
-from telemetry.replay.example import PERTURBATION
+from telemetry.replay import Thresholds, from_table, load_log, replay, write_report
+from telemetry.replay.calibration import twin_calibration
+from telemetry.replay.example import PERTURBATION, make_example
 from twin.loop import simulate
 from twin.params import ParameterError, Params
 
@@ -83,3 +84,33 @@ def test_gap_in_log_is_reported_not_raised(nominal_log):
     r = replay(from_table(rows), "plant", NOMINAL)
     assert r.metric("plant.windows").value >= 8
     assert any("gap" in n or "windows" in n for n in r.notes)
+
+
+def test_sensor_comparison_reported(nominal_log):
+    # the twin predicts itself; encoders count the same joint motion (quantization
+    # only: |increment error| <= 1 count), the gyro sees noise, DLPF lag and scale error
+    cal = twin_calibration(NOMINAL, seed=0)
+    r = replay(from_table(nominal_log, calibration=cal), "plant", NOMINAL)
+    names = {m.name for m in r.metrics}
+    for ch in ("gyro_x", "gyro_y", "enc_rw", "enc_wheel"):
+        assert {f"sensors.{ch}.{s}" for s in ("rmse", "max", "bias", "fit_pct")} <= names
+        assert r.metric(f"sensors.{ch}.fit_pct").threshold is None  # reported only
+    assert r.metric("sensors.enc_rw.max").value <= 1.0 + 1e-9
+    assert abs(r.metric("sensors.enc_rw.bias").value) < 0.05
+    assert r.metric("sensors.gyro_x.fit_pct").value > 80.0
+    assert {"real.gyro_x", "twin.gyro_x", "real.enc_rw", "twin.enc_rw"} <= set(r.table)
+    # without the zero-rate offsets the calibrated-away gyro offset shows up as bias
+    raw = replay(from_table(nominal_log), "plant", NOMINAL)
+    lsb = NOMINAL.imu.gyro_lsb_per_rad_s
+    shift = raw.metric("sensors.gyro_y.bias").value - r.metric("sensors.gyro_y.bias").value
+    assert shift == pytest.approx(-cal.gyro_offset[1] * lsb, rel=0.05)
+
+
+def test_field_logs_nominal_passes_perturbed_fails(tmp_path):
+    # emulator journals (no true state: measured-reference thresholds). Seed 11 is not
+    # one of the seeds the thresholds were set on (docs/replay.md).
+    nominal = tmp_path / "nominal.journal"
+    make_example(nominal, seed=11, perturbed=False)
+    r = replay(load_log(nominal), "plant", NOMINAL)
+    assert r.passed, [(m.name, m.value) for m in r.failed]
+    assert r.metric("sensors.gyro_x.fit_pct").threshold == 71.0
