@@ -4,8 +4,9 @@
 
 Logged seconds replayed per wall second. The plant figure counts the simulated seconds
 (windows x 200 ms, non-overlapping, so about the log's length) and includes the
-PyBullet world's construction; the estimator figure is the filterpy-based Kalman filter
-plus the controller on every logged row.
+PyBullet world's construction and the sensor comparison's readings; the estimator figure
+is the filterpy-based Kalman filter (with the run's level calibration applied) plus the
+controller on every logged row.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import json
 import time
 
 from telemetry.replay import plant
+from telemetry.replay.calibration import twin_calibration
 from telemetry.replay.parity import replay_estimator
 from twin.loop import simulate
 from twin.params import Params
@@ -28,8 +30,9 @@ def main() -> None:
     p = Params()
     rows = simulate(p, seconds=args.seconds, seed=1).rows
     logged = len(rows) * p.timing.control_dt
+    cal = twin_calibration(p, seed=1)
     t0 = time.perf_counter()
-    replay_estimator(rows, p)
+    replay_estimator(rows, p, calibration=cal)
     est_rt = logged / (time.perf_counter() - t0)
     t0 = time.perf_counter()
     pred = plant.predict(rows, p)
