@@ -51,7 +51,14 @@ def cmd_emulate(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise CliError(str(exc)) from None
     link = emulator.Link(baud=args.baud, tx_buffer=args.tx_buffer)
-    header = emulator.header_from_twin()
+    calibration = None
+    if args.source == "twin":
+        from telemetry.replay.calibration import twin_calibration
+        from twin.params import Params
+
+        cal = twin_calibration(Params(), args.seed)
+        calibration = (cal.level_offset, cal.gyro_offset)
+    header = emulator.header_from_twin(calibration=calibration)
     rows = _rows(args.source, args.seconds, args.seed)
     sink: emulator.Sink
     if args.out:

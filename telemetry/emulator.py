@@ -368,13 +368,24 @@ def play(
     return st
 
 
-def header_from_twin(params: Any = None) -> wire.HeaderInfo:
-    """The header the emulated firmware sends: the twin's control period, LQR gain and
-    sensor scales.
+def calibration_params(level_offset: Any, gyro_offset: Any) -> dict[str, float]:
+    """Header parameters (:data:`telemetry.wire.CALIBRATION_KEYS`) for a level calibration:
+    accelerometer (roll, pitch) upright [rad] and gyro (x, y) zero-rate offsets [rad/s]."""
+    values = [*np.asarray(level_offset, dtype=float).reshape(2),
+              *np.asarray(gyro_offset, dtype=float).reshape(2)]
+    return dict(zip(wire.CALIBRATION_KEYS, map(float, values), strict=True))
+
+
+def header_from_twin(params: Any = None, calibration: Any = None) -> wire.HeaderInfo:
+    """The header the emulated firmware sends: the twin's control period, LQR gain,
+    sensor scales and (when given) its level calibration.
 
     ``params`` is a ``twin.params.Params`` (default: the paper's). The gain is the one the
     twin's controller uses (``twin.lqr.lqr_gain``). Parameters: ``acc_lsb_g`` [counts/g],
     ``gyro_lsb_dps`` [counts/(deg/s)], ``enc_cpr_rw``, ``enc_cpr_whl`` [counts/rev].
+    ``calibration``, a ``(level_offset, gyro_offset)`` pair (what
+    :meth:`twin.estimator.Estimator.calibration` returns), adds the level calibration
+    parameters (:func:`calibration_params`).
     """
     import math
 
@@ -393,6 +404,8 @@ def header_from_twin(params: Any = None) -> wire.HeaderInfo:
     if enc is not None:
         values["enc_cpr_rw"] = float(enc.rw_counts_per_rev)
         values["enc_cpr_whl"] = float(enc.wheel_counts_per_rev)
+    if calibration is not None:
+        values.update(calibration_params(*calibration))
     return wire.HeaderInfo(
         control_dt_us=int(p.timing.control_dt_us),
         firmware="twin-emulator",

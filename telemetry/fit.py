@@ -28,16 +28,15 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from scipy.optimize import least_squares
 
-from telemetry.replay import plant
-from telemetry.replay.api import ReplayError
-from telemetry.replay.logs import ReplayLog
 from twin.params import ParameterError, Params
-from twin.simulation import Simulation
+
+if TYPE_CHECKING:
+    from telemetry.replay.logs import ReplayLog
+    from twin.simulation import Simulation
 
 DEFAULT_FREE: tuple[str, ...] = ("robot.rw_inertia", "motor_rw.viscous_friction")
 """Free parameters by default: the reaction wheel's inertia and its motor's friction."""
@@ -138,6 +137,13 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
     FitError
         Unknown or non-numeric parameter, or too few usable windows.
     """
+    # Heavy imports here, so that ``telemetry --help`` and ``ports`` start fast.
+    from scipy.optimize import least_squares
+
+    from telemetry.replay import plant
+    from telemetry.replay.api import ReplayError
+    from twin.simulation import Simulation
+
     base = params or Params()
     flat = base.flat()
     free = list(dict.fromkeys(free))

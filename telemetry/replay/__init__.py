@@ -2,24 +2,34 @@
 
 Library entry points: :func:`load_log`, :func:`replay`, :func:`write_report`; parameter
 fitting is :mod:`telemetry.fit`. See ``docs/replay.md``.
+
+The names below load on first use (PEP 562), so that ``telemetry`` commands which do not
+replay (``ports``, ``record``) start without importing SciPy.
 """
 
-from telemetry.replay.api import ReplayError, replay
-from telemetry.replay.logs import ReplayLog, from_table, load_log
-from telemetry.replay.metrics import ThresholdError, Thresholds, load_thresholds
-from telemetry.replay.report import write_report
-from telemetry.replay.result import MODES, ReplayResult
+from __future__ import annotations
 
-__all__ = [
-    "MODES",
-    "ReplayError",
-    "ReplayLog",
-    "ReplayResult",
-    "ThresholdError",
-    "Thresholds",
-    "from_table",
-    "load_log",
-    "load_thresholds",
-    "replay",
-    "write_report",
-]
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "ReplayError": "telemetry.replay.api",
+    "replay": "telemetry.replay.api",
+    "ReplayLog": "telemetry.replay.logs",
+    "from_table": "telemetry.replay.logs",
+    "load_log": "telemetry.replay.logs",
+    "ThresholdError": "telemetry.replay.metrics",
+    "Thresholds": "telemetry.replay.metrics",
+    "load_thresholds": "telemetry.replay.metrics",
+    "write_report": "telemetry.replay.report",
+    "MODES": "telemetry.replay.result",
+    "ReplayResult": "telemetry.replay.result",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'telemetry.replay' has no attribute {name!r}")
+    return getattr(importlib.import_module(_EXPORTS[name]), name)

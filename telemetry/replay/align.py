@@ -36,7 +36,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import stats
 
 from twin.params import Params
 
@@ -215,6 +214,8 @@ def estimate_drift(t_us: np.ndarray, host_s: np.ndarray | None,
         keep_h.append(host[j] - h0)
     if len(keep_t) < 2:
         return Drift(float("nan"), 1.0, float(h0 + np.min(lat)), len(keep_t))
+    from scipy import stats  # here: importing scipy.stats costs ~1 s at start-up
+
     res = stats.theilslopes(keep_h, keep_t)
     slope = float(res.slope)
     return Drift((1.0 / slope - 1.0) * 1e6, slope, float(h0 + res.intercept), len(keep_t))
