@@ -64,6 +64,20 @@ def test_cases_run_settings_and_base():
     assert spec.points[2].values["motor_rw.lpf_cutoff"] == Params().motor_rw.lpf_cutoff
 
 
+def test_sensors_and_gain_source_can_be_axes():
+    from twin.loop import SENSOR_MODES
+    from twin.study.spec import SENSORS
+
+    assert SENSORS == SENSOR_MODES
+    spec = spec_of(vary=[{"name": "lqr.gain_source", "values": ["derived", "printed"]},
+                         {"name": "sensors", "values": list(SENSOR_MODES)}])
+    assert len(spec.points) == 6
+    p = spec.points[5]
+    assert p.settings["sensors"] == "truth" and p.overrides == {"lqr.gain_source": "printed"}
+    with pytest.raises(SpecError, match="sensors"):
+        spec_of(vary=[{"name": "sensors", "values": ["gy86", "perfect"]}])
+
+
 def test_integer_parameters_stay_integers():
     spec = spec_of(vary=[{"name": "timing.solver_iterations", "values": [20, 50.0]}])
     assert [type(p.values["timing.solver_iterations"]) for p in spec.points] == [int, int]

@@ -8,7 +8,7 @@ A spec is a TOML file::
     roll0_deg = -5.0             # initial roll [deg]
     pitch0_deg = 5.0             # initial pitch [deg]
     controller = "lqr"           # lqr | pid | survey-lqr (twin.controllers)
-    sensors = "gy86"             # gy86 (MPU-6050 and encoder models) | ideal
+    sensors = "gy86"             # gy86 (MPU-6050 and encoder models) | ideal | truth
     seeds = 4                    # runs per point: seeds 0..3 (or an explicit list)
     seed = 1                     # spec seed: random draws (and nothing else)
     samples = 20                 # joint draws of the random parameters (if any)
@@ -75,7 +75,8 @@ RUN_SETTINGS: dict[str, type | tuple[type, ...]] = {
 }
 """Run-level settings a spec may set in ``[study]`` or vary like a parameter."""
 
-SENSORS = ("gy86", "ideal")
+SENSORS = ("gy86", "ideal", "truth")
+"""The sensor modes of :func:`twin.loop.simulate` (``twin.loop.SENSOR_MODES``)."""
 _STUDY_KEYS = {"name", "description", "seeds", "seed", "samples", "params", "plot_metrics",
                "scenario", *RUN_SETTINGS}
 _DEFAULTS: dict[str, Any] = {"seconds": 5.0, "roll0_deg": -5.0, "pitch0_deg": 5.0,
