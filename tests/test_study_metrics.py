@@ -45,6 +45,21 @@ def test_rms_of_a_sine_and_saturation_time():
     assert m["peak_roll_deg"] == pytest.approx(2.0, rel=1e-3)
     assert m["saturation_rw_s"] == pytest.approx(37 * TS)
     assert m["saturation_wheel_s"] == pytest.approx(3 * TS)
+    # t >= 1 s: 3 whole periods of the sine, none of the saturated steps
+    assert m["rms_roll_after_1s_deg"] == pytest.approx(2.0 / math.sqrt(2), rel=1e-9)
+    assert m["rms_pitch_after_1s_deg"] == 0.0 and m["saturation_rw_after_1s_frac"] == 0.0
+
+
+def test_after_1s_figures_see_only_the_steady_part():
+    rows = log(300)
+    rows["true_roll"][:100] = np.deg2rad(5.0)  # the initial tilt, gone at 1 s
+    rows["true_roll"][100:] = np.deg2rad(0.5)
+    rows["duty_rw"][150:225] = 1.0  # saturated for 75 of the 200 steady steps
+    m = run_metrics(rows, fell=False, seconds=3.0, params=P)
+    assert m["rms_roll_after_1s_deg"] == pytest.approx(0.5)
+    assert m["saturation_rw_after_1s_frac"] == pytest.approx(75 / 200)
+    assert math.isnan(run_metrics(rows, fell=True, seconds=3.0,
+                                  params=P)["rms_roll_after_1s_deg"])
 
 
 def test_a_fall_has_its_time_and_no_settling_time():

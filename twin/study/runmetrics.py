@@ -19,6 +19,11 @@ SATURATION_FRACTION = 0.999
 """A step is saturated when |duty| ≥ 0.999 (the PWM limit is 1) or the step's mean motor
 torque reaches 0.999 × ``max_torque`` (the gearbox limit of :mod:`twin.motor`)."""
 
+STEADY_AFTER_S = 1.0
+"""The ``*_after_1s`` figures use the steps at t ≥ 1 s: the paper's ±5° start has been
+recovered by then (it settles in about 0.5 s), so what is left is the loop's own residual
+motion, e.g. a limit cycle."""
+
 METRICS: dict[str, str] = {
     "balanced": "1 if the run lasted its full time without falling, else 0",
     "time_to_fall_s": "time of the first step beyond run.fall_angle_deg [s]; NaN if balanced",
@@ -27,6 +32,8 @@ METRICS: dict[str, str] = {
     "settling_pitch_s": "2 % settling time of pitch [s]; NaN if fell or never settled",
     "rms_roll_deg": "RMS roll over the run [deg]",
     "rms_pitch_deg": "RMS pitch over the run [deg]",
+    "rms_roll_after_1s_deg": "RMS roll over t >= 1 s [deg]; NaN if fell or shorter",
+    "rms_pitch_after_1s_deg": "RMS pitch over t >= 1 s [deg]; NaN if fell or shorter",
     "peak_roll_deg": "max |roll| [deg]",
     "peak_pitch_deg": "max |pitch| [deg]",
     "final_roll_deg": "|roll| at the last step [deg]",
@@ -37,6 +44,8 @@ METRICS: dict[str, str] = {
     "peak_duty_wheel": "max |travel wheel duty| [-]",
     "saturation_rw_s": "time the reaction wheel motor is saturated [s]",
     "saturation_wheel_s": "time the travel wheel motor is saturated [s]",
+    "saturation_rw_after_1s_frac": "fraction of the steps at t >= 1 s with the reaction "
+                                   "wheel motor saturated [-]; NaN if fell or shorter",
     "peak_rw_speed_rad_s": "max |reaction wheel speed| relative to the body [rad/s]",
     "energy_j": "mechanical shaft work of both motors, sum over steps of |τ ω| Ts [J]",
     "simulated_s": "simulated time of the run [s]",
@@ -103,6 +112,11 @@ def run_metrics(rows: np.ndarray, *, fell: bool, seconds: float,
     sat_w = (np.abs(duty_w) >= f) | (np.abs(tau_w) >= f * params.motor_wheel.max_torque)
     out["saturation_rw_s"] = float(np.count_nonzero(sat_rw) * ts)
     out["saturation_wheel_s"] = float(np.count_nonzero(sat_w) * ts)
+    steady = t >= STEADY_AFTER_S - 0.5 * ts
+    if not fell and np.any(steady):
+        out["rms_roll_after_1s_deg"] = float(np.sqrt(np.mean(roll[steady] ** 2)))
+        out["rms_pitch_after_1s_deg"] = float(np.sqrt(np.mean(pitch[steady] ** 2)))
+        out["saturation_rw_after_1s_frac"] = float(np.mean(sat_rw[steady]))
     w_rw = rows["true_rw_speed"]
     # travel wheel joint speed relative to the body: θ̇w − ψ̇ (twin.simulation.true_state)
     w_w = rows["true_wheel_speed"] - rows["true_pitch_rate"]
