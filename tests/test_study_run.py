@@ -68,7 +68,8 @@ def test_inline_study_writes_every_output(reference):
     out = result.table.parent
     for name in ("summary.csv", "timing.csv", JOURNAL, "study.json", "spec.toml"):
         assert (out / name).exists(), name
-    assert {p.name for p in result.plots} == {"heatmap.png", "sweep-motor_rw.lpf_cutoff.png"}
+    assert {p.name for p in result.plots} == {"heatmap.png", "heatmap-rms_roll_deg.png",
+                                              "sweep-motor_rw.lpf_cutoff.png"}
     assert "wall_s" not in table  # timings live in timing.csv only
     summary = read_table(result.summary)
     assert summary["n_runs"] == [2, 2, 2, 2]

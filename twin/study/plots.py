@@ -103,8 +103,14 @@ def plot_sweep(spec: Spec, table: Table, summary: Table, x: str, path: Path, *,
     return path
 
 
-def plot_heatmap(spec: Spec, summary: Table, x: str, y: str, path: Path) -> Path:
-    """Success rate over a two-parameter grid (cell text: balanced / completed runs)."""
+def plot_heatmap(spec: Spec, summary: Table, x: str, y: str, path: Path,
+                 metric: str | None = None) -> Path:
+    """Success rate over a two-parameter grid (cell text: balanced / completed runs).
+
+    With ``metric``, the cells are that figure's median over the point's completed runs
+    instead (blank where it is NaN, e.g. a steady-state figure of a point that always fell),
+    with the success count under the value.
+    """
     plt = _pyplot()
     xs = list(dict.fromkeys(summary[x]))
     ys = list(dict.fromkeys(summary[y]))
@@ -112,18 +118,33 @@ def plot_heatmap(spec: Spec, summary: Table, x: str, y: str, path: Path) -> Path
     text = {}
     for i in range(len(summary["point_id"])):
         r, c = ys.index(summary[y][i]), xs.index(summary[x][i])
-        grid[r, c] = summary["success_rate"][i]
-        text[r, c] = f"{summary['n_balanced'][i]}/{summary['n_runs'][i] - summary['n_failed'][i]}"
+        count = f"{summary['n_balanced'][i]}/{summary['n_runs'][i] - summary['n_failed'][i]}"
+        if metric is None:
+            grid[r, c] = summary["success_rate"][i]
+            text[r, c] = count
+        else:
+            grid[r, c] = float(summary[f"{metric}_median"][i])
+            value = "–" if np.isnan(grid[r, c]) else f"{grid[r, c]:.3g}"
+            text[r, c] = f"{value}\n{count}"
     fig, ax = plt.subplots(figsize=(1.0 + 0.9 * len(xs), 1.2 + 0.6 * len(ys)))
-    im = ax.imshow(grid, origin="lower", aspect="auto", vmin=0, vmax=1, cmap="RdYlGn")
+    if metric is None:
+        im = ax.imshow(grid, origin="lower", aspect="auto", vmin=0, vmax=1, cmap="RdYlGn")
+    else:
+        im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
     for (r, c), s in text.items():
-        ax.text(c, r, s, ha="center", va="center", fontsize=7)
+        ax.text(c, r, s, ha="center", va="center", fontsize=7,
+                color="black" if metric is None else "white")
     ax.set_xticks(range(len(xs)), [_fmt(v) for v in xs], rotation=45, ha="right", fontsize=7)
     ax.set_yticks(range(len(ys)), [_fmt(v) for v in ys], fontsize=7)
     ax.set_xlabel(x)
     ax.set_ylabel(y)
-    fig.colorbar(im, ax=ax, label="balanced fraction")
-    ax.set_title(f"{spec.name}: success rate ({len(spec.seeds)} seeds per cell)", fontsize=9)
+    if metric is None:
+        fig.colorbar(im, ax=ax, label="balanced fraction")
+        title = f"{spec.name}: success rate ({len(spec.seeds)} seeds per cell)"
+    else:
+        fig.colorbar(im, ax=ax, label=_label(metric) + " (median)")
+        title = f"{spec.name}: median {metric} ({len(spec.seeds)} seeds; balanced/runs)"
+    ax.set_title(title, fontsize=9)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
@@ -172,8 +193,8 @@ def study_plots(spec: Spec, table: Table, summary: Table, out: Path,
     """The default plots of a study, by its design.
 
     * one axis: the sweep against it (a case axis gets a categorical x);
-    * two single-parameter axes: the success heatmap, and the sweep against the first with
-      one line per value of the second;
+    * two single-parameter axes: the success heatmap, a heatmap of the first metric's
+      median, and the sweep against the first with one line per value of the second;
     * random parameters: a scatter of every run against each of them.
     """
     metrics = tuple(metrics or spec.plot_metrics or DEFAULT_METRICS)
@@ -193,6 +214,8 @@ def study_plots(spec: Spec, table: Table, summary: Table, out: Path,
             len(a.names) == 1 for a in sweep_axes):
         x, y = sweep_axes[0].names[0], sweep_axes[1].names[0]
         paths.append(plot_heatmap(spec, summary, x, y, out / "heatmap.png"))
+        paths.append(plot_heatmap(spec, summary, x, y, out / f"heatmap-{_safe(metrics[0])}.png",
+                                  metric=metrics[0]))
         paths.append(plot_sweep(spec, table, summary, x, out / f"sweep-{_safe(x)}.png",
                                 metrics=metrics, group=y))
     return paths
