@@ -43,11 +43,37 @@ class InlineBackend:
             yield run_one(run)
 
 
-class ProcessBackend:
-    """A local pool of ``workers`` processes, started with ``spawn``.
+PRELOAD = ("twin.study.execute", "twin.loop")
+"""What a worker imports before its first run: PyBullet, SciPy and python-control (which
+imports matplotlib.pyplot) cost about 1–2 s on an idle core and many more on a loaded
+one."""
 
-    ``spawn`` (not ``fork``) gives each worker a fresh interpreter: PyBullet and BLAS
-    threads are not fork-safe, and spawn behaves the same on Linux, macOS and Windows.
+
+def pool_context(method: str | None = None) -> multiprocessing.context.BaseContext:
+    """``forkserver`` with :data:`PRELOAD` imported once where available, else ``spawn``
+    (``method`` forces one of the two).
+
+    The fork server is a fresh interpreter (not a fork of this process) that imports the
+    heavy modules once; workers are forked from it, warm, before any PyBullet client
+    exists. With ``spawn`` every worker pays the imports itself. Results do not depend on
+    it: a run builds its own client and generators from its spec either way.
+    """
+    if method not in (None, "forkserver", "spawn"):
+        raise BackendError(f"start method: expected forkserver or spawn, got {method!r}")
+    if method != "spawn" and "forkserver" in multiprocessing.get_all_start_methods():
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(list(PRELOAD))
+        return ctx
+    return multiprocessing.get_context("spawn")
+
+
+class ProcessBackend:
+    """A local pool of ``workers`` processes, forked from a clean, warm fork server.
+
+    Workers never fork this process (PyBullet and BLAS threads are not fork-safe): they
+    come from a fork server that has only imported :data:`PRELOAD`
+    (:func:`pool_context`), or are ``spawn``ed fresh interpreters where there is no
+    fork server (Windows).
     At most ``2 × workers`` runs are in flight, so a huge study does not queue every
     spec in memory at once. A worker that dies (a crash in C code) breaks the pool: the
     runs in flight are recorded as failed and the rest go on in a fresh pool.
@@ -55,13 +81,14 @@ class ProcessBackend:
 
     name = "processes"
 
-    def __init__(self, workers: int) -> None:
+    def __init__(self, workers: int, start_method: str | None = None) -> None:
         if workers < 1:
             raise BackendError(f"--workers: expected at least 1, got {workers}")
         self.workers = workers
+        self.start_method = start_method
 
     def map(self, runs: Iterable[RunSpec]) -> Iterator[dict[str, Any]]:
-        ctx = multiprocessing.get_context("spawn")
+        ctx = pool_context(self.start_method)
         todo = list(runs)
         while todo:
             pending: dict[Future[dict[str, Any]], RunSpec] = {}

@@ -108,10 +108,12 @@ def plot_heatmap(spec: Spec, summary: Table, x: str, y: str, path: Path,
     """Success rate over a two-parameter grid (cell text: balanced / completed runs).
 
     With ``metric``, the cells are that figure's median over the point's completed runs
-    instead (blank where it is NaN, e.g. a steady-state figure of a point that always fell),
+    instead (grey where it is NaN, e.g. a steady-state figure of a point that always fell),
     with the success count under the value.
     """
     plt = _pyplot()
+    from matplotlib.patheffects import withStroke
+
     xs = list(dict.fromkeys(summary[x]))
     ys = list(dict.fromkeys(summary[y]))
     grid = np.full((len(ys), len(xs)), np.nan)
@@ -126,14 +128,18 @@ def plot_heatmap(spec: Spec, summary: Table, x: str, y: str, path: Path,
             grid[r, c] = float(summary[f"{metric}_median"][i])
             value = "–" if np.isnan(grid[r, c]) else f"{grid[r, c]:.3g}"
             text[r, c] = f"{value}\n{count}"
-    fig, ax = plt.subplots(figsize=(1.0 + 0.9 * len(xs), 1.2 + 0.6 * len(ys)))
+    fig, ax = plt.subplots(figsize=(1.0 + 0.9 * len(xs) + (0.6 if metric else 0.0),
+                                    1.2 + 0.6 * len(ys)))
     if metric is None:
         im = ax.imshow(grid, origin="lower", aspect="auto", vmin=0, vmax=1, cmap="RdYlGn")
     else:
+        ax.set_facecolor("0.85")  # NaN cells (no figure: every run fell) stay grey
         im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
     for (r, c), s in text.items():
+        light = metric is not None and not np.isnan(grid[r, c])
         ax.text(c, r, s, ha="center", va="center", fontsize=7,
-                color="black" if metric is None else "white")
+                color="white" if light else "black",
+                path_effects=[withStroke(linewidth=1.5, foreground="black")] if light else None)
     ax.set_xticks(range(len(xs)), [_fmt(v) for v in xs], rotation=45, ha="right", fontsize=7)
     ax.set_yticks(range(len(ys)), [_fmt(v) for v in ys], fontsize=7)
     ax.set_xlabel(x)
@@ -143,7 +149,7 @@ def plot_heatmap(spec: Spec, summary: Table, x: str, y: str, path: Path,
         title = f"{spec.name}: success rate ({len(spec.seeds)} seeds per cell)"
     else:
         fig.colorbar(im, ax=ax, label=_label(metric) + " (median)")
-        title = f"{spec.name}: median {metric} ({len(spec.seeds)} seeds; balanced/runs)"
+        title = f"{spec.name}: median {metric}\n({len(spec.seeds)} seeds per cell; balanced/runs)"
     ax.set_title(title, fontsize=9)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
