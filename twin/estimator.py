@@ -71,12 +71,25 @@ def axis_noise(params: Params) -> AxisNoise:
     )
 
 
+def inverse_1x1(s: np.ndarray) -> np.ndarray:
+    """Inverse of a (1, 1) innovation covariance: its elementwise reciprocal.
+
+    Bit-identical to ``np.linalg.inv`` on a 1×1 matrix (LAPACK's LU solve of
+    ``s x = 1`` is the single division ``1 / s``, in the array's precision) without
+    its per-call error-state set-up, which costs more than the rest of a filterpy
+    ``update``. ``s`` is never zero here: R has a positive floor (:func:`axis_noise`).
+    """
+    return np.reciprocal(s)
+
+
 class TiltFilter:
     """One axis's [angle, bias] Kalman filter, a configured filterpy ``KalmanFilter``.
 
     All matrices are set here, once; ``dtype`` float32 mirrors single-precision
     firmware (every array, the identity included, is float32 so numpy keeps the
-    precision through predict and update).
+    precision through predict and update). The measurement is scalar, so the
+    filter's inverse is :func:`inverse_1x1`, and the (1, 1) input and measurement
+    arrays handed to filterpy are allocated once and refilled every step.
     """
 
     def __init__(self, noise: AxisNoise, ts: float, dtype: type = np.float64) -> None:
@@ -89,7 +102,10 @@ class TiltFilter:
         kf.Q = np.diag([noise.q_angle, noise.q_bias]).astype(dtype)
         kf.R = np.array([[noise.r_angle]], dtype=dtype)
         kf._I = np.eye(2, dtype=dtype)
+        kf.inv = inverse_1x1
         self._kf = kf
+        self._u = np.zeros((1, 1), dtype=dtype)
+        self._z = np.zeros((1, 1), dtype=dtype)
         self.reset()
 
     def reset(self) -> None:
@@ -110,10 +126,13 @@ class TiltFilter:
             self.initialized = True
         else:
             # u = (ω_k + ω_{k-1}) / 2 (trapezoid) ; x = F x + B u ;  P = F P Fᵀ + Q
-            u = 0.5 * (dt.type(rate) + dt.type(self._last_rate))
-            kf.predict(u=np.array([[u]], dtype=dt))
-            # y = z - H x ; K = P Hᵀ (H P Hᵀ + R)⁻¹ ; x = x + K y ; Joseph-form P
-            kf.update(np.array([[angle_meas]], dtype=dt))
+            self._u[0, 0] = 0.5 * (dt.type(rate) + dt.type(self._last_rate))
+            kf.predict(u=self._u)
+            # y = z - H x ; K = P Hᵀ (H P Hᵀ + R)⁻¹ ; x = x + K y ; Joseph-form P.
+            # z is already the (dim_z, 1) column, so H is passed to skip filterpy's
+            # reshape; filterpy keeps a deep copy of z, so the buffer can be reused.
+            self._z[0, 0] = angle_meas
+            kf.update(self._z, H=kf.H)
         self._last_rate = rate
         return float(kf.x[0, 0]), float(kf.x[1, 0])
 
