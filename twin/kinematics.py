@@ -15,9 +15,14 @@ import numpy as np
 
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b for 3-vectors (``np.cross`` costs ~50 µs a call in the hot loop; this ~2 µs)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
+    """a × b for (3,) float arrays (``np.cross`` costs ~50 µs a call in the hot loop).
+
+    The products are taken on Python floats (one ``tolist`` each): the same IEEE
+    double operations as on numpy scalars, at a fraction of their per-element cost.
+    """
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def rot_x(a: float) -> np.ndarray:
@@ -48,9 +53,10 @@ def euler_from_rotation(r: np.ndarray) -> tuple[float, float, float]:
 
     The bottom row of R is ``[-cos φ sin ψ, sin φ, cos φ cos ψ]``, independent of yaw.
     """
-    roll = math.atan2(r[2, 1], math.hypot(r[2, 0], r[2, 2]))
-    pitch = math.atan2(-r[2, 0], r[2, 2])
-    yaw = math.atan2(-r[0, 1], r[1, 1])
+    (_, r01, _), (_, r11, _), (r20, r21, r22) = np.asarray(r).tolist()
+    roll = math.atan2(r21, math.hypot(r20, r22))
+    pitch = math.atan2(-r20, r22)
+    yaw = math.atan2(-r01, r11)
     return roll, pitch, yaw
 
 

@@ -36,11 +36,11 @@ import numpy as np
 from twin import kinematics, runlog
 from twin.controllers import make_controller
 from twin.estimator import Estimator
-from twin.motor import DutyFilter, motor_torque
+from twin.motor import DutyFilter, MotorLaw
 from twin.params import Params
 from twin.scenario import Initial, Scenario
 from twin.sensing import ActuatorChain, SensorSuite, spawn_generators
-from twin.simulation import Simulation
+from twin.simulation import BodyKinematics, Simulation
 
 Controller = Callable[[np.ndarray], np.ndarray]
 SENSOR_MODES: tuple[str, ...] = ("gy86", "ideal", "truth")
@@ -92,6 +92,7 @@ class ClosedLoop:
         dt = p.timing.physics_dt
         self.filters = (DutyFilter(p.motor_rw.lpf_cutoff, dt),
                         DutyFilter(p.motor_wheel.lpf_cutoff, dt))
+        self.motors = (MotorLaw(p.motor_rw), MotorLaw(p.motor_wheel))
         self.sim.reset(self.scenario.initial_state() if x0 is None else x0)
         self.act.reset(self.sim.joint_angles())
         self.k = 0
@@ -109,7 +110,7 @@ class ClosedLoop:
             # for the real sensor); the encoder resolution is the one the sensors have.
             enc = p.encoders.ideal() if sensors == "ideal" else p.encoders
             self.estimator = Estimator(dataclasses.replace(p, encoders=enc))
-            self._v_prev = self._point_velocity()[1]
+            self._v_prev = self._point_velocity()
             self._calibrate()
             self._warm_up()
 
@@ -149,23 +150,27 @@ class ClosedLoop:
             reading = self._still_reading(rotation)
             self.estimator.update(reading.imu, reading.enc_rw, reading.enc_wheel)  # type: ignore[attr-defined]
 
-    def _point_velocity(self) -> tuple[object, np.ndarray]:
+    def _point_velocity(self, kin: BodyKinematics | None = None) -> np.ndarray:
+        """World velocity [m/s] of the IMU's mounting point (``kin``: the body's
+        kinematics at the present step, read from the simulation if not given)."""
         assert self.sensors is not None
-        kin = self.sim.body_kinematics()
+        if kin is None:
+            kin = self.sim.body_kinematics()
         r = kin.rotation @ self.sensors.mount
-        return kin, kin.velocity + kinematics.cross3(kin.omega, r)
+        return kin.velocity + kinematics.cross3(kin.omega, r)
 
     # --- one control period --------------------------------------------------------
     def step(self) -> np.void:
         """Run one control period and return its log row."""
         p, sim, act = self.params, self.sim, self.act
-        x_true = sim.true_state()
+        kin = sim.body_kinematics()
+        x_true = sim.true_state(kin)
         values: dict[str, float | int] = dict(zip(self._true_fields, x_true.tolist(),
                                                   strict=True))
         if self.sensors is None or self.estimator is None:
             x_ctrl = x_true
         else:
-            kin, v_point = self._point_velocity()
+            v_point = self._point_velocity(kin)
             accel = (v_point - self._v_prev) / p.timing.physics_dt
             q_rw, q_wheel = sim.joint_angles()
             reading = self.sensors.read(kin.rotation, kin.omega, accel,  # type: ignore[attr-defined]
@@ -192,39 +197,49 @@ class ClosedLoop:
         return runlog.make_row(values)
 
     def _run_physics(self, duty_rw: float, duty_wheel: float) -> tuple[float, float]:
-        """The physics steps of one control period; returns the mean motor torques."""
+        """The physics steps of one control period; returns the mean motor torques.
+
+        Runs at the physics rate, so the simulation's methods are bound to locals once
+        and the supply voltage, constant unless the battery sags, is read once.
+        """
         p, sim, act = self.params, self.sim, self.act
         n = p.timing.substeps
         dt = p.timing.physics_dt
-        motor_rw, motor_wheel = p.motor_rw, p.motor_wheel
+        motor_rw, motor_wheel = self.motors
         filter_rw, filter_wheel = self.filters
         backlash = act.has_backlash
         battery = act.battery.model != "constant"
         impulses = self.scenario.impulses
+        joint_speeds, apply_joint_torques, step = (sim.joint_speeds, sim.apply_joint_torques,
+                                                   sim.step)
+        # the IMU point's velocity one physics step before the next read (module docstring)
+        i_velocity = n - 2 if self.sensors is not None else -1
+        v = act.voltage
         sum_rw = sum_wheel = 0.0
         for i in range(n):
-            w_rw, w_wheel = sim.joint_speeds()
+            w_rw, w_wheel = joint_speeds()
             if backlash:
                 w_rw, w_wheel = act.motor_speed(0, w_rw), act.motor_speed(1, w_wheel)
-            v = act.voltage
-            tau_rw = motor_torque(motor_rw, filter_rw(duty_rw), w_rw, v)
-            tau_wheel = motor_torque(motor_wheel, filter_wheel(duty_wheel), w_wheel, v)
+            if battery:
+                v = act.voltage
+            tau_rw = motor_rw(filter_rw(duty_rw), w_rw, v)
+            tau_wheel = motor_wheel(filter_wheel(duty_wheel), w_wheel, v)
             if backlash:
                 self._apply_through_backlash(tau_rw, tau_wheel, dt)
             else:
-                sim.apply_joint_torques(tau_rw, tau_wheel)
+                apply_joint_torques(tau_rw, tau_wheel)
             if impulses:
                 self._apply_impulses((self.k * p.timing.control_dt_us
                                       + i * p.timing.physics_dt_us) * 1e-6)
             if battery:
                 act.draw((w_rw, w_wheel), dt)
-            sim.step()
+            step()
             sum_rw += tau_rw
             sum_wheel += tau_wheel
-            if self.sensors is not None and i == n - 2:
-                self._v_prev = self._point_velocity()[1]
+            if i == i_velocity:
+                self._v_prev = self._point_velocity()
         if self.sensors is not None and n == 1:
-            self._v_prev = self._point_velocity()[1]
+            self._v_prev = self._point_velocity()
         return sum_rw / n, sum_wheel / n
 
     def _apply_through_backlash(self, tau_rw: float, tau_wheel: float, dt: float) -> None:

@@ -39,6 +39,32 @@ def motor_torque(motor: Motor, duty: float, omega: float, voltage: float | None 
     return electrical - motor.viscous_friction * omega
 
 
+class MotorLaw:
+    """:func:`motor_torque` of one motor, its constants looked up once (the 1 kHz path).
+
+    The same operations in the same order as :func:`motor_torque` (``Kt/R`` is the
+    product's first factor there too, so holding it precomputed gives the same
+    floating-point result); ``tests/test_motor.py`` checks the two agree bit for bit.
+    """
+
+    __slots__ = ("emf_constant", "gain", "max_torque", "viscous_friction")
+
+    def __init__(self, motor: Motor) -> None:
+        self.gain = motor.torque_constant / motor.resistance
+        """Kt/R [N m/V]."""
+        self.emf_constant = motor.emf_constant
+        self.max_torque = motor.max_torque
+        self.viscous_friction = motor.viscous_friction
+
+    def __call__(self, duty: float, omega: float, voltage: float) -> float:
+        """Net shaft torque [N m] at ``duty`` (saturated to [-1, 1]), joint speed
+        ``omega`` [rad/s] and supply ``voltage`` [V]."""
+        d = min(1.0, max(-1.0, duty))
+        electrical = self.gain * (voltage * d - self.emf_constant * omega)
+        electrical = min(self.max_torque, max(-self.max_torque, electrical))
+        return electrical - self.viscous_friction * omega
+
+
 class DutyFilter:
     """First-order low-pass ``a/(s+a)`` on a duty command, exact ZOH at step ``dt`` [s].
 

@@ -48,7 +48,7 @@ class SimulationError(RuntimeError):
     """The simulation cannot go on (for example a non-finite state)."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class BodyKinematics:
     """The body's true pose and motion in world axes (SI units).
 
@@ -116,6 +116,8 @@ class Simulation:
         self._get_body_state = functools.partial(
             pybullet.getLinkState, self.robot, self._body, computeLinkVelocity=1,
             computeForwardKinematics=1, physicsClientId=cid)
+        self._com_offset_body = np.array([0.0, 0.0, p.robot.body_com_height])
+        """Body-link origin (axle) to body CoM in body axes [m]."""
         self.step_count = 0
         self.contact_depth = 0.0
         self.contact_depth = self._static_contact_depth()
@@ -216,7 +218,7 @@ class Simulation:
         com, quat = np.asarray(st[0]), st[1]
         rot = kinematics.rotation_from_quaternion(quat)
         v_com, omega = np.asarray(st[6]), np.asarray(st[7])
-        com_offset = rot @ np.array([0.0, 0.0, self.params.robot.body_com_height])
+        com_offset = rot @ self._com_offset_body
         return BodyKinematics(
             position=com - com_offset,
             rotation=rot,
@@ -236,20 +238,25 @@ class Simulation:
         s = self._get_joint_states()
         return s[0][0], -s[1][0]
 
-    def true_state(self) -> np.ndarray:
+    def true_state(self, kin: BodyKinematics | None = None) -> np.ndarray:
         """The paper's state ``[θ̇r, φ, φ̇, θ̇w, ψ, ψ̇]`` (θ̇w = wheel joint speed + ψ̇).
+
+        ``kin`` is :meth:`body_kinematics` if the caller already has it for the
+        present step (it is read again otherwise).
 
         Raises
         ------
         SimulationError
             The physics produced a non-finite value.
         """
-        kin = self.body_kinematics()
+        if kin is None:
+            kin = self.body_kinematics()
         roll, pitch, yaw = kinematics.euler_from_rotation(kin.rotation)
         roll_rate, pitch_rate, _ = kinematics.euler_rates(kin.omega, roll, yaw)
         rw_rel, wheel_rel = self.joint_speeds()
-        x = np.array([rw_rel, roll, roll_rate, wheel_rel + pitch_rate, pitch, pitch_rate])
-        if not np.all(np.isfinite(x)):
+        values = [rw_rel, roll, roll_rate, wheel_rel + pitch_rate, pitch, pitch_rate]
+        x = np.array(values)
+        if not all(map(math.isfinite, values)):
             raise SimulationError(
                 f"non-finite state at t = {self.time_us / 1e6:.3f} s: {x.tolist()}"
             )
