@@ -29,6 +29,7 @@ from collections import deque
 import numpy as np
 
 from twin.attitude import rot_x, rot_y, rot_z
+from twin.numeric import clip
 from twin.sensor_params import Imu
 
 INT16_MIN = -32768
@@ -95,6 +96,8 @@ class Mpu6050:
         lag = params.dlpf_lag
         taus = [params.accel_delay_s * lag] * 3 + [params.gyro_delay_s * lag] * 3
         self._keep = np.array([math.exp(-dt / t) if t > 0 else 0.0 for t in taus])
+        self._pass = 1.0 - self._keep
+        """The low-pass's input weight per axis, ``1 - keep``."""
         self._sigma = np.array(
             [params.accel_noise_sigma(g)] * 3 + [params.gyro_noise_sigma] * 3
         )
@@ -125,12 +128,12 @@ class Mpu6050:
         if self._lpf is None:
             self._lpf = x.copy()
         else:
-            self._lpf = self._keep * self._lpf + (1.0 - self._keep) * x
-        noise = self._rng.standard_normal(6)
-        walk = self._rng.standard_normal(6)
+            self._lpf = self._keep * self._lpf + self._pass * x
+        # one draw of 12 is the white noise's 6 then the bias walk's 6, as two draws were
+        noise, walk = self._rng.standard_normal(12).reshape(2, 6)
         y = self.scale * self._lpf + self.bias + self._sigma * noise
         self.bias = self.bias + self._walk * walk
-        counts = np.clip(y * self.lsb, INT16_MIN, INT16_MAX)
+        counts = clip(y * self.lsb, INT16_MIN, INT16_MAX)
         if self.params.quantize:
             counts = np.rint(counts)
         if self.params.latency_samples == 0:

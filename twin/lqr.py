@@ -11,6 +11,7 @@ from twin.model import (
     design_lqr,
     paper_model,
 )
+from twin.numeric import clip
 from twin.params import Params
 
 
@@ -46,4 +47,4 @@ class StateFeedback:
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """Duties [duty_rw, duty_wheel] in [-1, 1] for state ``x``."""
-        return np.clip(-self.K @ x, -1.0, 1.0)
+        return clip(-self.K @ x, -1.0, 1.0)

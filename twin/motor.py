@@ -59,9 +59,14 @@ class MotorLaw:
     def __call__(self, duty: float, omega: float, voltage: float) -> float:
         """Net shaft torque [N m] at ``duty`` (saturated to [-1, 1]), joint speed
         ``omega`` [rad/s] and supply ``voltage`` [V]."""
-        d = min(1.0, max(-1.0, duty))
+        # min(hi, max(lo, x)) written out: max keeps lo unless x > lo, min keeps its
+        # argument unless it is not < hi (the same result, NaN included)
+        d = duty if duty > -1.0 else -1.0
+        d = d if d < 1.0 else 1.0
         electrical = self.gain * (voltage * d - self.emf_constant * omega)
-        electrical = min(self.max_torque, max(-self.max_torque, electrical))
+        tau_max = self.max_torque
+        electrical = electrical if electrical > -tau_max else -tau_max
+        electrical = electrical if electrical < tau_max else tau_max
         return electrical - self.viscous_friction * omega
 
 

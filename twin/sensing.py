@@ -29,6 +29,7 @@ from twin.actuation import (
 )
 from twin.encoders import encoder_count
 from twin.imu import Mpu6050, specific_force
+from twin.numeric import clip
 from twin.params import Params
 
 STREAMS: tuple[str, ...] = ("imu", "scenario", "reserved")
@@ -42,7 +43,7 @@ def spawn_generators(seed: int) -> dict[str, np.random.Generator]:
             for name, s in zip(STREAMS, children, strict=True)}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Reading:
     """Raw readings of one control step."""
 
@@ -129,7 +130,7 @@ class ActuatorChain:
         model takes :attr:`voltage` as its supply.
         """
         d = self.delay.push(np.asarray(duty, float))
-        d = np.clip(d, -1.0, 1.0)
+        d = clip(d, -1.0, 1.0)
         d = pwm_quantize(d, self.a.pwm_bits)
         d = dead_zone(d, self.a.deadzone_duty)
         self.applied = d
