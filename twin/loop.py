@@ -45,6 +45,15 @@ from twin.simulation import BodyKinematics, Simulation
 Controller = Callable[[np.ndarray], np.ndarray]
 SENSOR_MODES: tuple[str, ...] = ("gy86", "ideal", "truth")
 
+_TRUE = runlog.column_span([f"true_{s}" for s in runlog.STATE_NAMES])
+_EST = runlog.column_span([f"est_{s}" for s in runlog.STATE_NAMES])
+_IMU = runlog.column_span([f"imu_{a}" for a in runlog.IMU_AXES])
+_COL = {name: runlog.column_index(name) for name in (
+    "t_us", "seq", "enc_rw", "enc_wheel", "duty_rw", "duty_wheel", "torque_rw",
+    "torque_wheel", "battery_v")}
+"""Where the loop's values go in a run-log row (see :func:`twin.runlog.row_from_values`)."""
+_ROLL, _PITCH = runlog.STATE_NAMES.index("roll"), runlog.STATE_NAMES.index("pitch")
+
 
 def paper_scenario(roll0_deg: float = -5.0, pitch0_deg: float = 5.0) -> Scenario:
     """The paper's Sec. V scenario: released at rest from φ0, ψ0 [deg], no impulses."""
@@ -98,9 +107,6 @@ class ClosedLoop:
         self.k = 0
         self.fell = False
         self._limit = np.deg2rad(p.run.fall_angle_deg)
-        self._true_fields = [f"true_{s}" for s in runlog.STATE_NAMES]
-        self._est_fields = [f"est_{s}" for s in runlog.STATE_NAMES]
-        self._imu_fields = [f"imu_{a}" for a in runlog.IMU_AXES]
         self.sensors: SensorSuite | None = None
         self.estimator: Estimator | None = None
         if sensors != "truth":
@@ -165,8 +171,8 @@ class ClosedLoop:
         p, sim, act = self.params, self.sim, self.act
         kin = sim.body_kinematics()
         x_true = sim.true_state(kin)
-        values: dict[str, float | int] = dict(zip(self._true_fields, x_true.tolist(),
-                                                  strict=True))
+        row = runlog.blank_values()
+        true_values = row[_TRUE] = x_true.tolist()
         if self.sensors is None or self.estimator is None:
             x_ctrl = x_true
         else:
@@ -176,25 +182,22 @@ class ClosedLoop:
             reading = self.sensors.read(kin.rotation, kin.omega, accel,  # type: ignore[attr-defined]
                                         act.motor_angle(0, q_rw), act.motor_angle(1, q_wheel))
             x_ctrl = self.estimator.update(reading.imu, reading.enc_rw, reading.enc_wheel)
-            values.update(zip(self._est_fields, x_ctrl.tolist(), strict=True))
-            values.update(zip(self._imu_fields, (int(c) for c in reading.imu), strict=True))
-            values["enc_rw"], values["enc_wheel"] = int(reading.enc_rw), int(reading.enc_wheel)
+            row[_EST] = x_ctrl.tolist()
+            row[_IMU] = [int(c) for c in reading.imu.tolist()]
+            row[_COL["enc_rw"]] = int(reading.enc_rw)
+            row[_COL["enc_wheel"]] = int(reading.enc_wheel)
         duty_cmd = np.asarray(self.controller(x_ctrl), dtype=float)
         duty = act.command(duty_cmd)
         torque_rw, torque_wheel = self._run_physics(float(duty[0]), float(duty[1]))
-        values.update({
-            "t_us": self.k * p.timing.control_dt_us,
-            "seq": self.k,
-            "duty_rw": float(duty_cmd[0]),
-            "duty_wheel": float(duty_cmd[1]),
-            "torque_rw": torque_rw,
-            "torque_wheel": torque_wheel,
-            "battery_v": act.voltage,
-        })
+        row[_COL["t_us"]] = self.k * p.timing.control_dt_us
+        row[_COL["seq"]] = self.k
+        row[_COL["duty_rw"]], row[_COL["duty_wheel"]] = duty_cmd.tolist()
+        row[_COL["torque_rw"]], row[_COL["torque_wheel"]] = torque_rw, torque_wheel
+        row[_COL["battery_v"]] = act.voltage
         self.k += 1
-        if abs(x_true[1]) > self._limit or abs(x_true[4]) > self._limit:
+        if abs(true_values[_ROLL]) > self._limit or abs(true_values[_PITCH]) > self._limit:
             self.fell = True
-        return runlog.make_row(values)
+        return runlog.row_from_values(row)
 
     def _run_physics(self, duty_rw: float, duty_wheel: float) -> tuple[float, float]:
         """The physics steps of one control period; returns the mean motor torques.

@@ -110,10 +110,45 @@ def make_row(values: dict[str, float | int]) -> np.void:
     KeyError
         A name is not a run-log column.
     """
-    row = list(_DEFAULTS)
+    row = blank_values()
     for name, value in values.items():
         row[_INDEX[name]] = value
-    return np.array([tuple(row)], dtype=DTYPE)[0]
+    return row_from_values(row)
+
+
+def blank_values() -> list[float | int]:
+    """Every column's value of an empty row, in file order: floats NaN, integers 0."""
+    return list(_DEFAULTS)
+
+
+def row_from_values(values: list[float | int]) -> np.void:
+    """One run-log row from all its column values in file order (:data:`COLUMNS`)."""
+    return np.array([tuple(values)], dtype=DTYPE)[0]
+
+
+def column_index(name: str) -> int:
+    """Position of column ``name`` in a row.
+
+    Raises
+    ------
+    KeyError
+        ``name`` is not a run-log column.
+    """
+    return _INDEX[name]
+
+
+def column_span(names: Sequence[str]) -> slice:
+    """The slice of a row that holds the consecutive columns ``names``, in that order.
+
+    Raises
+    ------
+    ValueError
+        The columns are not consecutive in file order.
+    """
+    start = _INDEX[names[0]]
+    if [_INDEX[n] for n in names] != list(range(start, start + len(names))):
+        raise ValueError(f"columns {', '.join(names)} are not consecutive")
+    return slice(start, start + len(names))
 
 
 def states(rows: np.ndarray, prefix: str) -> np.ndarray:
