@@ -209,18 +209,22 @@ class Estimator:
 
         Returns the estimate (6,) float64 (values computed in float32 in that mode).
         """
+        # Element values go to Python floats through tolist (the same exact conversion
+        # as float() of each numpy scalar, at one call per vector).
         si = np.asarray(imu_counts, dtype=self.dtype) * self._per_count
-        f = self._body_from_sensor @ si[:3]
-        w = self._body_from_sensor @ si[3:]
-        roll_acc, pitch_acc = tilt_from_specific_force(float(f[0]), float(f[1]), float(f[2]))
-        roll_acc -= float(self.level_offset[0])
-        pitch_acc -= float(self.level_offset[1])
+        f = (self._body_from_sensor @ si[:3]).tolist()
+        w = (self._body_from_sensor @ si[3:]).tolist()
+        level_roll, level_pitch = np.asarray(self.level_offset).tolist()
+        gyro_roll, gyro_pitch = np.asarray(self.gyro_offset).tolist()
+        roll_acc, pitch_acc = tilt_from_specific_force(f[0], f[1], f[2])
+        roll_acc -= level_roll
+        pitch_acc -= level_pitch
         # Per-axis gyro (the classic filter): φ̇ ≈ ω_x, ψ̇ = ω_y. The exact
         # φ̇ = cos ψ ω_x + sin ψ ω_z (twin.attitude.tilt_rates) would mix the unestimated
         # z-gyro bias into the roll bias as pitch varies; the small-angle error is
         # (1 - cos ψ) φ̇, second order.
-        roll_rate_raw = float(w[0]) - float(self.gyro_offset[0])
-        pitch_rate_raw = float(w[1]) - float(self.gyro_offset[1])
+        roll_rate_raw = w[0] - gyro_roll
+        pitch_rate_raw = w[1] - gyro_pitch
         roll, roll_bias = self.roll_filter.step(roll_rate_raw, roll_acc)
         pitch, pitch_bias = self.pitch_filter.step(pitch_rate_raw, pitch_acc)
         cast = self.dtype.type
