@@ -33,7 +33,7 @@ def bare_rt_factor(params: Params, seconds: float) -> float:
 def loop_rt_factor(params: Params, seconds: float) -> float:
     """Real-time factor of the full true-state closed loop (construction included)."""
     start = time.perf_counter()
-    result = simulate(params, seconds=seconds)
+    result = simulate(params, seconds=seconds, sensors="truth")
     return result.seconds / (time.perf_counter() - start)
 
 
