@@ -71,12 +71,25 @@ def axis_noise(params: Params) -> AxisNoise:
     )
 
 
+def inverse_1x1(s: np.ndarray) -> np.ndarray:
+    """Inverse of a (1, 1) innovation covariance: its elementwise reciprocal.
+
+    Bit-identical to ``np.linalg.inv`` on a 1×1 matrix (LAPACK's LU solve of
+    ``s x = 1`` is the single division ``1 / s``, in the array's precision) without
+    its per-call error-state set-up, which costs more than the rest of a filterpy
+    ``update``. ``s`` is never zero here: R has a positive floor (:func:`axis_noise`).
+    """
+    return np.reciprocal(s)
+
+
 class TiltFilter:
     """One axis's [angle, bias] Kalman filter, a configured filterpy ``KalmanFilter``.
 
     All matrices are set here, once; ``dtype`` float32 mirrors single-precision
     firmware (every array, the identity included, is float32 so numpy keeps the
-    precision through predict and update).
+    precision through predict and update). The measurement is scalar, so the
+    filter's inverse is :func:`inverse_1x1`, and the (1, 1) input and measurement
+    arrays handed to filterpy are allocated once and refilled every step.
     """
 
     def __init__(self, noise: AxisNoise, ts: float, dtype: type = np.float64) -> None:
@@ -89,7 +102,10 @@ class TiltFilter:
         kf.Q = np.diag([noise.q_angle, noise.q_bias]).astype(dtype)
         kf.R = np.array([[noise.r_angle]], dtype=dtype)
         kf._I = np.eye(2, dtype=dtype)
+        kf.inv = inverse_1x1
         self._kf = kf
+        self._u = np.zeros((1, 1), dtype=dtype)
+        self._z = np.zeros((1, 1), dtype=dtype)
         self.reset()
 
     def reset(self) -> None:
@@ -110,10 +126,13 @@ class TiltFilter:
             self.initialized = True
         else:
             # u = (ω_k + ω_{k-1}) / 2 (trapezoid) ; x = F x + B u ;  P = F P Fᵀ + Q
-            u = 0.5 * (dt.type(rate) + dt.type(self._last_rate))
-            kf.predict(u=np.array([[u]], dtype=dt))
-            # y = z - H x ; K = P Hᵀ (H P Hᵀ + R)⁻¹ ; x = x + K y ; Joseph-form P
-            kf.update(np.array([[angle_meas]], dtype=dt))
+            self._u[0, 0] = 0.5 * (dt.type(rate) + dt.type(self._last_rate))
+            kf.predict(u=self._u)
+            # y = z - H x ; K = P Hᵀ (H P Hᵀ + R)⁻¹ ; x = x + K y ; Joseph-form P.
+            # z is already the (dim_z, 1) column, so H is passed to skip filterpy's
+            # reshape; filterpy keeps a deep copy of z, so the buffer can be reused.
+            self._z[0, 0] = angle_meas
+            kf.update(self._z, H=kf.H)
         self._last_rate = rate
         return float(kf.x[0, 0]), float(kf.x[1, 0])
 
@@ -248,18 +267,22 @@ class Estimator:
 
         Returns the estimate (6,) float64 (values computed in float32 in that mode).
         """
+        # Element values go to Python floats through tolist (the same exact conversion
+        # as float() of each numpy scalar, at one call per vector).
         si = np.asarray(imu_counts, dtype=self.dtype) * self._per_count
-        f = self._body_from_sensor @ si[:3]
-        w = self._body_from_sensor @ si[3:]
-        roll_acc, pitch_acc = tilt_from_specific_force(float(f[0]), float(f[1]), float(f[2]))
-        roll_acc -= float(self.level_offset[0])
-        pitch_acc -= float(self.level_offset[1])
+        f = (self._body_from_sensor @ si[:3]).tolist()
+        w = (self._body_from_sensor @ si[3:]).tolist()
+        level_roll, level_pitch = np.asarray(self.level_offset).tolist()
+        gyro_roll, gyro_pitch = np.asarray(self.gyro_offset).tolist()
+        roll_acc, pitch_acc = tilt_from_specific_force(f[0], f[1], f[2])
+        roll_acc -= level_roll
+        pitch_acc -= level_pitch
         # Per-axis gyro (the classic filter): φ̇ ≈ ω_x, ψ̇ = ω_y. The exact
         # φ̇ = cos ψ ω_x + sin ψ ω_z (twin.kinematics.tilt_rates) would mix the unestimated
         # z-gyro bias into the roll bias as pitch varies; the small-angle error is
         # (1 - cos ψ) φ̇, second order.
-        roll_rate_raw = float(w[0]) - float(self.gyro_offset[0])
-        pitch_rate_raw = float(w[1]) - float(self.gyro_offset[1])
+        roll_rate_raw = w[0] - gyro_roll
+        pitch_rate_raw = w[1] - gyro_pitch
         roll, roll_bias = self.roll_filter.step(roll_rate_raw, roll_acc)
         pitch, pitch_bias = self.pitch_filter.step(pitch_rate_raw, pitch_acc)
         cast = self.dtype.type
