@@ -9,8 +9,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from twin.params import ParameterError, Params, load_params
 from twin.simulation import SimulationError
@@ -22,6 +24,18 @@ SENSOR_MODES = ("gy86", "ideal", "truth")
 
 def _params(args: argparse.Namespace) -> Params:
     return load_params(args.params)
+
+
+def _real_time_pacer() -> Callable[[Any], None]:
+    """Sleep so that rows come no faster than simulated time (for watching ``--gui``)."""
+    start = time.monotonic()
+
+    def pace(row: Any) -> None:
+        ahead = row["t_us"] * 1e-6 - (time.monotonic() - start)
+        if ahead > 0:
+            time.sleep(ahead)
+
+    return pace
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -39,7 +53,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         scenario = paper_scenario(args.roll0, args.pitch0)
     seconds = scenario.duration if scenario.duration is not None else args.seconds
     result = simulate(params, seconds=seconds, seed=args.seed, controller=args.controller,
-                      sensors=args.sensors, scenario=scenario)
+                      sensors=args.sensors, scenario=scenario, gui=args.gui,
+                      on_row=_real_time_pacer() if args.gui else None)
     summary = summarize(result.rows, fell=result.fell, seconds=result.seconds,
                         rt_factor=result.rt_factor)
     summary.update({
@@ -146,6 +161,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", default="runs/latest", help="output folder (default runs/latest)")
     sim.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     sim.add_argument("--no-plot", action="store_true", help="skip the PNG")
+    sim.add_argument("--gui", action="store_true",
+                     help="watch in PyBullet's window, in real time (needs a display)")
     sim.set_defaults(func=cmd_simulate)
 
     mod = sub.add_parser("model", parents=[common],

@@ -277,16 +277,18 @@ class ClosedLoop:
 def stream(params: Params | None = None, *, seconds: float, seed: int = 0,
            roll0_deg: float = -5.0, pitch0_deg: float = 5.0,
            controller: str | Controller = "lqr", sensors: str = "gy86",
-           scenario: Scenario | None = None) -> Iterator[np.void]:
+           scenario: Scenario | None = None, gui: bool = False) -> Iterator[np.void]:
     """Yield one run-log row per control step for ``seconds`` of simulated time.
 
     Stops early (after yielding the row that crossed the limit) when the robot falls.
-    ``scenario`` replaces ``roll0_deg``/``pitch0_deg`` when given.
+    ``scenario`` replaces ``roll0_deg``/``pitch0_deg`` when given; ``gui`` opens
+    PyBullet's window instead of the headless DIRECT mode (it needs a display).
     """
     params = params or Params()
     scenario = scenario if scenario is not None else paper_scenario(roll0_deg, pitch0_deg)
+    sim = Simulation(params, gui=True) if gui else None
     loop = ClosedLoop(params, controller=controller, sensors=sensors, seed=seed,
-                      scenario=scenario)
+                      scenario=scenario, sim=sim)
     try:
         for _ in range(round(seconds * 1e6 / params.timing.control_dt_us)):
             yield loop.step()
@@ -294,6 +296,8 @@ def stream(params: Params | None = None, *, seconds: float, seed: int = 0,
                 return
     finally:
         loop.close()
+        if sim is not None:
+            sim.close()
 
 
 @dataclass(frozen=True)
@@ -315,13 +319,22 @@ class RunResult:
 def simulate(params: Params | None = None, *, seconds: float = 10.0, seed: int = 0,
              roll0_deg: float = -5.0, pitch0_deg: float = 5.0,
              controller: str | Controller = "lqr", sensors: str = "gy86",
-             scenario: Scenario | None = None) -> RunResult:
-    """Run the closed loop and return the whole log (the paper's scenario by default)."""
+             scenario: Scenario | None = None, gui: bool = False,
+             on_row: Callable[[np.void], None] | None = None) -> RunResult:
+    """Run the closed loop and return the whole log (the paper's scenario by default).
+
+    ``on_row`` is called with every row as it is made (a progress display, or the CLI's
+    real-time pacing of ``--gui``); the loop itself never waits on the wall clock.
+    """
     params = params or Params()
     start = time.perf_counter()
-    rows = list(stream(params, seconds=seconds, seed=seed, roll0_deg=roll0_deg,
-                       pitch0_deg=pitch0_deg, controller=controller, sensors=sensors,
-                       scenario=scenario))
+    rows = []
+    for row in stream(params, seconds=seconds, seed=seed, roll0_deg=roll0_deg,
+                      pitch0_deg=pitch0_deg, controller=controller, sensors=sensors,
+                      scenario=scenario, gui=gui):
+        rows.append(row)
+        if on_row is not None:
+            on_row(row)
     wall = time.perf_counter() - start
     table = np.array(rows, dtype=runlog.DTYPE) if rows else runlog.empty(0)
     limit = np.deg2rad(params.run.fall_angle_deg)
