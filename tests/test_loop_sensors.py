@@ -38,9 +38,9 @@ def test_lqr_balances_with_gy86_sensors_and_logs_readings():
 
 
 def test_backlash_changes_behaviour():
-    # Same seed, 6 deg of backlash in both gearboxes against none. Measured here
-    # (docs/sensors-and-control.md): the pitch RMS about triples while the roll limit
-    # cycle shrinks; require a 1.5x rise in pitch RMS and any change in roll.
+    # Same seed, 6 deg of backlash in both gearboxes against none. Measured with the
+    # default (derived) gains: pitch RMS 0.32 -> 0.54 deg (x1.7), roll 0.08 -> 0.21 deg.
+    # The run is deterministic, so require a 1.5x rise in pitch and a 5 % change in roll.
     def rms(band):
         p = Params().replace({"actuation.backlash_rw_deg": band,
                               "actuation.backlash_wheel_deg": band})
