@@ -122,3 +122,9 @@ def test_model_json_contract():
         assert np.shape(out[name]["Phi"]) == (6, 6)
         assert np.shape(out[name]["Gamma"]) == (6, 2)
         assert np.shape(out[name]["K"]) == (2, 6)
+
+
+def test_non_positive_duration_is_a_usage_error():
+    res = _twin("simulate", "--seconds", "-1")
+    assert res.returncode == 2
+    assert "positive number of seconds" in res.stderr

@@ -132,6 +132,17 @@ def cmd_study(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _positive_seconds(text: str) -> float:
+    """An argparse type: a finite duration > 0 [s]."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``twin`` argument parser."""
     parser = argparse.ArgumentParser(
@@ -145,7 +156,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     sim = sub.add_parser("simulate", parents=[common],
                          help="run the closed loop (default: the paper's scenario)")
-    sim.add_argument("--seconds", type=float, default=10.0, help="simulated time [s]")
+    sim.add_argument("--seconds", type=_positive_seconds, default=10.0,
+                     help="simulated time [s]")
     sim.add_argument("--roll0", type=float, default=-5.0, help="initial roll φ0 [deg]")
     sim.add_argument("--pitch0", type=float, default=5.0, help="initial pitch ψ0 [deg]")
     sim.add_argument("--seed", type=int, default=0, help="run seed (stochastic parts)")
