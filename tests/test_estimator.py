@@ -5,9 +5,10 @@ import math
 
 import numpy as np
 import pytest
+from filterpy.kalman import KalmanFilter
 from scipy.stats import chi2
 
-from twin.estimator import Estimator
+from twin.estimator import Estimator, TiltFilters, axis_noise
 from twin.imu import Mpu6050, specific_force
 from twin.kinematics import body_rotation as world_from_body
 from twin.params import Params
@@ -111,3 +112,41 @@ def test_wheel_speed_adds_pitch_rate_to_joint_speed():
     rad = 2 * math.pi / 1320 / 0.01
     assert x[0] == pytest.approx(13 * rad)
     assert x[3] == pytest.approx(21 * rad + x[5])
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_joint_tilt_filter_is_bit_identical_to_one_filter_per_axis(dtype):
+    # TiltFilters runs both axes in one block-diagonal filterpy filter; every value must
+    # be the one a separate 2-state filterpy filter per axis (np.linalg.inv) computes.
+    noise, ts = axis_noise(Params()), 0.01
+    joint = TiltFilters(noise, ts, dtype)
+    axes = []
+    for _ in range(2):
+        kf = KalmanFilter(dim_x=2, dim_z=1, dim_u=1)
+        kf.F = np.array([[1.0, -ts], [0.0, 1.0]], dtype=dtype)
+        kf.B = np.array([[ts], [0.0]], dtype=dtype)
+        kf.H = np.array([[1.0, 0.0]], dtype=dtype)
+        kf.Q = np.diag([noise.q_angle, noise.q_bias]).astype(dtype)
+        kf.R = np.array([[noise.r_angle]], dtype=dtype)
+        kf._I = np.eye(2, dtype=dtype)
+        kf.P = np.diag([noise.r_angle, noise.p0_bias]).astype(dtype)
+        axes.append(kf)
+    rng = np.random.default_rng(3)
+    last = [0.0, 0.0]
+    for k in range(2000):
+        rates = (rng.normal(size=2) * rng.choice([1e-3, 1.0, 10.0])).tolist()
+        angles = (rng.normal(size=2) * 0.1).tolist()
+        got = joint.step(rates[0], rates[1], angles[0], angles[1])
+        want = []
+        for i, kf in enumerate(axes):
+            if k == 0:
+                kf.x = np.array([[angles[i]], [0.0]], dtype=dtype)
+            else:
+                cast = np.dtype(dtype).type
+                kf.predict(u=np.array([[0.5 * (cast(rates[i]) + cast(last[i]))]], dtype=dtype))
+                kf.update(np.array([[angles[i]]], dtype=dtype))
+            want += kf.x[:, 0].tolist()
+        last = rates
+        assert np.array_equal(np.array(got), np.array(want)), k
+        for i, kf in enumerate(axes):
+            assert np.array_equal(joint.P[2 * i:2 * i + 2, 2 * i:2 * i + 2], kf.P), k

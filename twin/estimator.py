@@ -71,94 +71,143 @@ def axis_noise(params: Params) -> AxisNoise:
     )
 
 
-def inverse_1x1(s: np.ndarray) -> np.ndarray:
-    """Inverse of a (1, 1) innovation covariance: its elementwise reciprocal.
+def inverse_diagonal(s: np.ndarray) -> np.ndarray:
+    """Inverse of the (2, 2) innovation covariance of :class:`TiltFilters`.
 
-    Bit-identical to ``np.linalg.inv`` on a 1×1 matrix (LAPACK's LU solve of
-    ``s x = 1`` is the single division ``1 / s``, in the array's precision) without
-    its per-call error-state set-up, which costs more than the rest of a filterpy
-    ``update``. ``s`` is never zero here: R has a positive floor (:func:`axis_noise`).
+    The two axes' measurements are independent, so ``S = H P Hᵀ + R`` is diagonal
+    (its off-diagonal entries are sums of products with P's structural zeros, so
+    exactly ±0) and its inverse is the elementwise reciprocal of the diagonal, in
+    the array's precision. That is bit-identical to the ``np.linalg.inv`` of each
+    axis's 1×1 ``S`` (LAPACK's LU solve of ``s x = 1`` is the single division
+    ``1 / s``) without its per-call error-state set-up. ``S`` never has a zero on
+    the diagonal here: R has a positive floor (:func:`axis_noise`).
     """
-    return np.reciprocal(s)
+    return np.reciprocal(s, out=np.zeros_like(s), where=_DIAGONAL)
 
 
-class TiltFilter:
-    """One axis's [angle, bias] Kalman filter, a configured filterpy ``KalmanFilter``.
+_DIAGONAL = np.eye(2, dtype=bool)
+"""Where :func:`inverse_diagonal` inverts (a constant mask)."""
+
+
+class TiltFilters:
+    """Both axes' [angle, bias] Kalman filters as one configured filterpy ``KalmanFilter``.
+
+    State ``[roll, roll bias, pitch, pitch bias]`` [rad, rad/s], input the two
+    measured rates [rad/s], measurement the two accelerometer angles [rad]. F, B, H,
+    Q, R and the initial P are block diagonal with one identical 2-state block per
+    axis (module docstring), so the axes never couple and every entry equals what a
+    separate 2-state filter per axis computes: the cross-axis terms of each product
+    are exact zeros (checked bit for bit, float64 and float32, by
+    ``tests/test_estimator.py``). One filter instead of two halves filterpy's
+    per-call overhead, which is most of the estimator's cost.
 
     All matrices are set here, once; ``dtype`` float32 mirrors single-precision
     firmware (every array, the identity included, is float32 so numpy keeps the
-    precision through predict and update). The measurement is scalar, so the
-    filter's inverse is :func:`inverse_1x1`, and the (1, 1) input and measurement
-    arrays handed to filterpy are allocated once and refilled every step.
+    precision through predict and update). The inverse is :func:`inverse_diagonal`,
+    and the input and measurement columns handed to filterpy are allocated once and
+    refilled every step.
     """
 
     def __init__(self, noise: AxisNoise, ts: float, dtype: type = np.float64) -> None:
         self.dtype = np.dtype(dtype)
         self.noise = noise
-        kf = KalmanFilter(dim_x=2, dim_z=1, dim_u=1)
-        kf.F = np.array([[1.0, -ts], [0.0, 1.0]], dtype=dtype)
-        kf.B = np.array([[ts], [0.0]], dtype=dtype)
-        kf.H = np.array([[1.0, 0.0]], dtype=dtype)
-        kf.Q = np.diag([noise.q_angle, noise.q_bias]).astype(dtype)
-        kf.R = np.array([[noise.r_angle]], dtype=dtype)
-        kf._I = np.eye(2, dtype=dtype)
-        kf.inv = inverse_1x1
+        kf = KalmanFilter(dim_x=4, dim_z=2, dim_u=2)
+        f, b = np.array([[1.0, -ts], [0.0, 1.0]]), np.array([[ts], [0.0]])
+        zero_f, zero_b = np.zeros((2, 2)), np.zeros((2, 1))
+        kf.F = np.block([[f, zero_f], [zero_f, f]]).astype(dtype)
+        kf.B = np.block([[b, zero_b], [zero_b, b]]).astype(dtype)
+        kf.H = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]], dtype=dtype)
+        kf.Q = np.diag([noise.q_angle, noise.q_bias] * 2).astype(dtype)
+        kf.R = np.diag([noise.r_angle] * 2).astype(dtype)
+        kf._I = np.eye(4, dtype=dtype)
+        kf.inv = inverse_diagonal
         self._kf = kf
-        self._u = np.zeros((1, 1), dtype=dtype)
-        self._z = np.zeros((1, 1), dtype=dtype)
+        self._u = np.zeros((2, 1), dtype=dtype)
+        self._z = np.zeros((2, 1), dtype=dtype)
         self.reset()
 
     def reset(self) -> None:
-        """Back to the uninitialized state (the next update seeds the angle)."""
+        """Back to the uninitialized state (the next update seeds the angles)."""
         self.initialized = False
-        self._last_rate = 0.0
-        self._kf.x = np.zeros((2, 1), dtype=self.dtype)
-        self._kf.P = np.diag([self.noise.r_angle, self.noise.p0_bias]).astype(self.dtype)
+        self._last_rates = (0.0, 0.0)
+        self._kf.x = np.zeros((4, 1), dtype=self.dtype)
+        self._kf.P = np.diag([self.noise.r_angle, self.noise.p0_bias] * 2).astype(self.dtype)
 
-    def step(self, rate: float, angle_meas: float) -> tuple[float, float]:
-        """Predict with the measured rate, update with the accelerometer angle.
+    def step(self, roll_rate: float, pitch_rate: float, roll_meas: float,
+             pitch_meas: float) -> list[float]:
+        """Predict with the measured rates [rad/s], update with the accelerometer
+        angles [rad].
 
-        Returns (angle [rad], bias [rad/s]) after the update.
+        Returns [roll, roll bias, pitch, pitch bias] [rad, rad/s] after the update.
         """
-        kf, dt = self._kf, self.dtype
+        kf, cast = self._kf, self.dtype.type
         if not self.initialized:
-            kf.x = np.array([[angle_meas], [0.0]], dtype=dt)
+            kf.x = np.array([[roll_meas], [0.0], [pitch_meas], [0.0]], dtype=self.dtype)
             self.initialized = True
         else:
             # u = (ω_k + ω_{k-1}) / 2 (trapezoid) ; x = F x + B u ;  P = F P Fᵀ + Q
-            self._u[0, 0] = 0.5 * (dt.type(rate) + dt.type(self._last_rate))
+            last_roll, last_pitch = self._last_rates
+            self._u[0, 0] = 0.5 * (cast(roll_rate) + cast(last_roll))
+            self._u[1, 0] = 0.5 * (cast(pitch_rate) + cast(last_pitch))
             kf.predict(u=self._u)
             # y = z - H x ; K = P Hᵀ (H P Hᵀ + R)⁻¹ ; x = x + K y ; Joseph-form P.
             # z is already the (dim_z, 1) column, so H is passed to skip filterpy's
             # reshape; filterpy keeps a deep copy of z, so the buffer can be reused.
-            self._z[0, 0] = angle_meas
+            self._z[0, 0] = roll_meas
+            self._z[1, 0] = pitch_meas
             kf.update(self._z, H=kf.H)
-        self._last_rate = rate
-        return float(kf.x[0, 0]), float(kf.x[1, 0])
+        self._last_rates = (roll_rate, pitch_rate)
+        return kf.x[:, 0].tolist()
 
-    def seed(self, angle: float, bias: float, last_rate: float, updates: int) -> None:
-        """Put the filter where ``updates`` updates would have left it with this state.
+    def seed(self, x: tuple[float, float, float, float], last_rates: tuple[float, float],
+             updates: int) -> None:
+        """Put the filter where ``updates`` updates would have left it with state ``x``.
 
         P after n updates does not depend on the data (the Riccati recursion), so it is
-        reproduced by running n updates on zeros; the state is then set to
-        ``[angle, bias]`` and ``last_rate`` becomes the previous gyro rate of the
-        trapezoid. Used to resume a filter from a logged estimate.
+        reproduced by running n updates on zeros; the state is then set to ``x``
+        ([roll, roll bias, pitch, pitch bias]) and ``last_rates`` (roll, pitch)
+        [rad/s] become the previous gyro rates of the trapezoid. Used to resume a
+        filter from a logged estimate.
         """
         self.reset()
         for _ in range(max(1, updates)):
-            self.step(0.0, 0.0)
-        self._kf.x = np.array([[angle], [bias]], dtype=self.dtype)
-        self._last_rate = last_rate
+            self.step(0.0, 0.0, 0.0, 0.0)
+        self._kf.x = np.array(x, dtype=self.dtype).reshape(4, 1)
+        self._last_rates = last_rates
 
     @property
     def x(self) -> np.ndarray:
-        """State [angle, bias], (2,)."""
+        """State [roll, roll bias, pitch, pitch bias], (4,)."""
         return self._kf.x[:, 0].copy()
 
     @property
     def P(self) -> np.ndarray:
-        """State covariance, (2, 2)."""
+        """State covariance, (4, 4), block diagonal."""
         return self._kf.P.copy()
+
+    def axis(self, i: int) -> AxisFilter:
+        """One axis's view (0: roll, 1: pitch)."""
+        return AxisFilter(self, i)
+
+
+@dataclass(frozen=True)
+class AxisFilter:
+    """Read-only view of one axis (0: roll, 1: pitch) of a :class:`TiltFilters`."""
+
+    filters: TiltFilters
+    index: int
+
+    @property
+    def x(self) -> np.ndarray:
+        """State [angle, bias], (2,)."""
+        i = 2 * self.index
+        return self.filters.x[i:i + 2]
+
+    @property
+    def P(self) -> np.ndarray:
+        """State covariance, (2, 2)."""
+        i = 2 * self.index
+        return self.filters.P[i:i + 2, i:i + 2].copy()
 
 
 class Estimator:
@@ -176,8 +225,9 @@ class Estimator:
         dtype = np.float32 if params.estimator.float32 else np.float64
         self.dtype = np.dtype(dtype)
         noise = axis_noise(params)
-        self.roll_filter = TiltFilter(noise, ts, dtype)
-        self.pitch_filter = TiltFilter(noise, ts, dtype)
+        self.tilt = TiltFilters(noise, ts, dtype)
+        self.roll_filter = self.tilt.axis(0)
+        self.pitch_filter = self.tilt.axis(1)
         imu, g = params.imu, params.robot.gravity
         lsb = np.array(
             [imu.accel_lsb_per_m_s2(g)] * 3 + [imu.gyro_lsb_per_rad_s] * 3, dtype=dtype
@@ -239,13 +289,13 @@ class Estimator:
         The state an onboard filter is in after it produced ``x`` from this reading:
         angles from ``x``, gyro biases from the calibrated gyro minus the estimated
         rates, the encoder speed filters at the counts and the estimated speeds, and
-        the covariances of ``updates`` updates (:meth:`TiltFilter.seed`). The next
+        the covariances of ``updates`` updates (:meth:`TiltFilters.seed`). The next
         :meth:`update` continues as the onboard filter did.
         """
         x = np.asarray(x, dtype=float)
         rates = self.body_rates(imu_counts)
-        self.roll_filter.seed(float(x[1]), rates[0] - float(x[2]), rates[0], updates)
-        self.pitch_filter.seed(float(x[4]), rates[1] - float(x[5]), rates[1], updates)
+        self.tilt.seed((float(x[1]), rates[0] - float(x[2]), float(x[4]), rates[1] - float(x[5])),
+                       rates, updates)
         for filt, count, speed in ((self.rw_speed, enc_rw, float(x[0])),
                                    (self.wheel_speed, enc_wheel, float(x[3] - x[5]))):
             filt.reset()
@@ -256,8 +306,7 @@ class Estimator:
     def reset(self) -> None:
         """Forget the filter state (not the calibration): the next update re-initializes
         from the accelerometer."""
-        self.roll_filter.reset()
-        self.pitch_filter.reset()
+        self.tilt.reset()
         self.rw_speed.reset()
         self.wheel_speed.reset()
         self.x = np.zeros(6)
@@ -283,8 +332,8 @@ class Estimator:
         # (1 - cos ψ) φ̇, second order.
         roll_rate_raw = w[0] - gyro_roll
         pitch_rate_raw = w[1] - gyro_pitch
-        roll, roll_bias = self.roll_filter.step(roll_rate_raw, roll_acc)
-        pitch, pitch_bias = self.pitch_filter.step(pitch_rate_raw, pitch_acc)
+        roll, roll_bias, pitch, pitch_bias = self.tilt.step(roll_rate_raw, pitch_rate_raw,
+                                                            roll_acc, pitch_acc)
         cast = self.dtype.type
         roll_rate = float(cast(roll_rate_raw) - cast(roll_bias))
         pitch_rate = float(cast(pitch_rate_raw) - cast(pitch_bias))
