@@ -82,7 +82,7 @@ def inverse_diagonal(s: np.ndarray) -> np.ndarray:
     ``1 / s``) without its per-call error-state set-up. ``S`` never has a zero on
     the diagonal here: R has a positive floor (:func:`axis_noise`).
     """
-    return np.reciprocal(s, out=np.zeros_like(s), where=_DIAGONAL)
+    return np.reciprocal(s, out=np.zeros(s.shape, s.dtype), where=_DIAGONAL)
 
 
 _DIAGONAL = np.eye(2, dtype=bool)

@@ -130,7 +130,8 @@ class Mpu6050:
         else:
             self._lpf = self._keep * self._lpf + self._pass * x
         # one draw of 12 is the white noise's 6 then the bias walk's 6, as two draws were
-        noise, walk = self._rng.standard_normal(12).reshape(2, 6)
+        draw = self._rng.standard_normal(12)
+        noise, walk = draw[:6], draw[6:]
         y = self.scale * self._lpf + self.bias + self._sigma * noise
         self.bias = self.bias + self._walk * walk
         counts = clip(y * self.lsb, INT16_MIN, INT16_MAX)

@@ -161,7 +161,7 @@ class ClosedLoop:
         kinematics at the present step, read from the simulation if not given)."""
         assert self.sensors is not None
         if kin is None:
-            kin = self.sim.body_kinematics()
+            return self.sim.point_velocity(self.sensors.mount)
         r = kin.rotation @ self.sensors.mount
         return kin.velocity + kinematics.cross3(kin.omega, r)
 

@@ -28,7 +28,7 @@ from twin.actuation import (
     pwm_quantize,
 )
 from twin.encoders import encoder_count
-from twin.imu import Mpu6050, specific_force
+from twin.imu import Mpu6050
 from twin.numeric import clip
 from twin.params import Params
 
@@ -75,6 +75,8 @@ class SensorSuite:
         self.cpr = (enc_p.rw_counts_per_rev, enc_p.wheel_counts_per_rev)
         self.mount = np.array([imu_p.mount_x, imu_p.mount_y, imu_p.mount_z])
         """IMU position in the body frame relative to the travel-wheel axle [m]."""
+        self._gravity = np.array([0.0, 0.0, -self.g])
+        """Gravity in world axes [m/s²], as :func:`twin.imu.specific_force` takes it."""
 
     def reset(self) -> None:
         """New bias and scale draws, empty filters."""
@@ -88,8 +90,10 @@ class SensorSuite:
         the IMU point's acceleration [m/s²], both in the world frame; the joint angles
         [rad] are the encoder-side angles relative to the body.
         """
-        f_body = specific_force(accel_point_world, R_world_from_body, self.g)
-        counts = self.imu.sample(R_world_from_body.T @ omega_world, f_body)
+        # specific_force's f = Rᵀ (a - g_vec), with g_vec and Rᵀ made once
+        body_from_world = R_world_from_body.T
+        f_body = body_from_world @ (accel_point_world - self._gravity)
+        counts = self.imu.sample(body_from_world @ omega_world, f_body)
         return Reading(counts, encoder_count(rw_angle, self.cpr[0]),
                        encoder_count(wheel_angle, self.cpr[1]))
 

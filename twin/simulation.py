@@ -228,6 +228,20 @@ class Simulation:
             com_velocity=v_com,
         )
 
+    def point_velocity(self, r_body: np.ndarray) -> np.ndarray:
+        """World velocity [m/s] of a point fixed on the body, ``r_body`` [m] from the
+        body-link origin in body axes.
+
+        The same operations as ``kin.velocity + cross3(kin.omega, kin.rotation @ r_body)``
+        on :meth:`body_kinematics` (so the same values), reading only what they need:
+        the IMU point's velocity is read once per control step inside the physics loop.
+        """
+        st = self._get_body_state()
+        rot = kinematics.rotation_from_quaternion(st[1])
+        v_com, omega = np.asarray(st[6]), np.asarray(st[7])
+        velocity = v_com - kinematics.cross3(omega, rot @ self._com_offset_body)
+        return velocity + kinematics.cross3(omega, rot @ r_body)
+
     def joint_speeds(self) -> tuple[float, float]:
         """(reaction wheel, travel wheel) joint speeds relative to the body [rad/s]."""
         s = self._get_joint_states()
