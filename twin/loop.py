@@ -39,7 +39,7 @@ from twin.estimator import Estimator
 from twin.motor import DutyFilter, MotorLaw
 from twin.params import Params
 from twin.scenario import Initial, Scenario
-from twin.sensing import ActuatorChain, SensorSuite, spawn_generators
+from twin.sensing import ActuatorChain, Reading, SensorSuite, spawn_generators
 from twin.simulation import BodyKinematics, Simulation
 
 Controller = Callable[[np.ndarray], np.ndarray]
@@ -121,11 +121,18 @@ class ClosedLoop:
             self._warm_up()
 
     # --- start-up, as the firmware does it -------------------------------------------
-    def _still_reading(self, rotation: np.ndarray) -> object:
+    def _still_readings(self, rotation: np.ndarray, n: int) -> Iterator[Reading]:
+        """``n`` readings of the robot held still at ``rotation`` (world from body).
+
+        Nothing moves and the physics is not stepped, so the encoder angles are read
+        once; only the sensors' noise and bias walk change from one reading to the next.
+        """
         assert self.sensors is not None
         q = self.sim.joint_angles()
         angles = (self.act.motor_angle(0, q[0]), self.act.motor_angle(1, q[1]))
-        return self.sensors.read(rotation, np.zeros(3), np.zeros(3), *angles)
+        rest = np.zeros(3)
+        for _ in range(n):
+            yield self.sensors.read(rotation, rest, rest, *angles)
 
     def _calibrate(self) -> None:
         """Level calibration: average the IMU on a level jig before the run.
@@ -139,7 +146,7 @@ class ClosedLoop:
         n = round(self.params.estimator.calibration_s / self.params.timing.control_dt)
         if n == 0:
             return
-        readings = [self._still_reading(np.eye(3)).imu for _ in range(n)]  # type: ignore[attr-defined]
+        readings = [reading.imu for reading in self._still_readings(np.eye(3), n)]
         self.estimator.calibrate(np.asarray(readings))
 
     def _warm_up(self) -> None:
@@ -152,9 +159,8 @@ class ClosedLoop:
         assert self.sensors is not None and self.estimator is not None
         n = round(self.params.estimator.warmup_s / self.params.timing.control_dt)
         rotation = self.sim.body_kinematics().rotation
-        for _ in range(n):
-            reading = self._still_reading(rotation)
-            self.estimator.update(reading.imu, reading.enc_rw, reading.enc_wheel)  # type: ignore[attr-defined]
+        for reading in self._still_readings(rotation, n):
+            self.estimator.update(reading.imu, reading.enc_rw, reading.enc_wheel)
 
     def _point_velocity(self, kin: BodyKinematics | None = None) -> np.ndarray:
         """World velocity [m/s] of the IMU's mounting point (``kin``: the body's
@@ -179,7 +185,7 @@ class ClosedLoop:
             v_point = self._point_velocity(kin)
             accel = (v_point - self._v_prev) / p.timing.physics_dt
             q_rw, q_wheel = sim.joint_angles()
-            reading = self.sensors.read(kin.rotation, kin.omega, accel,  # type: ignore[attr-defined]
+            reading = self.sensors.read(kin.rotation, kin.omega, accel,
                                         act.motor_angle(0, q_rw), act.motor_angle(1, q_wheel))
             x_ctrl = self.estimator.update(reading.imu, reading.enc_rw, reading.enc_wheel)
             row[_EST] = x_ctrl.tolist()
