@@ -221,23 +221,19 @@ class UnicycleDynamics:
         p = self.params
         th_r_d, _, th_w_d, psi_d = qd
         rel_w = th_w_d - psi_d
-        # Motor torques without friction (friction is placed per force model).
-        mr = p.motor_rw
-        mw = p.motor_wheel
-        tau_r = motor_torque(mr, u[0], th_r_d) + mr.viscous_friction * th_r_d
-        tau_w = motor_torque(mw, u[1], rel_w) + mw.viscous_friction * rel_w
+        # Net joint torques: motor law with viscous friction on the joint speed.
+        net_r = motor_torque(p.motor_rw, u[0], th_r_d)
+        net_w = motor_torque(p.motor_wheel, u[1], rel_w)
         out = np.zeros(4)
+        out[0] = net_r
         if self.forces == "consistent":
-            net_r = tau_r - mr.viscous_friction * th_r_d
-            net_w = tau_w - mw.viscous_friction * rel_w
-            out[0] = net_r
             out[2] = net_w
-            out[3] = -net_w
         else:
-            out[0] = tau_r - mr.viscous_friction * th_r_d
-            out[1] = -tau_r + mr.viscous_friction * th_r_d
-            out[2] = tau_w - mw.viscous_friction * th_w_d
-            out[3] = -tau_w + mw.viscous_friction * th_w_d
+            # eq. 14 adds -τr on φ; eq. 13 puts the wheel's friction on θ̇w, not θ̇w − ψ̇.
+            out[1] = -net_r
+            bw = p.motor_wheel.viscous_friction
+            out[2] = net_w + bw * rel_w - bw * th_w_d
+        out[3] = -out[2]
         return out
 
     def accelerations(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:

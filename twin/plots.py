@@ -21,28 +21,21 @@ def plot_run(rows: np.ndarray, path: str | Path, title: str = "") -> Path:
     plt = _pyplot()
     t = rows["t_us"] * 1e-6
     fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
-    ax = axes[0]
-    ax.plot(t, np.rad2deg(rows["true_roll"]), label="roll φ")
-    ax.plot(t, np.rad2deg(rows["true_pitch"]), label="pitch ψ")
+    angles, speeds, torques = axes
+    angles.plot(t, np.rad2deg(rows["true_roll"]), label="roll φ")
+    angles.plot(t, np.rad2deg(rows["true_pitch"]), label="pitch ψ")
     if np.any(np.isfinite(rows["est_roll"])):
-        ax.plot(t, np.rad2deg(rows["est_roll"]), "--", lw=0.8, label="roll estimate")
-        ax.plot(t, np.rad2deg(rows["est_pitch"]), "--", lw=0.8, label="pitch estimate")
-    ax.set_ylabel("angle [deg]")
-    ax.legend(loc="upper right", fontsize=8)
-    ax.grid(True, alpha=0.3)
-    ax = axes[1]
-    ax.plot(t, rows["true_rw_speed"], label="reaction wheel θ̇r")
-    ax.plot(t, rows["true_wheel_speed"], label="travel wheel θ̇w")
-    ax.set_ylabel("speed [rad/s]")
-    ax.legend(loc="upper right", fontsize=8)
-    ax.grid(True, alpha=0.3)
-    ax = axes[2]
-    ax.plot(t, rows["torque_rw"], label="reaction wheel τr")
-    ax.plot(t, rows["torque_wheel"], label="travel wheel τw")
-    ax.set_ylabel("torque [N m]")
-    ax.set_xlabel("time [s]")
-    ax.legend(loc="upper right", fontsize=8)
-    ax.grid(True, alpha=0.3)
+        angles.plot(t, np.rad2deg(rows["est_roll"]), "--", lw=0.8, label="roll estimate")
+        angles.plot(t, np.rad2deg(rows["est_pitch"]), "--", lw=0.8, label="pitch estimate")
+    speeds.plot(t, rows["true_rw_speed"], label="reaction wheel θ̇r")
+    speeds.plot(t, rows["true_wheel_speed"], label="travel wheel θ̇w")
+    torques.plot(t, rows["torque_rw"], label="reaction wheel τr")
+    torques.plot(t, rows["torque_wheel"], label="travel wheel τw")
+    for ax, label in zip(axes, ("angle [deg]", "speed [rad/s]", "torque [N m]"), strict=True):
+        ax.set_ylabel(label)
+        ax.legend(loc="upper right", fontsize=8)
+        ax.grid(True, alpha=0.3)
+    torques.set_xlabel("time [s]")
     if title:
         fig.suptitle(title)
     fig.tight_layout()
