@@ -8,7 +8,7 @@ import pytest
 from filterpy.kalman import KalmanFilter
 from scipy.stats import chi2
 
-from twin.estimator import Estimator, TiltFilters, axis_noise
+from twin.estimator import Estimator, TiltFilters, axis_noise, gain_schedule
 from twin.imu import Mpu6050, specific_force
 from twin.kinematics import body_rotation as world_from_body
 from twin.params import Params
@@ -114,12 +114,8 @@ def test_wheel_speed_adds_pitch_rate_to_joint_speed():
     assert x[3] == pytest.approx(21 * rad + x[5])
 
 
-@pytest.mark.parametrize("dtype", [np.float64, np.float32])
-def test_joint_tilt_filter_is_bit_identical_to_one_filter_per_axis(dtype):
-    # TiltFilters runs both axes in one block-diagonal filterpy filter; every value must
-    # be the one a separate 2-state filterpy filter per axis (np.linalg.inv) computes.
-    noise, ts = axis_noise(Params()), 0.01
-    joint = TiltFilters(noise, ts, dtype)
+def per_axis_filterpy(noise, ts: float, dtype) -> list[KalmanFilter]:
+    """Two plain 2-state filterpy filters, the textbook form of one tilt axis each."""
     axes = []
     for _ in range(2):
         kf = KalmanFilter(dim_x=2, dim_z=1, dim_u=1)
@@ -131,22 +127,42 @@ def test_joint_tilt_filter_is_bit_identical_to_one_filter_per_axis(dtype):
         kf._I = np.eye(2, dtype=dtype)
         kf.P = np.diag([noise.r_angle, noise.p0_bias]).astype(dtype)
         axes.append(kf)
-    rng = np.random.default_rng(3)
-    last = [0.0, 0.0]
-    for k in range(2000):
-        rates = (rng.normal(size=2) * rng.choice([1e-3, 1.0, 10.0])).tolist()
-        angles = (rng.normal(size=2) * 0.1).tolist()
-        got = joint.step(rates[0], rates[1], angles[0], angles[1])
-        want = []
-        for i, kf in enumerate(axes):
-            if k == 0:
-                kf.x = np.array([[angles[i]], [0.0]], dtype=dtype)
-            else:
-                cast = np.dtype(dtype).type
-                kf.predict(u=np.array([[0.5 * (cast(rates[i]) + cast(last[i]))]], dtype=dtype))
-                kf.update(np.array([[angles[i]]], dtype=dtype))
-            want += kf.x[:, 0].tolist()
-        last = rates
-        assert np.array_equal(np.array(got), np.array(want)), k
-        for i, kf in enumerate(axes):
-            assert np.array_equal(joint.P[2 * i:2 * i + 2, 2 * i:2 * i + 2], kf.P), k
+    return axes
+
+
+@pytest.mark.parametrize(("dtype", "steps"), [(np.float64, 9000), (np.float32, 3700)])
+def test_joint_tilt_filter_is_bit_identical_to_one_filter_per_axis(dtype, steps):
+    # TiltFilters runs both axes in one block-diagonal filterpy filter and takes each
+    # step's gain from the shared schedule once a filter has computed it. Every value
+    # must be the one a separate 2-state filterpy filter per axis (np.linalg.inv, full
+    # predict and update) computes: on the first run (schedule being recorded), on a
+    # second run (schedule replayed) and past the recursion's fixed point (reached after
+    # ~8900 updates in float64, ~3600 in float32: measured, and asserted below).
+    noise, ts = axis_noise(Params()), 0.01
+    gain_schedule.cache_clear()
+    for run in range(2):
+        joint = TiltFilters(noise, ts, dtype)
+        axes = per_axis_filterpy(noise, ts, dtype)
+        rng = np.random.default_rng(3 + run)
+        last = [0.0, 0.0]
+        for k in range(steps):
+            rates = (rng.normal(size=2) * rng.choice([1e-3, 1.0, 10.0])).tolist()
+            angles = (rng.normal(size=2) * 0.1).tolist()
+            got = joint.step(rates[0], rates[1], angles[0], angles[1])
+            want = []
+            for i, kf in enumerate(axes):
+                if k == 0:
+                    kf.x = np.array([[angles[i]], [0.0]], dtype=dtype)
+                else:
+                    cast = np.dtype(dtype).type
+                    kf.predict(u=np.array([[0.5 * (cast(rates[i]) + cast(last[i]))]],
+                                          dtype=dtype))
+                    kf.update(np.array([[angles[i]]], dtype=dtype))
+                want += kf.x[:, 0].tolist()
+            last = rates
+            assert np.array_equal(np.array(got), np.array(want)), (run, k)
+            for i, kf in enumerate(axes):
+                assert np.array_equal(joint.P[2 * i:2 * i + 2, 2 * i:2 * i + 2], kf.P), (run, k)
+        schedule = gain_schedule(noise, ts, np.dtype(dtype))
+        assert schedule.fixed_point is not None and schedule.fixed_point < steps - 1
+        assert len(schedule) == schedule.fixed_point + 1

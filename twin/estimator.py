@@ -30,6 +30,7 @@ sensor's linear acceleration, which all show up as estimation error against the 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -38,6 +39,7 @@ from filterpy.kalman import KalmanFilter
 
 from twin.encoders import SpeedEstimator
 from twin.imu import body_from_sensor
+from twin.kalman_schedule import GainSchedule
 from twin.kinematics import tilt_from_specific_force
 from twin.params import Params
 
@@ -89,6 +91,16 @@ _DIAGONAL = np.eye(2, dtype=bool)
 """Where :func:`inverse_diagonal` inverts (a constant mask)."""
 
 
+@functools.lru_cache(maxsize=8)
+def gain_schedule(noise: AxisNoise, ts: float, dtype: np.dtype) -> GainSchedule:
+    """The shared :class:`~twin.kalman_schedule.GainSchedule` of one filter model.
+
+    A few models are kept (a study sweeping the IMU noise makes a new one per value;
+    each holds at most ~4 MB).
+    """
+    return GainSchedule()
+
+
 class TiltFilters:
     """Both axes' [angle, bias] Kalman filters as one configured filterpy ``KalmanFilter``.
 
@@ -106,6 +118,12 @@ class TiltFilters:
     precision through predict and update). The inverse is :func:`inverse_diagonal`,
     and the input and measurement columns handed to filterpy are allocated once and
     refilled every step.
+
+    The gain and covariance of each step come from the model's shared
+    :func:`gain_schedule` once any filter of the same model has computed them (see
+    :mod:`twin.kalman_schedule`): the step is then filterpy's ``predict_steadystate``
+    and ``update_steadystate`` with that gain, bit for bit the full ``predict`` and
+    ``update``.
     """
 
     def __init__(self, noise: AxisNoise, ts: float, dtype: type = np.float64) -> None:
@@ -122,6 +140,7 @@ class TiltFilters:
         kf._I = np.eye(4, dtype=dtype)
         kf.inv = inverse_diagonal
         self._kf = kf
+        self._schedule = gain_schedule(noise, float(ts), self.dtype)
         self._u = np.zeros((2, 1), dtype=dtype)
         self._z = np.zeros((2, 1), dtype=dtype)
         self.reset()
@@ -129,6 +148,8 @@ class TiltFilters:
     def reset(self) -> None:
         """Back to the uninitialized state (the next update seeds the angles)."""
         self.initialized = False
+        self.updates = 0
+        """Predict-update steps since the filter was seeded with its first angles."""
         self._last_rates = (0.0, 0.0)
         self._kf.x = np.zeros((4, 1), dtype=self.dtype)
         self._kf.P = np.diag([self.noise.r_angle, self.noise.p0_bias] * 2).astype(self.dtype)
@@ -149,13 +170,24 @@ class TiltFilters:
             last_roll, last_pitch = self._last_rates
             self._u[0, 0] = 0.5 * (cast(roll_rate) + cast(last_roll))
             self._u[1, 0] = 0.5 * (cast(pitch_rate) + cast(last_pitch))
-            kf.predict(u=self._u)
-            # y = z - H x ; K = P Hᵀ (H P Hᵀ + R)⁻¹ ; x = x + K y ; Joseph-form P.
-            # z is already the (dim_z, 1) column, so H is passed to skip filterpy's
-            # reshape; filterpy keeps a deep copy of z, so the buffer can be reused.
+            # filterpy keeps a deep copy of z, so the buffer can be reused.
             self._z[0, 0] = roll_meas
             self._z[1, 0] = pitch_meas
-            kf.update(self._z, H=kf.H)
+            known = self._schedule.lookup(self.updates)
+            if known is None:
+                kf.predict(u=self._u)
+                # y = z - H x ; K = P Hᵀ (H P Hᵀ + R)⁻¹ ; x = x + K y ; Joseph-form P.
+                # z is already the (dim_z, 1) column, so H is passed to skip filterpy's
+                # reshape.
+                kf.update(self._z, H=kf.H)
+                self._schedule.record(self.updates, kf.K, kf.P)
+            else:
+                # x = F x + B u ; y = z - H x ; x = x + K y, with this step's known K
+                kf.K, covariance = known
+                kf.predict_steadystate(u=self._u)
+                kf.update_steadystate(self._z)
+                kf.P = covariance
+            self.updates += 1
         self._last_rates = (roll_rate, pitch_rate)
         return kf.x[:, 0].tolist()
 
