@@ -25,11 +25,12 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Sequence
 
 import numpy as np
 
+from twin import kinematics
 from twin.kinematics import rot_x, rot_y, rot_z
-from twin.numeric import clip
 from twin.sensor_params import Imu
 
 INT16_MIN = -32768
@@ -89,22 +90,26 @@ class Mpu6050:
         self.g = g
         self._rng = rng
         self._sensor_from_body = body_from_sensor(params).T
+        self._sensor_rows = tuple(self._sensor_from_body.ravel().tolist())
+        """The mounting rotation's 9 entries row by row, for :func:`twin.kinematics.rotate`."""
         lsb_a = params.accel_lsb_per_m_s2(g)
         lsb_g = params.gyro_lsb_per_rad_s
         self.lsb = np.array([lsb_a] * 3 + [lsb_g] * 3)
         """Counts per SI unit for (ax, ay, az [m/s²], gx, gy, gz [rad/s])."""
         lag = params.dlpf_lag
         taus = [params.accel_delay_s * lag] * 3 + [params.gyro_delay_s * lag] * 3
-        self._keep = np.array([math.exp(-dt / t) if t > 0 else 0.0 for t in taus])
-        self._pass = 1.0 - self._keep
+        keep = [math.exp(-dt / t) if t > 0 else 0.0 for t in taus]
+        # Per-axis constants as tuples of floats: sample() runs on Python floats (six
+        # values: several times faster than numpy's per-call cost, the same IEEE
+        # arithmetic element by element).
+        self._keep = tuple(keep)
+        self._pass = tuple(1.0 - k for k in keep)
         """The low-pass's input weight per axis, ``1 - keep``."""
-        self._sigma = np.array(
-            [params.accel_noise_sigma(g)] * 3 + [params.gyro_noise_sigma] * 3
-        )
-        self._walk = math.sqrt(dt) * np.array(
-            [params.accel_bias_walk * 1e-3 * g] * 3
-            + [math.radians(params.gyro_bias_walk)] * 3
-        )
+        self._sigma = (params.accel_noise_sigma(g),) * 3 + (params.gyro_noise_sigma,) * 3
+        self._walk = tuple(math.sqrt(dt) * w for w in
+                           [params.accel_bias_walk * 1e-3 * g] * 3
+                           + [math.radians(params.gyro_bias_walk)] * 3)
+        self._lsb = tuple(self.lsb.tolist())
         self.reset()
 
     def reset(self) -> None:
@@ -112,34 +117,39 @@ class Mpu6050:
         p, g = self.params, self.g
         b0 = np.array([p.accel_bias_sigma * 1e-3 * g] * 3 + [math.radians(p.gyro_bias_sigma)] * 3)
         tol = np.array([p.accel_scale_tolerance] * 3 + [p.gyro_scale_tolerance] * 3)
-        self.bias = b0 * self._rng.standard_normal(6)
+        self.bias = (b0 * self._rng.standard_normal(6)).tolist()
         """Current bias per axis in SI units (sensor frame), true value for tests."""
-        self.scale = 1.0 + tol * self._rng.uniform(-1.0, 1.0, 6)
-        self._lpf: np.ndarray | None = None
+        self.scale = (1.0 + tol * self._rng.uniform(-1.0, 1.0, 6)).tolist()
+        self._lpf: list[float] | None = None
         self._line: deque[np.ndarray] = deque()
 
-    def sample(self, omega_body: np.ndarray, f_body: np.ndarray) -> np.ndarray:
+    def sample(self, omega_body: Sequence[float], f_body: Sequence[float]) -> np.ndarray:
         """One read: true ω [rad/s] and specific force [m/s²] (body frame) -> counts.
 
         Returns the six readings (ax, ay, az, gx, gy, gz) in LSB as float64 whole
         numbers (or exact floats when ``quantize`` is off), saturated to int16.
         """
-        x = np.concatenate((self._sensor_from_body @ f_body, self._sensor_from_body @ omega_body))
+        rows = self._sensor_rows
+        x = kinematics.rotate(rows, f_body) + kinematics.rotate(rows, omega_body)
         if self._lpf is None:
-            self._lpf = x.copy()
+            lpf = list(x)
         else:
-            self._lpf = self._keep * self._lpf + self._pass * x
-        # one draw of 12 is the white noise's 6 then the bias walk's 6, as two draws were
-        draw = self._rng.standard_normal(12)
-        noise, walk = draw[:6], draw[6:]
-        y = self.scale * self._lpf + self.bias + self._sigma * noise
-        self.bias = self.bias + self._walk * walk
-        counts = clip(y * self.lsb, INT16_MIN, INT16_MAX)
+            lpf = [k * old + w * new
+                   for k, old, w, new in zip(self._keep, self._lpf, self._pass, x, strict=True)]
+        self._lpf = lpf
+        # one draw of 12 is the white noise's 6 then the bias walk's 6
+        draw = self._rng.standard_normal(12).tolist()
+        y = [s * v + b + sigma * n for s, v, b, sigma, n in
+             zip(self.scale, lpf, self.bias, self._sigma, draw[:6], strict=True)]
+        self.bias = [b + w * n for b, w, n in zip(self.bias, self._walk, draw[6:], strict=True)]
+        # saturate: min(hi, max(lo, c)) keeps NaN, as np.clip does
+        counts = [min(max(v * k, INT16_MIN), INT16_MAX) for v, k in zip(y, self._lsb, strict=True)]
+        out = np.array(counts, dtype=float)
         if self.params.quantize:
-            counts = np.rint(counts)
+            out = np.rint(out)
         if self.params.latency_samples == 0:
-            return counts
-        self._line.append(counts)
+            return out
+        self._line.append(out)
         if len(self._line) <= self.params.latency_samples:
             return self._line[0]
         return self._line.popleft()

@@ -1,5 +1,9 @@
 """Roll, pitch and yaw of the body, and their rates, from a rigid-body pose.
 
+The hot path works on Python floats: a rotation as its 9 entries row by row
+(:func:`rotation_rows`), vectors as 3-tuples. For a handful of numbers that is several
+times faster than numpy arrays, and elementwise it is the same IEEE arithmetic.
+
 Convention: the body's orientation is ``R = Rz(γ) Rx(φ) Ry(ψ)`` (yaw γ, then roll φ about
 the heading's forward axis x, then pitch ψ about the wheel axle y), right-handed. With
 γ = 0 this is the paper's eqs. 2–4 structure: roll tips the whole robot about the
@@ -10,6 +14,7 @@ p_y = +h sin φ; the dynamics are mirror-symmetric in y, so nothing else changes
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -17,12 +22,10 @@ import numpy as np
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a × b for (3,) float arrays (``np.cross`` costs ~50 µs a call in the hot loop).
 
-    The products are taken on Python floats (one ``tolist`` each): the same IEEE
-    double operations as on numpy scalars, at a fraction of their per-element cost.
+    The products are taken on Python floats (:func:`cross`): the same IEEE double
+    operations as on numpy scalars, at a fraction of their per-element cost.
     """
-    a0, a1, a2 = a.tolist()
-    b0, b1, b2 = b.tolist()
-    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+    return np.array(cross(a.tolist(), b.tolist()))
 
 
 def rot_x(a: float) -> np.ndarray:
@@ -49,14 +52,18 @@ def body_rotation(roll: float, pitch: float, yaw: float = 0.0) -> np.ndarray:
 
 
 def euler_from_rotation(r: np.ndarray) -> tuple[float, float, float]:
-    """(roll φ, pitch ψ, yaw γ) [rad] of ``R = Rz(γ) Rx(φ) Ry(ψ)``.
+    """(roll φ, pitch ψ, yaw γ) [rad] of ``R = Rz(γ) Rx(φ) Ry(ψ)``."""
+    return euler_from_rows(np.asarray(r, dtype=float).ravel().tolist())
+
+
+def euler_from_rows(r: Sequence[float]) -> tuple[float, float, float]:
+    """(roll φ, pitch ψ, yaw γ) [rad] of R given as its 9 entries, row by row.
 
     The bottom row of R is ``[-cos φ sin ψ, sin φ, cos φ cos ψ]``, independent of yaw.
     """
-    (_, r01, _), (_, r11, _), (r20, r21, r22) = np.asarray(r).tolist()
-    roll = math.atan2(r21, math.hypot(r20, r22))
-    pitch = math.atan2(-r20, r22)
-    yaw = math.atan2(-r01, r11)
+    roll = math.atan2(r[7], math.hypot(r[6], r[8]))
+    pitch = math.atan2(-r[6], r[8])
+    yaw = math.atan2(-r[1], r[4])
     return roll, pitch, yaw
 
 
@@ -67,20 +74,57 @@ def rate_basis(roll: float, yaw: float) -> np.ndarray:
     return np.array([[0.0, cg, -sg * cr], [0.0, sg, cg * cr], [1.0, 0.0, sr]])
 
 
-def euler_rates(omega_world: np.ndarray, roll: float, yaw: float) -> tuple[float, float, float]:
-    """(φ̇, ψ̇, γ̇) [rad/s] from the body's angular velocity in world axes."""
-    yaw_rate, roll_rate, pitch_rate = np.linalg.solve(rate_basis(roll, yaw), omega_world)
-    return float(roll_rate), float(pitch_rate), float(yaw_rate)
+def euler_rates(omega_world: Sequence[float], roll: float,
+                yaw: float) -> tuple[float, float, float]:
+    """(φ̇, ψ̇, γ̇) [rad/s] from the body's angular velocity in world axes.
+
+    ``ω = E [γ̇, φ̇, ψ̇]`` (:func:`rate_basis`) solved in closed form: the x and y rows
+    give ``φ̇ = cos γ ω_x + sin γ ω_y`` and ``cos φ ψ̇ = cos γ ω_y − sin γ ω_x``, the z row
+    ``γ̇ = ω_z − sin φ ψ̇``. Singular at φ = ±90° (the robot lying on its side).
+    """
+    wx, wy, wz = omega_world
+    cg, sg = math.cos(yaw), math.sin(yaw)
+    roll_rate = cg * wx + sg * wy
+    pitch_rate = (cg * wy - sg * wx) / math.cos(roll)
+    return roll_rate, pitch_rate, wz - math.sin(roll) * pitch_rate
 
 
-def rotation_from_quaternion(q: tuple[float, float, float, float]) -> np.ndarray:
+def rotation_from_quaternion(q: Sequence[float]) -> np.ndarray:
     """3×3 rotation of a PyBullet quaternion (x, y, z, w)."""
+    return np.array(rotation_rows(q)).reshape(3, 3)
+
+
+def rotation_rows(q: Sequence[float]) -> tuple[float, ...]:
+    """The 9 entries, row by row, of the rotation of a PyBullet quaternion (x, y, z, w)."""
     x, y, z, w = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    return (
+        1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
+        2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
+        2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y),
+    )
+
+
+def rotate(r: Sequence[float], v: Sequence[float]) -> tuple[float, float, float]:
+    """``R v`` for R given as its 9 entries row by row and a 3-vector, on Python floats."""
+    v0, v1, v2 = v
+    return (r[0] * v0 + r[1] * v1 + r[2] * v2,
+            r[3] * v0 + r[4] * v1 + r[5] * v2,
+            r[6] * v0 + r[7] * v1 + r[8] * v2)
+
+
+def rotate_back(r: Sequence[float], v: Sequence[float]) -> tuple[float, float, float]:
+    """``Rᵀ v`` for R given as its 9 entries row by row and a 3-vector, on Python floats."""
+    v0, v1, v2 = v
+    return (r[0] * v0 + r[3] * v1 + r[6] * v2,
+            r[1] * v0 + r[4] * v1 + r[7] * v2,
+            r[2] * v0 + r[5] * v1 + r[8] * v2)
+
+
+def cross(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float]:
+    """a × b on Python floats."""
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    return (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
 
 
 def quaternion_from_rotation(r: np.ndarray) -> tuple[float, float, float, float]:

@@ -33,14 +33,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from twin import kinematics, runlog
+from twin import runlog
 from twin.controllers import make_controller
 from twin.estimator import Estimator
 from twin.motor import DutyFilter, MotorLaw
 from twin.params import Params
 from twin.scenario import Initial, Scenario
 from twin.sensing import ActuatorChain, Reading, SensorSuite, spawn_generators
-from twin.simulation import BodyKinematics, Simulation
+from twin.simulation import Simulation, body_point_velocity
 
 Controller = Callable[[np.ndarray], np.ndarray]
 SENSOR_MODES: tuple[str, ...] = ("gy86", "ideal", "truth")
@@ -116,13 +116,17 @@ class ClosedLoop:
             # for the real sensor); the encoder resolution is the one the sensors have.
             enc = p.encoders.ideal() if sensors == "ideal" else p.encoders
             self.estimator = Estimator(dataclasses.replace(p, encoders=enc))
+            mount, com_height = self.sensors.mount, p.robot.body_com_height
+            self._imu_from_com = (mount[0], mount[1], mount[2] - com_height)
+            """The IMU's position from the body's centre of mass, body axes [m]."""
             self._v_prev = self._point_velocity()
             self._calibrate()
             self._warm_up()
 
     # --- start-up, as the firmware does it -------------------------------------------
-    def _still_readings(self, rotation: np.ndarray, n: int) -> Iterator[Reading]:
-        """``n`` readings of the robot held still at ``rotation`` (world from body).
+    def _still_readings(self, rotation: tuple[float, ...], n: int) -> Iterator[Reading]:
+        """``n`` readings of the robot held still at ``rotation`` (world from body, its 9
+        entries row by row).
 
         Nothing moves and the physics is not stepped, so the encoder angles are read
         once; only the sensors' noise and bias walk change from one reading to the next.
@@ -130,7 +134,7 @@ class ClosedLoop:
         assert self.sensors is not None
         q = self.sim.joint_angles()
         angles = (self.act.motor_angle(0, q[0]), self.act.motor_angle(1, q[1]))
-        rest = np.zeros(3)
+        rest = (0.0, 0.0, 0.0)
         for _ in range(n):
             yield self.sensors.read(rotation, rest, rest, *angles)
 
@@ -146,7 +150,8 @@ class ClosedLoop:
         n = round(self.params.estimator.calibration_s / self.params.timing.control_dt)
         if n == 0:
             return
-        readings = [reading.imu for reading in self._still_readings(np.eye(3), n)]
+        level = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+        readings = [reading.imu for reading in self._still_readings(level, n)]
         self.estimator.calibrate(np.asarray(readings))
 
     def _warm_up(self) -> None:
@@ -158,43 +163,41 @@ class ClosedLoop:
         """
         assert self.sensors is not None and self.estimator is not None
         n = round(self.params.estimator.warmup_s / self.params.timing.control_dt)
-        rotation = self.sim.body_kinematics().rotation
+        rotation = self.sim.body_motion().rotation
         for reading in self._still_readings(rotation, n):
             self.estimator.update(reading.imu, reading.enc_rw, reading.enc_wheel)
 
-    def _point_velocity(self, kin: BodyKinematics | None = None) -> np.ndarray:
-        """World velocity [m/s] of the IMU's mounting point (``kin``: the body's
-        kinematics at the present step, read from the simulation if not given)."""
-        assert self.sensors is not None
-        if kin is None:
-            return self.sim.point_velocity(self.sensors.mount)
-        r = kin.rotation @ self.sensors.mount
-        return kin.velocity + kinematics.cross3(kin.omega, r)
+    def _point_velocity(self) -> tuple[float, float, float]:
+        """World velocity [m/s] of the IMU's mounting point at the present step."""
+        return body_point_velocity(self.sim.body_motion(), self._imu_from_com)
 
     # --- one control period --------------------------------------------------------
     def step(self) -> np.void:
         """Run one control period and return its log row."""
         p, sim, act = self.params, self.sim, self.act
-        kin = sim.body_kinematics()
-        x_true = sim.true_state(kin)
+        body = sim.body_motion()
+        joints = sim.joint_state()
+        true_values = sim.true_state_values(body, joints)
         row = runlog.blank_values()
-        true_values = row[_TRUE] = x_true.tolist()
+        row[_TRUE] = true_values
         if self.sensors is None or self.estimator is None:
-            x_ctrl = x_true
+            x_ctrl = np.array(true_values)
         else:
-            v_point = self._point_velocity(kin)
-            accel = (v_point - self._v_prev) / p.timing.physics_dt
-            q_rw, q_wheel = sim.joint_angles()
-            reading = self.sensors.read(kin.rotation, kin.omega, accel,
-                                        act.motor_angle(0, q_rw), act.motor_angle(1, q_wheel))
+            dt = p.timing.physics_dt
+            v_point = body_point_velocity(body, self._imu_from_com)
+            accel = [(v - v0) / dt for v, v0 in zip(v_point, self._v_prev, strict=True)]
+            reading = self.sensors.read(body.rotation, body.omega, accel,
+                                        act.motor_angle(0, joints.rw_angle),
+                                        act.motor_angle(1, joints.wheel_angle))
             x_ctrl = self.estimator.update(reading.imu, reading.enc_rw, reading.enc_wheel)
             row[_EST] = x_ctrl.tolist()
             row[_IMU] = [int(c) for c in reading.imu.tolist()]
-            row[_COL["enc_rw"]] = int(reading.enc_rw)
-            row[_COL["enc_wheel"]] = int(reading.enc_wheel)
+            row[_COL["enc_rw"]] = reading.enc_rw
+            row[_COL["enc_wheel"]] = reading.enc_wheel
         duty_cmd = np.asarray(self.controller(x_ctrl), dtype=float)
         duty = act.command(duty_cmd)
-        torque_rw, torque_wheel = self._run_physics(float(duty[0]), float(duty[1]))
+        torque_rw, torque_wheel = self._run_physics(
+            float(duty[0]), float(duty[1]), (joints.rw_speed, joints.wheel_speed))
         row[_COL["t_us"]] = self.k * p.timing.control_dt_us
         row[_COL["seq"]] = self.k
         row[_COL["duty_rw"]], row[_COL["duty_wheel"]] = duty_cmd.tolist()
@@ -205,11 +208,14 @@ class ClosedLoop:
             self.fell = True
         return runlog.row_from_values(row)
 
-    def _run_physics(self, duty_rw: float, duty_wheel: float) -> tuple[float, float]:
+    def _run_physics(self, duty_rw: float, duty_wheel: float,
+                     speeds: tuple[float, float]) -> tuple[float, float]:
         """The physics steps of one control period; returns the mean motor torques.
 
-        Runs at the physics rate, so the simulation's methods are bound to locals once
-        and the supply voltage, constant unless the battery sags, is read once.
+        ``speeds`` are the joint speeds [rad/s] at the period's start (already read for
+        the state). Runs at the physics rate, so the simulation's methods are bound to
+        locals once and the supply voltage, constant unless the battery sags, is read
+        once.
         """
         p, sim, act = self.params, self.sim, self.act
         n = p.timing.substeps
@@ -225,8 +231,10 @@ class ClosedLoop:
         i_velocity = n - 2 if self.sensors is not None else -1
         v = act.voltage
         sum_rw = sum_wheel = 0.0
+        w_rw, w_wheel = speeds
         for i in range(n):
-            w_rw, w_wheel = joint_speeds()
+            if i:
+                w_rw, w_wheel = joint_speeds()
             if backlash:
                 w_rw, w_wheel = act.motor_speed(0, w_rw), act.motor_speed(1, w_wheel)
             if battery:
@@ -254,8 +262,8 @@ class ClosedLoop:
     def _apply_through_backlash(self, tau_rw: float, tau_wheel: float, dt: float) -> None:
         """Motor torques through the backlash transmissions; the stator reacts on the body."""
         sim, act = self.sim, self.act
-        speeds = sim.joint_speeds()
-        angles = sim.joint_angles()
+        q_rw, q_wheel, w_rw, w_wheel = sim.joint_state()
+        angles, speeds = (q_rw, q_wheel), (w_rw, w_wheel)
         taus = [tau_rw, tau_wheel]
         joint = [0.0, 0.0]
         for j in (0, 1):

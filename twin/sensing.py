@@ -15,10 +15,12 @@ This glues the pure models together so the loop stays short:
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from twin import kinematics
 from twin.actuation import (
     BacklashTransmission,
     Battery,
@@ -73,27 +75,27 @@ class SensorSuite:
         self.g = params.robot.gravity
         self.imu = Mpu6050(imu_p, params.timing.control_dt, rng, self.g)
         self.cpr = (enc_p.rw_counts_per_rev, enc_p.wheel_counts_per_rev)
-        self.mount = np.array([imu_p.mount_x, imu_p.mount_y, imu_p.mount_z])
+        self.mount = (imu_p.mount_x, imu_p.mount_y, imu_p.mount_z)
         """IMU position in the body frame relative to the travel-wheel axle [m]."""
-        self._gravity = np.array([0.0, 0.0, -self.g])
-        """Gravity in world axes [m/s²], as :func:`twin.imu.specific_force` takes it."""
 
     def reset(self) -> None:
         """New bias and scale draws, empty filters."""
         self.imu.reset()
 
-    def read(self, R_world_from_body: np.ndarray, omega_world: np.ndarray,
-             accel_point_world: np.ndarray, rw_angle: float, wheel_angle: float) -> Reading:
+    def read(self, rotation: Sequence[float], omega_world: Sequence[float],
+             accel_point_world: Sequence[float], rw_angle: float, wheel_angle: float) -> Reading:
         """Readings from true motion.
 
-        ``omega_world`` is the body's angular velocity [rad/s] and ``accel_point_world``
-        the IMU point's acceleration [m/s²], both in the world frame; the joint angles
-        [rad] are the encoder-side angles relative to the body.
+        ``rotation`` is world-from-body as its 9 entries row by row
+        (:func:`twin.kinematics.rotation_rows`), ``omega_world`` the body's angular
+        velocity [rad/s] and ``accel_point_world`` the IMU point's acceleration [m/s²],
+        both in the world frame; the joint angles [rad] are the encoder-side angles
+        relative to the body.
         """
-        # specific_force's f = Rᵀ (a - g_vec), with g_vec and Rᵀ made once
-        body_from_world = R_world_from_body.T
-        f_body = body_from_world @ (accel_point_world - self._gravity)
-        counts = self.imu.sample(body_from_world @ omega_world, f_body)
+        # the specific force f = Rᵀ (a - g_vec), g_vec = (0, 0, -g) (twin.imu.specific_force)
+        ax, ay, az = accel_point_world
+        f_body = kinematics.rotate_back(rotation, (ax, ay, az + self.g))
+        counts = self.imu.sample(kinematics.rotate_back(rotation, omega_world), f_body)
         return Reading(counts, encoder_count(rw_angle, self.cpr[0]),
                        encoder_count(wheel_angle, self.cpr[1]))
 

@@ -22,6 +22,7 @@ import math
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -63,6 +64,29 @@ class BodyKinematics:
     omega: np.ndarray
     com_position: np.ndarray
     com_velocity: np.ndarray
+
+
+class BodyMotion(NamedTuple):
+    """One read of the body link in Python floats (the control loop's form of
+    :class:`BodyKinematics`; see :mod:`twin.kinematics` for the layout)."""
+
+    rotation: tuple[float, ...]
+    """World-from-body rotation, its 9 entries row by row."""
+    omega: tuple[float, float, float]
+    """Angular velocity in world axes [rad/s]."""
+    com_velocity: tuple[float, float, float]
+    """Velocity of the body's centre of mass in world axes [m/s]."""
+    com_position: tuple[float, float, float]
+    """Position of the body's centre of mass in world axes [m]."""
+
+
+class JointState(NamedTuple):
+    """Both joints relative to the body, wheel sign as in the paper (see :mod:`twin.urdf`)."""
+
+    rw_angle: float
+    wheel_angle: float
+    rw_speed: float
+    wheel_speed: float
 
 
 class Simulation:
@@ -116,7 +140,7 @@ class Simulation:
         self._get_body_state = functools.partial(
             pybullet.getLinkState, self.robot, self._body, computeLinkVelocity=1,
             computeForwardKinematics=1, physicsClientId=cid)
-        self._com_offset_body = np.array([0.0, 0.0, p.robot.body_com_height])
+        self._com_offset_body = (0.0, 0.0, p.robot.body_com_height)
         """Body-link origin (axle) to body CoM in body axes [m]."""
         self.step_count = 0
         self.contact_depth = 0.0
@@ -212,35 +236,34 @@ class Simulation:
         )
         self.step_count = 0
 
+    def body_motion(self) -> BodyMotion:
+        """The body's true orientation and motion, one PyBullet read, in floats."""
+        st = self._get_body_state()
+        return BodyMotion(kinematics.rotation_rows(st[1]), st[7], st[6], st[0])
+
     def body_kinematics(self) -> BodyKinematics:
         """The body's true pose and motion (world axes)."""
-        st = self._get_body_state()
-        com, quat = np.asarray(st[0]), st[1]
-        rot = kinematics.rotation_from_quaternion(quat)
-        v_com, omega = np.asarray(st[6]), np.asarray(st[7])
-        com_offset = rot @ self._com_offset_body
+        body = self.body_motion()
+        com_offset = kinematics.rotate(body.rotation, self._com_offset_body)
         return BodyKinematics(
-            position=com - com_offset,
-            rotation=rot,
-            velocity=v_com - kinematics.cross3(omega, com_offset),
-            omega=omega,
-            com_position=com,
-            com_velocity=v_com,
+            position=np.subtract(body.com_position, com_offset),
+            rotation=np.array(body.rotation).reshape(3, 3),
+            velocity=np.subtract(body.com_velocity, kinematics.cross(body.omega, com_offset)),
+            omega=np.array(body.omega),
+            com_position=np.array(body.com_position),
+            com_velocity=np.array(body.com_velocity),
         )
 
     def point_velocity(self, r_body: np.ndarray) -> np.ndarray:
         """World velocity [m/s] of a point fixed on the body, ``r_body`` [m] from the
-        body-link origin in body axes.
+        body-link origin in body axes."""
+        r_com = np.subtract(r_body, self._com_offset_body).tolist()
+        return np.array(body_point_velocity(self.body_motion(), r_com))
 
-        The same operations as ``kin.velocity + cross3(kin.omega, kin.rotation @ r_body)``
-        on :meth:`body_kinematics` (so the same values), reading only what they need:
-        the IMU point's velocity is read once per control step inside the physics loop.
-        """
-        st = self._get_body_state()
-        rot = kinematics.rotation_from_quaternion(st[1])
-        v_com, omega = np.asarray(st[6]), np.asarray(st[7])
-        velocity = v_com - kinematics.cross3(omega, rot @ self._com_offset_body)
-        return velocity + kinematics.cross3(omega, rot @ r_body)
+    def joint_state(self) -> JointState:
+        """Both joints' angles [rad] and speeds [rad/s] relative to the body, one read."""
+        (q_rw, w_rw, _, _), (q_wheel, w_wheel, _, _) = self._get_joint_states()
+        return JointState(q_rw, -q_wheel, w_rw, -w_wheel)
 
     def joint_speeds(self) -> tuple[float, float]:
         """(reaction wheel, travel wheel) joint speeds relative to the body [rad/s]."""
@@ -252,33 +275,40 @@ class Simulation:
         s = self._get_joint_states()
         return s[0][0], -s[1][0]
 
-    def true_state(self, kin: BodyKinematics | None = None) -> np.ndarray:
+    def true_state(self, body: BodyMotion | None = None,
+                   joints: JointState | None = None) -> np.ndarray:
         """The paper's state ``[θ̇r, φ, φ̇, θ̇w, ψ, ψ̇]`` (θ̇w = wheel joint speed + ψ̇).
 
-        ``kin`` is :meth:`body_kinematics` if the caller already has it for the
-        present step (it is read again otherwise).
+        ``body`` and ``joints`` are :meth:`body_motion` and :meth:`joint_state` if the
+        caller already has them for the present step (they are read otherwise).
 
         Raises
         ------
         SimulationError
             The physics produced a non-finite value.
         """
-        if kin is None:
-            kin = self.body_kinematics()
-        roll, pitch, yaw = kinematics.euler_from_rotation(kin.rotation)
-        roll_rate, pitch_rate, _ = kinematics.euler_rates(kin.omega, roll, yaw)
-        rw_rel, wheel_rel = self.joint_speeds()
-        values = [rw_rel, roll, roll_rate, wheel_rel + pitch_rate, pitch, pitch_rate]
-        x = np.array(values)
+        return np.array(self.true_state_values(body, joints))
+
+    def true_state_values(self, body: BodyMotion | None = None,
+                          joints: JointState | None = None) -> list[float]:
+        """:meth:`true_state` as a list of floats."""
+        if body is None:
+            body = self.body_motion()
+        if joints is None:
+            joints = self.joint_state()
+        roll, pitch, yaw = kinematics.euler_from_rows(body.rotation)
+        roll_rate, pitch_rate, _ = kinematics.euler_rates(body.omega, roll, yaw)
+        values = [joints.rw_speed, roll, roll_rate, joints.wheel_speed + pitch_rate, pitch,
+                  pitch_rate]
         if not all(map(math.isfinite, values)):
             raise SimulationError(
-                f"non-finite state at t = {self.time_us / 1e6:.3f} s: {x.tolist()}"
+                f"non-finite state at t = {self.time_us / 1e6:.3f} s: {values}"
             )
-        return x
+        return values
 
     def yaw(self) -> float:
         """Heading γ [rad]."""
-        return kinematics.euler_from_rotation(self.body_kinematics().rotation)[2]
+        return kinematics.euler_from_rows(self.body_motion().rotation)[2]
 
     # --- actuation ------------------------------------------------------------------
     def apply_joint_torques(self, tau_rw: float, tau_wheel: float) -> None:
@@ -312,3 +342,12 @@ class Simulation:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def body_point_velocity(body: BodyMotion,
+                        r_from_com: tuple[float, float, float]) -> tuple[float, float, float]:
+    """World velocity [m/s] of a body point ``r_from_com`` [m] from the CoM (body axes):
+    ``v = v_com + ω × R r``."""
+    v = body.com_velocity
+    d = kinematics.cross(body.omega, kinematics.rotate(body.rotation, r_from_com))
+    return (v[0] + d[0], v[1] + d[1], v[2] + d[2])
