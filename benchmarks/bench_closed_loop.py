@@ -2,8 +2,9 @@
 
     PYTHONPATH=. python benchmarks/bench_closed_loop.py [--seconds 10] [--repeat 3]
 
-Prints one JSON object with the real-time factor (simulated s per wall s, best of
-``--repeat``) of:
+Prints one JSON object. Real-time factors (simulated s per wall s, best of ``--repeat``)
+of whole runs as a user makes them (``twin.loop.simulate``: construction, level
+calibration and warm-up included):
 
 ``bare``
     ``stepSimulation`` alone, the robot released upright with no torque (it stays up for
@@ -15,10 +16,23 @@ Prints one JSON object with the real-time factor (simulated s per wall s, best o
     physics work with none of the twin's Python. This is the fair baseline.
 ``truth``, ``gy86``
     ``twin.loop.simulate`` with the controller on the true state, and with GY-86 sensors
-    and the Kalman estimator (construction, calibration and warm-up included).
+    and the Kalman estimator. ``gy86`` starts with an empty Kalman gain schedule (the
+    first run in a process: filterpy computes the covariance recursion), ``gy86_warm``
+    with the schedule of an earlier run (every later run with the same IMU parameters,
+    as in a study; see ``twin.kalman_schedule``).
 
-and the ratios of each loop to ``replay`` and to ``bare``. Quote ratios: the machines are
-shared and noisy.
+and their ratios to ``replay`` and ``bare``. Then the cost of each layer per control
+step (µs, stepping only, construction excluded, best of ``--repeat``), each layer timed
+on the same run's work so that differences are the layer's own:
+
+``physics``   the torque replay (stepSimulation and the torque call);
+``motor``     the motor model at the physics rate driving the physics from the run's
+              duties (joint-speed query, duty filter, motor law; reproduced exactly);
+``truth``     the whole true-state loop (adds the state read, LQR, actuator chain, log row);
+``gy86_warm`` the whole sensor loop (adds the IMU and encoder models and the estimator).
+
+``layer_*_pct_of_physics`` are the increments as a percentage of ``physics``. Quote
+ratios: the machines are shared and noisy.
 """
 
 from __future__ import annotations
@@ -27,37 +41,49 @@ import argparse
 import functools
 import json
 import time
+from collections.abc import Callable
 
 import numpy as np
 import pybullet
 
+from twin.estimator import gain_schedule
 from twin.loop import ClosedLoop, paper_scenario, simulate
+from twin.motor import DriveTorques
 from twin.params import Params
 from twin.simulation import Simulation
 
 
-def recorded_torques(params: Params, seconds: float) -> tuple[list[tuple[float, float]],
-                                                                np.ndarray]:
-    """The per-physics-step joint torques of a true-state run, and its final state."""
-    loop = ClosedLoop(params, sensors="truth", scenario=paper_scenario())
-    torques: list[tuple[float, float]] = []
-    apply = loop.sim.apply_joint_torques
+class RecordedRun:
+    """A true-state run's per-physics-step joint torques, its duties and final state."""
 
-    def record(tau_rw: float, tau_wheel: float) -> None:
-        torques.append((tau_rw, tau_wheel))
-        apply(tau_rw, tau_wheel)
+    def __init__(self, params: Params, seconds: float) -> None:
+        loop = ClosedLoop(params, sensors="truth", scenario=paper_scenario())
+        self.torques: list[tuple[float, float]] = []
+        self.duties: list[tuple[float, float]] = []
+        step = loop.sim.step_with_joint_torques
 
-    loop.sim.apply_joint_torques = record  # type: ignore[method-assign]
-    for _ in range(round(seconds / params.timing.control_dt)):
-        loop.step()
-    final = loop.sim.true_state()
-    loop.close()
-    return torques, final
+        def record(tau_rw: float, tau_wheel: float) -> None:
+            self.torques.append((tau_rw, tau_wheel))
+            step(tau_rw, tau_wheel)
+
+        loop.sim.step_with_joint_torques = record  # type: ignore[method-assign]
+        for _ in range(self.control_steps(params, seconds)):
+            loop.step()
+            self.duties.append(tuple(loop.act.applied.tolist()))  # type: ignore[arg-type]
+        self.final = loop.sim.true_state()
+        loop.close()
+
+    @staticmethod
+    def control_steps(params: Params, seconds: float) -> int:
+        return round(seconds / params.timing.control_dt)
+
+    def check(self, sim: Simulation) -> None:
+        if not np.array_equal(sim.true_state(), self.final):
+            raise RuntimeError("the replay did not reproduce the run: not the same work")
 
 
-def replay_rt_factor(params: Params, torques: list[tuple[float, float]],
-                     expected_final: np.ndarray) -> float:
-    """Real-time factor of stepping while replaying ``torques`` open loop."""
+def replay_wall(params: Params, run: RecordedRun) -> float:
+    """Wall seconds of stepping while replaying the run's torques open loop."""
     with Simulation(params) as sim:
         sim.reset(paper_scenario().initial_state())
         cid = sim.client._client
@@ -66,15 +92,43 @@ def replay_rt_factor(params: Params, torques: list[tuple[float, float]],
         set_torques = functools.partial(pybullet.setJointMotorControlArray, sim.robot, joints,
                                         pybullet.TORQUE_CONTROL, physicsClientId=cid)
         start = time.perf_counter()
-        for tau_rw, tau_wheel in torques:
+        for tau_rw, tau_wheel in run.torques:
             # wheel_joint's sign is flipped in the URDF (see twin.urdf), as Simulation does
             set_torques(forces=(tau_rw, -tau_wheel))
             step()
         wall = time.perf_counter() - start
-        sim.step_count = len(torques)
-        if not np.array_equal(sim.true_state(), expected_final):
-            raise RuntimeError("the torque replay did not reproduce the run: not the same work")
-    return len(torques) * params.timing.physics_dt / wall
+        sim.step_count = len(run.torques)
+        run.check(sim)
+    return wall
+
+
+def motor_wall(params: Params, run: RecordedRun) -> float:
+    """Wall seconds of the motor model driving the physics from the run's duties."""
+    n = params.timing.substeps
+    volts = params.motor_rw.supply_voltage
+    with Simulation(params) as sim:
+        sim.reset(paper_scenario().initial_state())
+        drive = DriveTorques(params.motor_rw, params.motor_wheel, params.timing.physics_dt)
+        joint_speeds, step = sim.joint_speeds, sim.step_with_joint_torques
+        start = time.perf_counter()
+        for duty_rw, duty_wheel in run.duties:
+            for _ in range(n):
+                w_rw, w_wheel = joint_speeds()
+                step(*drive(duty_rw, duty_wheel, w_rw, w_wheel, volts))
+        wall = time.perf_counter() - start
+        run.check(sim)
+    return wall
+
+
+def loop_wall(params: Params, seconds: float, sensors: str) -> float:
+    """Wall seconds of stepping a constructed loop (construction excluded)."""
+    loop = ClosedLoop(params, sensors=sensors)
+    start = time.perf_counter()
+    for _ in range(RecordedRun.control_steps(params, seconds)):
+        loop.step()
+    wall = time.perf_counter() - start
+    loop.close()
+    return wall
 
 
 def bare_rt_factor(params: Params, seconds: float) -> float:
@@ -89,8 +143,10 @@ def bare_rt_factor(params: Params, seconds: float) -> float:
         return seconds / (time.perf_counter() - start)
 
 
-def loop_rt_factor(params: Params, seconds: float, sensors: str) -> float:
+def simulate_rt_factor(params: Params, seconds: float, sensors: str, warm: bool) -> float:
     """Real-time factor of ``twin.loop.simulate`` (construction included)."""
+    if not warm:
+        gain_schedule.cache_clear()
     start = time.perf_counter()
     result = simulate(params, seconds=seconds, sensors=sensors)
     return result.seconds / (time.perf_counter() - start)
@@ -101,21 +157,41 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
-    params = Params()
-    torques, final = recorded_torques(params, args.seconds)
+    params, seconds, repeat = Params(), args.seconds, args.repeat
+    run = RecordedRun(params, seconds)
+
+    def best(measure: Callable[[], float]) -> float:
+        return min(measure() for _ in range(repeat))
+
+    replay = best(lambda: replay_wall(params, run))
     rt = {
-        "bare": max(bare_rt_factor(params, args.seconds) for _ in range(args.repeat)),
-        "replay": max(replay_rt_factor(params, torques, final) for _ in range(args.repeat)),
-        "truth": max(loop_rt_factor(params, args.seconds, "truth")
-                     for _ in range(args.repeat)),
-        "gy86": max(loop_rt_factor(params, args.seconds, "gy86")
-                    for _ in range(args.repeat)),
+        "bare": max(bare_rt_factor(params, seconds) for _ in range(repeat)),
+        "replay": seconds / replay,
+        "truth": max(simulate_rt_factor(params, seconds, "truth", True) for _ in range(repeat)),
+        "gy86": max(simulate_rt_factor(params, seconds, "gy86", False) for _ in range(repeat)),
+        "gy86_warm": max(simulate_rt_factor(params, seconds, "gy86", True)
+                         for _ in range(repeat)),
     }
     out: dict[str, float] = {f"{k}_rt_factor": round(v, 1) for k, v in rt.items()}
-    for loop in ("truth", "gy86"):
+    for loop in ("truth", "gy86", "gy86_warm"):
         out[f"{loop}_over_replay"] = round(rt[loop] / rt["replay"], 3)
         out[f"{loop}_over_bare"] = round(rt[loop] / rt["bare"], 3)
-    out["seconds"] = args.seconds
+    per_step = 1e6 / RecordedRun.control_steps(params, seconds)
+    layers = {
+        "physics": replay,
+        "motor": best(lambda: motor_wall(params, run)),
+        "truth": best(lambda: loop_wall(params, seconds, "truth")),
+        "gy86_warm": best(lambda: loop_wall(params, seconds, "gy86")),
+    }
+    previous = 0.0
+    for name, wall in layers.items():
+        us = wall * per_step
+        out[f"layer_{name}_us_per_control_step"] = round(us, 1)
+        if name != "physics":
+            out[f"layer_{name}_pct_of_physics"] = round(100.0 * (us - previous)
+                                                        / (replay * per_step), 1)
+        previous = us
+    out["seconds"] = seconds
     print(json.dumps(out))
 
 

@@ -266,10 +266,13 @@ class Estimator:
         )
         self._per_count = (1.0 / lsb).astype(dtype)
         self._body_from_sensor = body_from_sensor(imu).astype(dtype)
-        self.level_offset = np.zeros(2)
-        """Accelerometer (roll, pitch) read when upright, from :meth:`calibrate` [rad]."""
-        self.gyro_offset = np.zeros(2)
-        """Gyro (x, y) zero-rate offset from :meth:`calibrate` [rad/s]."""
+        # counts -> body-frame SI in one product: the mounting rotation with each
+        # column scaled by its LSB size, once per sensor (accelerometer, gyro)
+        rotation = body_from_sensor(imu)
+        zero = np.zeros((3, 3))
+        self._body_si_per_count = np.block(
+            [[rotation / lsb[0], zero], [zero, rotation / lsb[3]]]).astype(dtype)
+        self._set_offsets(np.zeros(2), np.zeros(2, dtype=dtype))
         enc = params.encoders
         self.rw_speed = SpeedEstimator(enc.rw_counts_per_rev, ts, enc.speed_lpf_cutoff_hz)
         self.wheel_speed = SpeedEstimator(enc.wheel_counts_per_rev, ts, enc.speed_lpf_cutoff_hz)
@@ -287,8 +290,7 @@ class Estimator:
         w = si[:, 3:] @ self._body_from_sensor.T
         tilts = np.array([tilt_from_specific_force(float(a), float(b), float(c))
                           for a, b, c in f])
-        self.level_offset = tilts.mean(axis=0)
-        self.gyro_offset = w.mean(axis=0)[:2]
+        self._set_offsets(tilts.mean(axis=0), w.mean(axis=0)[:2])
         self.reset()
 
     def set_calibration(self, level_offset: np.ndarray, gyro_offset: np.ndarray) -> None:
@@ -299,8 +301,23 @@ class Estimator:
         :meth:`calibrate` gives them, so a calibration copied from another estimator
         reproduces it exactly. The filter state is kept.
         """
-        self.level_offset = np.array(level_offset, dtype=np.float64).reshape(2)
-        self.gyro_offset = np.array(gyro_offset, dtype=self.dtype).reshape(2)
+        self._set_offsets(np.array(level_offset, dtype=np.float64).reshape(2),
+                          np.array(gyro_offset, dtype=self.dtype).reshape(2))
+
+    def _set_offsets(self, level_offset: np.ndarray, gyro_offset: np.ndarray) -> None:
+        self._level_offset, self._gyro_offset = level_offset, gyro_offset
+        self._offsets = tuple(level_offset.tolist() + gyro_offset.tolist())
+        """(level roll, level pitch, gyro x, gyro y) as Python floats, for :meth:`update`."""
+
+    @property
+    def level_offset(self) -> np.ndarray:
+        """Accelerometer (roll, pitch) read when upright, from :meth:`calibrate` [rad]."""
+        return self._level_offset
+
+    @property
+    def gyro_offset(self) -> np.ndarray:
+        """Gyro (x, y) zero-rate offset from :meth:`calibrate` [rad/s]."""
+        return self._gyro_offset
 
     def calibration(self) -> tuple[np.ndarray, np.ndarray]:
         """``(level_offset, gyro_offset)`` copies, as :meth:`set_calibration` takes them."""
@@ -309,10 +326,15 @@ class Estimator:
     def body_rates(self, imu_counts: np.ndarray) -> tuple[float, float]:
         """Calibrated gyro (x, y) body rates [rad/s] of one reading, as :meth:`update`
         feeds the filters (before the bias estimate is removed)."""
-        si = np.asarray(imu_counts, dtype=self.dtype) * self._per_count
-        w = self._body_from_sensor @ si[3:]
-        return (float(w[0]) - float(self.gyro_offset[0]),
-                float(w[1]) - float(self.gyro_offset[1]))
+        _, _, _, wx, wy, _ = self._body_si(imu_counts)
+        _, _, gyro_roll, gyro_pitch = self._offsets
+        return wx - gyro_roll, wy - gyro_pitch
+
+    def _body_si(self, imu_counts: np.ndarray) -> list[float]:
+        """(fx, fy, fz [m/s²], wx, wy, wz [rad/s]) body frame of one reading's counts,
+        computed in the estimator's precision."""
+        # tolist: the same exact conversion as float() of each numpy scalar, in one call
+        return (self._body_si_per_count @ np.asarray(imu_counts, dtype=self.dtype)).tolist()
 
     def seed(self, x: np.ndarray, imu_counts: np.ndarray, enc_rw: int, enc_wheel: int,
              updates: int) -> None:
@@ -348,22 +370,17 @@ class Estimator:
 
         Returns the estimate (6,) float64 (values computed in float32 in that mode).
         """
-        # Element values go to Python floats through tolist (the same exact conversion
-        # as float() of each numpy scalar, at one call per vector).
-        si = np.asarray(imu_counts, dtype=self.dtype) * self._per_count
-        f = (self._body_from_sensor @ si[:3]).tolist()
-        w = (self._body_from_sensor @ si[3:]).tolist()
-        level_roll, level_pitch = np.asarray(self.level_offset).tolist()
-        gyro_roll, gyro_pitch = np.asarray(self.gyro_offset).tolist()
-        roll_acc, pitch_acc = tilt_from_specific_force(f[0], f[1], f[2])
+        fx, fy, fz, wx, wy, _ = self._body_si(imu_counts)
+        level_roll, level_pitch, gyro_roll, gyro_pitch = self._offsets
+        roll_acc, pitch_acc = tilt_from_specific_force(fx, fy, fz)
         roll_acc -= level_roll
         pitch_acc -= level_pitch
         # Per-axis gyro (the classic filter): φ̇ ≈ ω_x, ψ̇ = ω_y. The exact
         # φ̇ = cos ψ ω_x + sin ψ ω_z (twin.kinematics.tilt_rates) would mix the unestimated
         # z-gyro bias into the roll bias as pitch varies; the small-angle error is
         # (1 - cos ψ) φ̇, second order.
-        roll_rate_raw = w[0] - gyro_roll
-        pitch_rate_raw = w[1] - gyro_pitch
+        roll_rate_raw = wx - gyro_roll
+        pitch_rate_raw = wy - gyro_pitch
         roll, roll_bias, pitch, pitch_bias = self.tilt.step(roll_rate_raw, pitch_rate_raw,
                                                             roll_acc, pitch_acc)
         cast = self.dtype.type

@@ -35,6 +35,8 @@ from twin.sensor_params import Imu
 
 INT16_MIN = -32768
 INT16_MAX = 32767
+DRAW_BLOCK = 128
+"""Samples' worth of noise drawn per call of the generator (a speed setting only)."""
 
 
 def point_acceleration(
@@ -122,6 +124,18 @@ class Mpu6050:
         self.scale = (1.0 + tol * self._rng.uniform(-1.0, 1.0, 6)).tolist()
         self._lpf: list[float] | None = None
         self._line: deque[np.ndarray] = deque()
+        self._draws: list[list[float]] = []
+
+    def _next_draw(self) -> list[float]:
+        """This sample's 12 standard normals: white noise (6), then bias walk (6).
+
+        Drawn ``DRAW_BLOCK`` samples at a time: the generator fills an array in order,
+        so the values are those of one ``standard_normal(12)`` per sample.
+        """
+        if not self._draws:
+            self._draws = self._rng.standard_normal((DRAW_BLOCK, 12)).tolist()
+            self._draws.reverse()  # pop() from the end takes them in order
+        return self._draws.pop()
 
     def sample(self, omega_body: Sequence[float], f_body: Sequence[float]) -> np.ndarray:
         """One read: true ω [rad/s] and specific force [m/s²] (body frame) -> counts.
@@ -137,8 +151,7 @@ class Mpu6050:
             lpf = [k * old + w * new
                    for k, old, w, new in zip(self._keep, self._lpf, self._pass, x, strict=True)]
         self._lpf = lpf
-        # one draw of 12 is the white noise's 6 then the bias walk's 6
-        draw = self._rng.standard_normal(12).tolist()
+        draw = self._next_draw()
         y = [s * v + b + sigma * n for s, v, b, sigma, n in
              zip(self.scale, lpf, self.bias, self._sigma, draw[:6], strict=True)]
         self.bias = [b + w * n for b, w, n in zip(self.bias, self._walk, draw[6:], strict=True)]

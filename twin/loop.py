@@ -36,7 +36,7 @@ import numpy as np
 from twin import runlog
 from twin.controllers import make_controller
 from twin.estimator import Estimator
-from twin.motor import DutyFilter, MotorLaw
+from twin.motor import DriveTorques
 from twin.params import Params
 from twin.scenario import Initial, Scenario
 from twin.sensing import ActuatorChain, Reading, SensorSuite, spawn_generators
@@ -98,10 +98,7 @@ class ClosedLoop:
         self.act = ActuatorChain(p)
         self.sim = sim if sim is not None else Simulation(p)
         self._owns_sim = sim is None
-        dt = p.timing.physics_dt
-        self.filters = (DutyFilter(p.motor_rw.lpf_cutoff, dt),
-                        DutyFilter(p.motor_wheel.lpf_cutoff, dt))
-        self.motors = (MotorLaw(p.motor_rw), MotorLaw(p.motor_wheel))
+        self.drive = DriveTorques(p.motor_rw, p.motor_wheel, p.timing.physics_dt)
         self.sim.reset(self.scenario.initial_state() if x0 is None else x0)
         self.act.reset(self.sim.joint_angles())
         self.k = 0
@@ -174,6 +171,15 @@ class ClosedLoop:
     # --- one control period --------------------------------------------------------
     def step(self) -> np.void:
         """Run one control period and return its log row."""
+        return runlog.row_from_values(self.step_values())
+
+    def step_values(self) -> tuple[float | int, ...]:
+        """Run one control period and return its log row's values in file order.
+
+        What :meth:`step` returns before it becomes a numpy record; a whole run's
+        tuples become a table in one conversion (:func:`simulate`), at a quarter of
+        the cost of one record per step.
+        """
         p, sim, act = self.params, self.sim, self.act
         body = sim.body_motion()
         joints = sim.joint_state()
@@ -206,27 +212,25 @@ class ClosedLoop:
         self.k += 1
         if abs(true_values[_ROLL]) > self._limit or abs(true_values[_PITCH]) > self._limit:
             self.fell = True
-        return runlog.row_from_values(row)
+        return tuple(row)
 
     def _run_physics(self, duty_rw: float, duty_wheel: float,
                      speeds: tuple[float, float]) -> tuple[float, float]:
         """The physics steps of one control period; returns the mean motor torques.
 
         ``speeds`` are the joint speeds [rad/s] at the period's start (already read for
-        the state). Runs at the physics rate, so the simulation's methods are bound to
-        locals once and the supply voltage, constant unless the battery sags, is read
-        once.
+        the state). Runs at the physics rate: one call of the motor model and one of the
+        simulation per step, and the supply voltage, constant unless the battery sags,
+        is read once.
         """
         p, sim, act = self.params, self.sim, self.act
         n = p.timing.substeps
         dt = p.timing.physics_dt
-        motor_rw, motor_wheel = self.motors
-        filter_rw, filter_wheel = self.filters
+        drive = self.drive
         backlash = act.has_backlash
         battery = act.battery.model != "constant"
         impulses = self.scenario.impulses
-        joint_speeds, apply_joint_torques, step = (sim.joint_speeds, sim.apply_joint_torques,
-                                                   sim.step)
+        joint_speeds, step_with_torques = sim.joint_speeds, sim.step_with_joint_torques
         # the IMU point's velocity one physics step before the next read (module docstring)
         i_velocity = n - 2 if self.sensors is not None else -1
         v = act.voltage
@@ -239,18 +243,18 @@ class ClosedLoop:
                 w_rw, w_wheel = act.motor_speed(0, w_rw), act.motor_speed(1, w_wheel)
             if battery:
                 v = act.voltage
-            tau_rw = motor_rw(filter_rw(duty_rw), w_rw, v)
-            tau_wheel = motor_wheel(filter_wheel(duty_wheel), w_wheel, v)
+                act.draw((w_rw, w_wheel), dt)
+            tau_rw, tau_wheel = drive(duty_rw, duty_wheel, w_rw, w_wheel, v)
+            # external torques add up in the order applied: the stator's reaction first
             if backlash:
                 self._apply_through_backlash(tau_rw, tau_wheel, dt)
-            else:
-                apply_joint_torques(tau_rw, tau_wheel)
             if impulses:
                 self._apply_impulses((self.k * p.timing.control_dt_us
                                       + i * p.timing.physics_dt_us) * 1e-6)
-            if battery:
-                act.draw((w_rw, w_wheel), dt)
-            step()
+            if backlash:
+                sim.step()
+            else:
+                step_with_torques(tau_rw, tau_wheel)
             sum_rw += tau_rw
             sum_wheel += tau_wheel
             if i == i_velocity:
@@ -298,6 +302,16 @@ def stream(params: Params | None = None, *, seconds: float, seed: int = 0,
     ``scenario`` replaces ``roll0_deg``/``pitch0_deg`` when given; ``gui`` opens
     PyBullet's window instead of the headless DIRECT mode (it needs a display).
     """
+    for values in _stream_values(params, seconds=seconds, seed=seed, roll0_deg=roll0_deg,
+                                 pitch0_deg=pitch0_deg, controller=controller,
+                                 sensors=sensors, scenario=scenario, gui=gui):
+        yield runlog.row_from_values(values)
+
+
+def _stream_values(params: Params | None, *, seconds: float, seed: int, roll0_deg: float,
+                   pitch0_deg: float, controller: str | Controller, sensors: str,
+                   scenario: Scenario | None, gui: bool) -> Iterator[tuple[float | int, ...]]:
+    """:func:`stream`'s rows as tuples of values (:meth:`ClosedLoop.step_values`)."""
     params = params or Params()
     scenario = scenario if scenario is not None else paper_scenario(roll0_deg, pitch0_deg)
     sim = Simulation(params, gui=True) if gui else None
@@ -305,7 +319,7 @@ def stream(params: Params | None = None, *, seconds: float, seed: int = 0,
                       scenario=scenario, sim=sim)
     try:
         for _ in range(round(seconds * 1e6 / params.timing.control_dt_us)):
-            yield loop.step()
+            yield loop.step_values()
             if loop.fell:
                 return
     finally:
@@ -343,12 +357,12 @@ def simulate(params: Params | None = None, *, seconds: float = 10.0, seed: int =
     params = params or Params()
     start = time.perf_counter()
     rows = []
-    for row in stream(params, seconds=seconds, seed=seed, roll0_deg=roll0_deg,
-                      pitch0_deg=pitch0_deg, controller=controller, sensors=sensors,
-                      scenario=scenario, gui=gui):
-        rows.append(row)
+    for values in _stream_values(params, seconds=seconds, seed=seed, roll0_deg=roll0_deg,
+                                 pitch0_deg=pitch0_deg, controller=controller,
+                                 sensors=sensors, scenario=scenario, gui=gui):
+        rows.append(values)
         if on_row is not None:
-            on_row(row)
+            on_row(runlog.row_from_values(values))
     wall = time.perf_counter() - start
     table = np.array(rows, dtype=runlog.DTYPE) if rows else runlog.empty(0)
     limit = np.deg2rad(params.run.fall_angle_deg)

@@ -39,35 +39,56 @@ def motor_torque(motor: Motor, duty: float, omega: float, voltage: float | None 
     return electrical - motor.viscous_friction * omega
 
 
-class MotorLaw:
-    """:func:`motor_torque` of one motor, its constants looked up once (the 1 kHz path).
+class DriveTorques:
+    """Both motors' :func:`motor_torque` and duty filters (:class:`DutyFilter`) as one
+    call per physics step (the 1 kHz path).
 
-    The same operations in the same order as :func:`motor_torque` (``Kt/R`` is the
-    product's first factor there too, so holding it precomputed gives the same
-    floating-point result); ``tests/test_motor.py`` checks the two agree bit for bit.
+    ``drive(duty_rw, duty_wheel, w_rw, w_wheel, voltage)`` filters both duties one step,
+    then applies the motor law to each; it returns ``(tau_rw, tau_wheel)`` [N m]. The
+    same operations in the same order as :func:`motor_torque` on the output of
+    :class:`DutyFilter` (cutoff 0: the duty passes), with every constant unpacked once
+    per call; ``tests/test_motor.py`` checks the two agree bit for bit.
     """
 
-    __slots__ = ("emf_constant", "gain", "max_torque", "viscous_friction")
+    __slots__ = ("_constants", "filtered")
 
-    def __init__(self, motor: Motor) -> None:
-        self.gain = motor.torque_constant / motor.resistance
-        """Kt/R [N m/V]."""
-        self.emf_constant = motor.emf_constant
-        self.max_torque = motor.max_torque
-        self.viscous_friction = motor.viscous_friction
+    def __init__(self, rw: Motor, wheel: Motor, dt: float) -> None:
+        # keep = e^{-a dt} of each duty filter, None for a pass-through (cutoff 0)
+        keep = [math.exp(-m.lpf_cutoff * dt) if m.lpf_cutoff != 0.0 else None
+                for m in (rw, wheel)]
+        self._constants = (
+            keep[0], 1.0 - (keep[0] or 0.0), rw.torque_constant / rw.resistance, rw.emf_constant,
+            rw.max_torque, rw.viscous_friction,
+            keep[1], 1.0 - (keep[1] or 0.0), wheel.torque_constant / wheel.resistance,
+            wheel.emf_constant, wheel.max_torque, wheel.viscous_friction,
+        )
+        self.filtered = (0.0, 0.0)
+        """The duty filters' outputs after the last call (rw, wheel)."""
 
-    def __call__(self, duty: float, omega: float, voltage: float) -> float:
-        """Net shaft torque [N m] at ``duty`` (saturated to [-1, 1]), joint speed
-        ``omega`` [rad/s] and supply ``voltage`` [V]."""
+    def __call__(self, duty_rw: float, duty_wheel: float, w_rw: float, w_wheel: float,
+                 voltage: float) -> tuple[float, float]:
+        """Shaft torques [N m] at duties in [-1, 1] (before the filters), joint speeds
+        [rad/s] and supply ``voltage`` [V]."""
+        (keep_r, pass_r, gain_r, emf_r, max_r, fric_r,
+         keep_w, pass_w, gain_w, emf_w, max_w, fric_w) = self._constants
+        y_rw, y_wheel = self.filtered
+        y_rw = duty_rw if keep_r is None else keep_r * y_rw + pass_r * duty_rw
+        y_wheel = duty_wheel if keep_w is None else keep_w * y_wheel + pass_w * duty_wheel
+        self.filtered = (y_rw, y_wheel)
         # min(hi, max(lo, x)) written out: max keeps lo unless x > lo, min keeps its
         # argument unless it is not < hi (the same result, NaN included)
-        d = duty if duty > -1.0 else -1.0
+        d = y_rw if y_rw > -1.0 else -1.0
         d = d if d < 1.0 else 1.0
-        electrical = self.gain * (voltage * d - self.emf_constant * omega)
-        tau_max = self.max_torque
-        electrical = electrical if electrical > -tau_max else -tau_max
-        electrical = electrical if electrical < tau_max else tau_max
-        return electrical - self.viscous_friction * omega
+        e = gain_r * (voltage * d - emf_r * w_rw)
+        e = e if e > -max_r else -max_r
+        e = e if e < max_r else max_r
+        tau_rw = e - fric_r * w_rw
+        d = y_wheel if y_wheel > -1.0 else -1.0
+        d = d if d < 1.0 else 1.0
+        e = gain_w * (voltage * d - emf_w * w_wheel)
+        e = e if e > -max_w else -max_w
+        e = e if e < max_w else max_w
+        return tau_rw, e - fric_w * w_wheel
 
 
 class DutyFilter:

@@ -121,7 +121,7 @@ def blank_values() -> list[float | int]:
     return list(_DEFAULTS)
 
 
-def row_from_values(values: list[float | int]) -> np.void:
+def row_from_values(values: Sequence[float | int]) -> np.void:
     """One run-log row from all its column values in file order (:data:`COLUMNS`)."""
     return np.array([tuple(values)], dtype=DTYPE)[0]
 

@@ -315,6 +315,12 @@ class Simulation:
         """Torques on the reaction wheel and travel wheel joints for the next step [N m]."""
         self._set_torques(forces=(tau_rw, -tau_wheel))
 
+    def step_with_joint_torques(self, tau_rw: float, tau_wheel: float) -> None:
+        """:meth:`apply_joint_torques` then :meth:`step`, in one call (the 1 kHz path)."""
+        self._set_torques(forces=(tau_rw, -tau_wheel))
+        self._step_simulation()
+        self.step_count += 1
+
     def apply_body_force(self, force_world: np.ndarray, point_body: np.ndarray) -> None:
         """An external force [N] at a point of the body (body axes, from the axle) for one step."""
         kin = self.body_kinematics()
