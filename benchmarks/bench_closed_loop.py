@@ -40,6 +40,7 @@ from __future__ import annotations
 import argparse
 import functools
 import json
+import math
 import time
 from collections.abc import Callable
 
@@ -157,39 +158,38 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
-    params, seconds, repeat = Params(), args.seconds, args.repeat
+    params, seconds = Params(), args.seconds
     run = RecordedRun(params, seconds)
-
-    def best(measure: Callable[[], float]) -> float:
-        return min(measure() for _ in range(repeat))
-
-    replay = best(lambda: replay_wall(params, run))
-    rt = {
-        "bare": max(bare_rt_factor(params, seconds) for _ in range(repeat)),
-        "replay": seconds / replay,
-        "truth": max(simulate_rt_factor(params, seconds, "truth", True) for _ in range(repeat)),
-        "gy86": max(simulate_rt_factor(params, seconds, "gy86", False) for _ in range(repeat)),
-        "gy86_warm": max(simulate_rt_factor(params, seconds, "gy86", True)
-                         for _ in range(repeat)),
+    # Every measurement once per round, rounds repeated: a slow spell of the shared
+    # machine then hits all of them, and the best of the rounds is kept for each.
+    measures: dict[str, Callable[[], float]] = {
+        "bare": lambda: seconds / bare_rt_factor(params, seconds),
+        "replay": lambda: replay_wall(params, run),
+        "truth": lambda: seconds / simulate_rt_factor(params, seconds, "truth", True),
+        "gy86": lambda: seconds / simulate_rt_factor(params, seconds, "gy86", False),
+        "gy86_warm": lambda: seconds / simulate_rt_factor(params, seconds, "gy86", True),
+        "layer_motor": lambda: motor_wall(params, run),
+        "layer_truth": lambda: loop_wall(params, seconds, "truth"),
+        "layer_gy86_warm": lambda: loop_wall(params, seconds, "gy86"),
     }
+    wall = {name: math.inf for name in measures}
+    for _ in range(args.repeat):
+        for name, measure in measures.items():
+            wall[name] = min(wall[name], measure())
+    rt = {name: seconds / wall[name] for name in ("bare", "replay", "truth", "gy86",
+                                                  "gy86_warm")}
     out: dict[str, float] = {f"{k}_rt_factor": round(v, 1) for k, v in rt.items()}
     for loop in ("truth", "gy86", "gy86_warm"):
         out[f"{loop}_over_replay"] = round(rt[loop] / rt["replay"], 3)
         out[f"{loop}_over_bare"] = round(rt[loop] / rt["bare"], 3)
     per_step = 1e6 / RecordedRun.control_steps(params, seconds)
-    layers = {
-        "physics": replay,
-        "motor": best(lambda: motor_wall(params, run)),
-        "truth": best(lambda: loop_wall(params, seconds, "truth")),
-        "gy86_warm": best(lambda: loop_wall(params, seconds, "gy86")),
-    }
-    previous = 0.0
-    for name, wall in layers.items():
-        us = wall * per_step
+    physics = wall["replay"] * per_step
+    out["layer_physics_us_per_control_step"] = round(physics, 1)
+    previous = physics
+    for name in ("motor", "truth", "gy86_warm"):
+        us = wall[f"layer_{name}"] * per_step
         out[f"layer_{name}_us_per_control_step"] = round(us, 1)
-        if name != "physics":
-            out[f"layer_{name}_pct_of_physics"] = round(100.0 * (us - previous)
-                                                        / (replay * per_step), 1)
+        out[f"layer_{name}_pct_of_physics"] = round(100.0 * (us - previous) / physics, 1)
         previous = us
     out["seconds"] = seconds
     print(json.dumps(out))

@@ -210,11 +210,11 @@ def make_controller(name: str, params: Params) -> Callable[[np.ndarray], np.ndar
     ``pid``: the survey's PIDs; ``survey-lqr``: the survey's Q, R designed on the
     model ``params.lqr.gain_source`` names ('printed' falls back to the paper model).
     """
+    if name == "lqr":
+        return StateFeedback(lqr_gain(params))
     ts = params.timing.control_dt
     supply = (params.motor_rw.supply_voltage, params.motor_wheel.supply_voltage)
     model = derived_model(params) if params.lqr.gain_source == "derived" else paper_model()
-    if name == "lqr":
-        return StateFeedback(lqr_gain(params))
     if name == "pid":
         signs = (restoring_sign(model.B[2, 0]), restoring_sign(model.B[5, 1]))
         return SurveyPid(ts, supply, signs)

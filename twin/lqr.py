@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from twin.model import (
@@ -24,7 +26,16 @@ def printed_gain() -> np.ndarray:
 
 
 def lqr_gain(params: Params) -> np.ndarray:
-    """The 'lqr' controller's gain, per ``params.lqr.gain_source``."""
+    """The 'lqr' controller's gain, per ``params.lqr.gain_source`` (2×6, a new array).
+
+    The design (linearization and DARE, a few ms) is kept for the last few parameter
+    sets: a study makes one controller per run, mostly with the same model.
+    """
+    return _designed_gain(params).copy()
+
+
+@functools.lru_cache(maxsize=16)
+def _designed_gain(params: Params) -> np.ndarray:
     source = params.lqr.gain_source
     if source == "printed":
         return printed_gain()
