@@ -141,6 +141,9 @@ class TiltFilters:
         kf.inv = inverse_diagonal
         self._kf = kf
         self._schedule = gain_schedule(noise, float(ts), self.dtype)
+        # float64 arithmetic on Python floats is numpy's float64 arithmetic, cheaper
+        self.scalar = float if self.dtype == np.float64 else self.dtype.type
+        """The scalar type of the filter's arithmetic (Python float for float64)."""
         self._u = np.zeros((2, 1), dtype=dtype)
         self._z = np.zeros((2, 1), dtype=dtype)
         self.reset()
@@ -161,7 +164,7 @@ class TiltFilters:
 
         Returns [roll, roll bias, pitch, pitch bias] [rad, rad/s] after the update.
         """
-        kf, cast = self._kf, self.dtype.type
+        kf, cast = self._kf, self.scalar
         if not self.initialized:
             kf.x = np.array([[roll_meas], [0.0], [pitch_meas], [0.0]], dtype=self.dtype)
             self.initialized = True
@@ -383,7 +386,7 @@ class Estimator:
         pitch_rate_raw = wy - gyro_pitch
         roll, roll_bias, pitch, pitch_bias = self.tilt.step(roll_rate_raw, pitch_rate_raw,
                                                             roll_acc, pitch_acc)
-        cast = self.dtype.type
+        cast = self.tilt.scalar
         roll_rate = float(cast(roll_rate_raw) - cast(roll_bias))
         pitch_rate = float(cast(pitch_rate_raw) - cast(pitch_bias))
         rw = self.rw_speed.update(int(enc_rw))

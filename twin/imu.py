@@ -155,8 +155,10 @@ class Mpu6050:
         y = [s * v + b + sigma * n for s, v, b, sigma, n in
              zip(self.scale, lpf, self.bias, self._sigma, draw[:6], strict=True)]
         self.bias = [b + w * n for b, w, n in zip(self.bias, self._walk, draw[6:], strict=True)]
-        # saturate: min(hi, max(lo, c)) keeps NaN, as np.clip does
-        counts = [min(max(v * k, INT16_MIN), INT16_MAX) for v, k in zip(y, self._lsb, strict=True)]
+        counts = [v * k for v, k in zip(y, self._lsb, strict=True)]
+        # saturate to the int16 range; a NaN stays NaN, as with np.clip
+        counts = [INT16_MIN if c < INT16_MIN else INT16_MAX if c > INT16_MAX else c
+                  for c in counts]
         out = np.array(counts, dtype=float)
         if self.params.quantize:
             out = np.rint(out)
