@@ -16,10 +16,12 @@ calibration and warm-up included):
     physics work with none of the twin's Python. This is the fair baseline.
 ``truth``, ``gy86``
     ``twin.loop.simulate`` with the controller on the true state, and with GY-86 sensors
-    and the Kalman estimator. ``gy86`` starts with an empty Kalman gain schedule (the
-    first run in a process: filterpy computes the covariance recursion), ``gy86_warm``
-    with the schedule of an earlier run (every later run with the same IMU parameters,
-    as in a study; see ``twin.kalman_schedule``).
+    and the Kalman estimator, as the first run in a process: a new PyBullet client, the
+    LQR designed, filterpy computing the Kalman covariance recursion.
+``truth_warm``, ``gy86_warm``
+    The same as a later run in the process (a study's worker, a test session): the
+    simulation taken from ``twin.simulation.POOL``, the LQR design and the Kalman gain
+    schedule (``twin.kalman_schedule``) of the earlier run reused.
 
 and their ratios to ``replay`` and ``bare``. Then the cost of each layer per control
 step (µs, stepping only, construction excluded, best of ``--repeat``), each layer timed
@@ -49,9 +51,10 @@ import pybullet
 
 from twin.estimator import gain_schedule
 from twin.loop import ClosedLoop, paper_scenario, simulate
+from twin.lqr import _designed_gain as lqr_designs
 from twin.motor import DriveTorques
 from twin.params import Params
-from twin.simulation import Simulation
+from twin.simulation import POOL, Simulation
 
 
 class RecordedRun:
@@ -145,9 +148,13 @@ def bare_rt_factor(params: Params, seconds: float) -> float:
 
 
 def simulate_rt_factor(params: Params, seconds: float, sensors: str, warm: bool) -> float:
-    """Real-time factor of ``twin.loop.simulate`` (construction included)."""
+    """Real-time factor of ``twin.loop.simulate`` (construction included): as the first
+    run in a process (``warm=False``: no pooled simulation, no Kalman gain schedule, no
+    LQR design yet) or as a later one."""
     if not warm:
+        POOL.close()
         gain_schedule.cache_clear()
+        lqr_designs.cache_clear()
     start = time.perf_counter()
     result = simulate(params, seconds=seconds, sensors=sensors)
     return result.seconds / (time.perf_counter() - start)
@@ -165,7 +172,8 @@ def main() -> None:
     measures: dict[str, Callable[[], float]] = {
         "bare": lambda: seconds / bare_rt_factor(params, seconds),
         "replay": lambda: replay_wall(params, run),
-        "truth": lambda: seconds / simulate_rt_factor(params, seconds, "truth", True),
+        "truth": lambda: seconds / simulate_rt_factor(params, seconds, "truth", False),
+        "truth_warm": lambda: seconds / simulate_rt_factor(params, seconds, "truth", True),
         "gy86": lambda: seconds / simulate_rt_factor(params, seconds, "gy86", False),
         "gy86_warm": lambda: seconds / simulate_rt_factor(params, seconds, "gy86", True),
         "layer_motor": lambda: motor_wall(params, run),
@@ -176,10 +184,10 @@ def main() -> None:
     for _ in range(args.repeat):
         for name, measure in measures.items():
             wall[name] = min(wall[name], measure())
-    rt = {name: seconds / wall[name] for name in ("bare", "replay", "truth", "gy86",
-                                                  "gy86_warm")}
+    loops = ("truth", "truth_warm", "gy86", "gy86_warm")
+    rt = {name: seconds / wall[name] for name in ("bare", "replay", *loops)}
     out: dict[str, float] = {f"{k}_rt_factor": round(v, 1) for k, v in rt.items()}
-    for loop in ("truth", "gy86", "gy86_warm"):
+    for loop in loops:
         out[f"{loop}_over_replay"] = round(rt[loop] / rt["replay"], 3)
         out[f"{loop}_over_bare"] = round(rt[loop] / rt["bare"], 3)
     per_step = 1e6 / RecordedRun.control_steps(params, seconds)

@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 
 from twin.cli import run
-from twin.loop import simulate
+from twin.loop import ClosedLoop, simulate
 from twin.metrics import estimator_rms_deg
 from twin.params import Params
 from twin.runlog import to_csv_text
 from twin.scenario import Initial, Scenario
+from twin.simulation import POOL
 
 PAPER = Scenario(initial=Initial(roll=np.radians(-5.0), pitch=np.radians(5.0)))
 
@@ -67,3 +68,33 @@ def test_cli_bad_scenario_is_one_line_exit_2(tmp_path, capsys):
     bad.write_text("[[impulse]]\nkind = 'kick'\n")
     assert run(["simulate", "--scenario", str(bad), "--no-plot", "--out", str(tmp_path)]) == 2
     assert "impulse[0].kind" in capsys.readouterr().err
+
+
+def test_a_run_on_a_pooled_simulation_logs_the_same_bytes_as_on_a_new_one():
+    # ClosedLoop takes its simulation from twin.simulation.POOL and gives it back
+    # restored to its just-built state (PyBullet saveState/restoreState, contact cache
+    # included). A run after another run, even one that ended with the robot fallen
+    # elsewhere, must log exactly what the same run logs on a new simulation.
+    params = Params()
+    POOL.close()
+
+    def play(loop: ClosedLoop, steps: int) -> list:
+        rows = []
+        for _ in range(steps):
+            rows.append(loop.step_values())
+            if loop.fell:
+                break
+        loop.close()
+        return rows
+
+    first = ClosedLoop(params, seed=1)
+    built = first.sim
+    reference = play(first, 150)
+    fall = ClosedLoop(params, controller=lambda x: np.zeros(2), sensors="truth",
+                      scenario=Scenario(name="fall", initial=Initial(roll=np.radians(10.0))))
+    assert fall.sim is built
+    play(fall, 1000)
+    assert fall.fell
+    again = ClosedLoop(params, seed=1)
+    assert again.sim is built
+    assert play(again, 150) == reference

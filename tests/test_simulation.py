@@ -116,3 +116,20 @@ def test_non_finite_state_is_a_clear_error(sim):
     sim.step()
     with pytest.raises(SimulationError, match="non-finite state"):
         sim.true_state()
+
+
+def test_pool_keeps_at_most_its_size_and_only_matching_worlds():
+    from twin.simulation import SimulationPool
+
+    params = Params()
+    other = params.replace({"contact.lateral_friction": 0.5})
+    pool = SimulationPool(size=1)
+    a, b = pool.acquire(params), pool.acquire(params)
+    assert a is not b
+    pool.release(a)
+    pool.release(b)  # over the size: the oldest (a) is closed
+    c = pool.acquire(other)
+    assert c is not b  # another world never gets b
+    assert pool.acquire(params) is b
+    c.close()
+    b.close()

@@ -40,7 +40,7 @@ from twin.motor import DriveTorques
 from twin.params import Params
 from twin.scenario import Initial, Scenario
 from twin.sensing import ActuatorChain, Reading, SensorSuite, spawn_generators
-from twin.simulation import Simulation, body_point_velocity
+from twin.simulation import POOL, Simulation, body_point_velocity
 
 Controller = Callable[[np.ndarray], np.ndarray]
 SENSOR_MODES: tuple[str, ...] = ("gy86", "ideal", "truth")
@@ -96,7 +96,7 @@ class ClosedLoop:
         self.controller = (make_controller(controller, p) if isinstance(controller, str)
                            else controller)
         self.act = ActuatorChain(p)
-        self.sim = sim if sim is not None else Simulation(p)
+        self.sim = sim if sim is not None else POOL.acquire(p)
         self._owns_sim = sim is None
         self.drive = DriveTorques(p.motor_rw, p.motor_wheel, p.timing.physics_dt)
         self.sim.reset(self.scenario.initial_state() if x0 is None else x0)
@@ -287,9 +287,10 @@ class ClosedLoop:
                 sim.apply_body_torque(imp.vector)
 
     def close(self) -> None:
-        """Release the simulation if this loop created it."""
+        """Hand the simulation back to the pool if this loop took it from there."""
         if self._owns_sim:
-            self.sim.close()
+            self._owns_sim = False
+            POOL.release(self.sim)
 
 
 def stream(params: Params | None = None, *, seconds: float, seed: int = 0,

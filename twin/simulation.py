@@ -33,6 +33,7 @@ with c_output_silenced():
     from pybullet_utils import bullet_client
 
 import contextlib
+import threading
 
 from twin import kinematics
 from twin.params import Params
@@ -145,6 +146,8 @@ class Simulation:
         self.step_count = 0
         self.contact_depth = 0.0
         self.contact_depth = self._static_contact_depth()
+        self._built_state = c.saveState()
+        """PyBullet's in-memory snapshot of the world as built (see :meth:`restore_built`)."""
 
     def _configure_dynamics(self) -> None:
         c, p = self.client, self.params
@@ -338,6 +341,15 @@ class Simulation:
         self._step_simulation()
         self.step_count += 1
 
+    def restore_built(self) -> None:
+        """Back to the world as it was at the end of construction, contact cache included.
+
+        PyBullet's ``restoreState`` brings back every body's state and the contact points
+        the solver warm-starts from, so what follows is what a new simulation would do.
+        """
+        self.client.restoreState(self._built_state)
+        self.step_count = 0
+
     def close(self) -> None:
         """Disconnect the physics client."""
         with contextlib.suppress(pybullet.error):
@@ -357,3 +369,59 @@ def body_point_velocity(body: BodyMotion,
     v = body.com_velocity
     d = kinematics.cross(body.omega, kinematics.rotate(body.rotation, r_from_com))
     return (v[0] + d[0], v[1] + d[1], v[2] + d[2])
+
+
+class SimulationPool:
+    """Headless simulations kept open for the next run with the same world.
+
+    Opening a PyBullet client and building the robot costs ~25 ms, as much as stepping
+    1–2 s of simulated time; runs made one after another in a process (a study's worker,
+    a test session) take a pooled simulation instead. A released simulation is restored
+    to its just-built state (:meth:`Simulation.restore_built`), so a run on a reused one
+    logs the same bytes as on a new one (``tests/test_simulation.py``). The world is
+    what :class:`Simulation` reads: ``params.robot``, ``params.contact`` and
+    ``params.timing``; at most ``size`` are kept, the oldest closed first.
+    """
+
+    def __init__(self, size: int = 2) -> None:
+        self.size = size
+        self._free: list[tuple[tuple[object, ...], Simulation]] = []
+        self._lock = threading.Lock()  # a Dask worker may run loops on several threads
+
+    @staticmethod
+    def world(params: Params) -> tuple[object, ...]:
+        """The parameter sections that make two simulations the same world."""
+        return (params.robot, params.contact, params.timing)
+
+    def acquire(self, params: Params) -> Simulation:
+        """A simulation of ``params``' world: a pooled one if any, else a new one."""
+        key = self.world(params)
+        with self._lock:
+            for i, (k, sim) in enumerate(self._free):
+                if k == key:
+                    del self._free[i]
+                    sim.params = params
+                    return sim
+        return Simulation(params)
+
+    def release(self, sim: Simulation) -> None:
+        """Take ``sim`` back for reuse (restored to its built state)."""
+        sim.restore_built()
+        with self._lock:
+            self._free.append((self.world(sim.params), sim))
+            excess = max(0, len(self._free) - self.size)
+            evicted = self._free[:excess]
+            del self._free[:excess]
+        for _, old in evicted:
+            old.close()
+
+    def close(self) -> None:
+        """Close every pooled simulation."""
+        with self._lock:
+            free, self._free = self._free, []
+        for _, sim in free:
+            sim.close()
+
+
+POOL = SimulationPool()
+"""The process's pool, used by :class:`twin.loop.ClosedLoop` when it makes its own."""
