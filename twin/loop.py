@@ -22,6 +22,12 @@ The accelerometer reads the specific force at its mounting point, from the point
 velocity differenced over the last physics step before the read (tangential, centripetal
 and travel terms included). Randomness: :func:`twin.sensing.spawn_generators` from the
 run seed; the same seed gives a byte-identical run log.
+
+Speed: the control step works on Python floats and reads PyBullet once for the body and
+once for the joints (that joint read also serves the first physics step); the physics
+steps make one motor-model call and one simulation call each. A loop that makes its own
+simulation takes it from :data:`twin.simulation.POOL` and gives it back on
+:meth:`ClosedLoop.close`. Costs per layer: docs/sensors-and-control.md.
 """
 
 from __future__ import annotations
