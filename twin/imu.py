@@ -94,6 +94,8 @@ class Mpu6050:
         self._sensor_from_body = body_from_sensor(params).T
         self._sensor_rows = tuple(self._sensor_from_body.ravel().tolist())
         """The mounting rotation's 9 entries row by row, for :func:`twin.kinematics.rotate`."""
+        self._mounted_level = self._sensor_rows == (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+        """Sensor axes = body axes (the default mounting): nothing to rotate."""
         lsb_a = params.accel_lsb_per_m_s2(g)
         lsb_g = params.gyro_lsb_per_rad_s
         self.lsb = np.array([lsb_a] * 3 + [lsb_g] * 3)
@@ -143,8 +145,11 @@ class Mpu6050:
         Returns the six readings (ax, ay, az, gx, gy, gz) in LSB as float64 whole
         numbers (or exact floats when ``quantize`` is off), saturated to int16.
         """
-        rows = self._sensor_rows
-        x = kinematics.rotate(rows, f_body) + kinematics.rotate(rows, omega_body)
+        if self._mounted_level:
+            x = (*f_body, *omega_body)
+        else:
+            rows = self._sensor_rows
+            x = kinematics.rotate(rows, f_body) + kinematics.rotate(rows, omega_body)
         if self._lpf is None:
             lpf = list(x)
         else:

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -45,9 +45,8 @@ def spawn_generators(seed: int) -> dict[str, np.random.Generator]:
             for name, s in zip(STREAMS, children, strict=True)}
 
 
-@dataclass(frozen=True, slots=True)
-class Reading:
-    """Raw readings of one control step."""
+class Reading(NamedTuple):
+    """Raw readings of one control step (a named tuple: made once per control step)."""
 
     imu: np.ndarray
     """(6,) ax, ay, az, gx, gy, gz [LSB]."""
