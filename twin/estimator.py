@@ -35,7 +35,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
+from filterpy.kalman import KalmanFilter, predict_steadystate, update_steadystate
 
 from twin.encoders import SpeedEstimator
 from twin.imu import body_from_sensor
@@ -121,9 +121,9 @@ class TiltFilters:
 
     The gain and covariance of each step come from the model's shared
     :func:`gain_schedule` once any filter of the same model has computed them (see
-    :mod:`twin.kalman_schedule`): the step is then filterpy's ``predict_steadystate``
-    and ``update_steadystate`` with that gain, bit for bit the full ``predict`` and
-    ``update``.
+    :mod:`twin.kalman_schedule`): the step is then filterpy's functional
+    ``predict_steadystate`` and ``update_steadystate`` with that gain, bit for bit the
+    full ``predict`` and ``update``.
     """
 
     def __init__(self, noise: AxisNoise, ts: float, dtype: type = np.float64) -> None:
@@ -185,11 +185,12 @@ class TiltFilters:
                 kf.update(self._z, H=kf.H)
                 self._schedule.record(self.updates, kf.K, kf.P)
             else:
-                # x = F x + B u ; y = z - H x ; x = x + K y, with this step's known K
-                kf.K, covariance = known
-                kf.predict_steadystate(u=self._u)
-                kf.update_steadystate(self._z)
-                kf.P = covariance
+                # x = F x + B u ; y = z - H x ; x = x + K y, with this step's known K:
+                # filterpy's functional steady-state forms, the arithmetic of its
+                # predict and update without their bookkeeping copies
+                kf.K, kf.P = known
+                x = predict_steadystate(kf.x, kf.F, self._u, kf.B)
+                kf.x = update_steadystate(x, self._z, kf.K, kf.H)
             self.updates += 1
         self._last_rates = (roll_rate, pitch_rate)
         return kf.x[:, 0].tolist()

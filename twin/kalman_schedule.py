@@ -10,9 +10,9 @@ same sensor parameters therefore computes the very same sequence, and most of a
 filterpy ``KalmanFilter``'s cost per step is that recursion. A :class:`GainSchedule`
 keeps the sequence as the first filter to reach each step computed it (with filterpy's
 own ``predict``/``update``); later filters at that step only move their state with
-filterpy's ``predict_steadystate``/``update_steadystate`` and the recorded gain, which is
-the same arithmetic ``update`` does once it has its gain, so every value is bit for bit
-what a plain filterpy filter gives (``tests/test_estimator.py``).
+filterpy's ``predict_steadystate``/``update_steadystate`` functions and the recorded
+gain, which is the same arithmetic ``update`` does once it has its gain, so every value
+is bit for bit what a plain filterpy filter gives (``tests/test_estimator.py``).
 
 The recursion reaches an exact floating-point fixed point (P_n equal bit for bit to
 P_{n−1}; then every later P and K equal the last ones): the schedule stops growing there
