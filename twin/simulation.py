@@ -257,12 +257,6 @@ class Simulation:
             com_velocity=np.array(body.com_velocity),
         )
 
-    def point_velocity(self, r_body: np.ndarray) -> np.ndarray:
-        """World velocity [m/s] of a point fixed on the body, ``r_body`` [m] from the
-        body-link origin in body axes."""
-        r_com = np.subtract(r_body, self._com_offset_body).tolist()
-        return np.array(body_point_velocity(self.body_motion(), r_com))
-
     def joint_state(self) -> JointState:
         """Both joints' angles [rad] and speeds [rad/s] relative to the body, one read."""
         (q_rw, w_rw, _, _), (q_wheel, w_wheel, _, _) = self._get_joint_states()
