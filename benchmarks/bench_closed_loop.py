@@ -61,21 +61,22 @@ class RecordedRun:
     """A true-state run's per-physics-step joint torques, its duties and final state."""
 
     def __init__(self, params: Params, seconds: float) -> None:
-        loop = ClosedLoop(params, sensors="truth", scenario=paper_scenario())
-        self.torques: list[tuple[float, float]] = []
-        self.duties: list[tuple[float, float]] = []
-        step = loop.sim.step_with_joint_torques
+        # a simulation of its own (not the pool's): its stepping is wrapped to record
+        with Simulation(params) as sim:
+            loop = ClosedLoop(params, sensors="truth", scenario=paper_scenario(), sim=sim)
+            self.torques: list[tuple[float, float]] = []
+            self.duties: list[tuple[float, float]] = []
+            step = sim.step_with_joint_torques
 
-        def record(tau_rw: float, tau_wheel: float) -> None:
-            self.torques.append((tau_rw, tau_wheel))
-            step(tau_rw, tau_wheel)
+            def record(tau_rw: float, tau_wheel: float) -> None:
+                self.torques.append((tau_rw, tau_wheel))
+                step(tau_rw, tau_wheel)
 
-        loop.sim.step_with_joint_torques = record  # type: ignore[method-assign]
-        for _ in range(self.control_steps(params, seconds)):
-            loop.step()
-            self.duties.append(tuple(loop.act.applied.tolist()))  # type: ignore[arg-type]
-        self.final = loop.sim.true_state()
-        loop.close()
+            sim.step_with_joint_torques = record  # type: ignore[method-assign]
+            for _ in range(self.control_steps(params, seconds)):
+                loop.step()
+                self.duties.append(tuple(loop.act.applied.tolist()))  # type: ignore[arg-type]
+            self.final = sim.true_state()
 
     @staticmethod
     def control_steps(params: Params, seconds: float) -> int:
