@@ -33,8 +33,11 @@ on the same run's work so that differences are the layer's own:
 ``truth``     the whole true-state loop (adds the state read, LQR, actuator chain, log row);
 ``gy86_warm`` the whole sensor loop (adds the IMU and encoder models and the estimator).
 
-``layer_*_pct_of_physics`` are the increments as a percentage of ``physics``. Quote
-ratios: the machines are shared and noisy.
+``layer_*_pct_of_physics`` are the increments as a percentage of ``physics``. Apart from
+the chain, ``layer_queries`` is the torque replay plus only the PyBullet queries the
+GY-86 loop makes (12 per control step, nothing computed): the floor of any loop that
+keeps the exact motor law and the accelerometer model. Quote ratios: the machines are
+shared and noisy.
 """
 
 from __future__ import annotations
@@ -103,6 +106,32 @@ def replay_wall(params: Params, run: RecordedRun) -> float:
             step()
         wall = time.perf_counter() - start
         sim.step_count = len(run.torques)
+        run.check(sim)
+    return wall
+
+
+def queries_wall(params: Params, run: RecordedRun) -> float:
+    """Wall seconds of the torque replay plus the PyBullet queries the GY-86 loop makes,
+    at the same points and with nothing computed: per control period one body read and
+    one joint read, a joint read before each later physics step (the motor law's speeds)
+    and the body read one step before the next sample (the accelerometer)."""
+    n = params.timing.substeps
+    with Simulation(params) as sim:
+        sim.reset(paper_scenario().initial_state())
+        read_body, read_joints = sim._get_body_state, sim._get_joint_states
+        step = sim.step_with_joint_torques
+        torques = iter(run.torques)
+        start = time.perf_counter()
+        for _ in run.duties:
+            read_body()
+            read_joints()
+            for i in range(n):
+                if i:
+                    read_joints()
+                step(*next(torques))
+                if i == n - 2:
+                    read_body()
+        wall = time.perf_counter() - start
         run.check(sim)
     return wall
 
@@ -177,6 +206,7 @@ def main() -> None:
         "truth_warm": lambda: seconds / simulate_rt_factor(params, seconds, "truth", True),
         "gy86": lambda: seconds / simulate_rt_factor(params, seconds, "gy86", False),
         "gy86_warm": lambda: seconds / simulate_rt_factor(params, seconds, "gy86", True),
+        "layer_queries": lambda: queries_wall(params, run),
         "layer_motor": lambda: motor_wall(params, run),
         "layer_truth": lambda: loop_wall(params, seconds, "truth"),
         "layer_gy86_warm": lambda: loop_wall(params, seconds, "gy86"),
@@ -194,6 +224,9 @@ def main() -> None:
     per_step = 1e6 / RecordedRun.control_steps(params, seconds)
     physics = wall["replay"] * per_step
     out["layer_physics_us_per_control_step"] = round(physics, 1)
+    queries = wall["layer_queries"] * per_step
+    out["layer_queries_us_per_control_step"] = round(queries, 1)
+    out["layer_queries_pct_of_physics"] = round(100.0 * (queries - physics) / physics, 1)
     previous = physics
     for name in ("motor", "truth", "gy86_warm"):
         us = wall[f"layer_{name}"] * per_step
