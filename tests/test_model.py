@@ -128,3 +128,24 @@ def test_committed_model_comparison_is_what_the_command_writes():
 
     doc = Path(__file__).resolve().parent.parent / "docs" / "model-comparison.md"
     assert doc.read_text(encoding="utf-8") == comparison_markdown(Params())
+
+
+@pytest.mark.parametrize("model", [paper_model(), derived_model(Params())],
+                         ids=["paper", "derived"])
+def test_dlqr_and_zoh_are_python_controls_and_scipys_bit_for_bit(model):
+    # twin.model computes the DLQR with SciPy's DARE and the ZOH with one matrix
+    # exponential, to keep python-control (over a second to import) off the run's path.
+    # Both must be what python-control's dlqr and scipy.signal's cont2discrete give.
+    import control
+    from scipy.signal import cont2discrete
+
+    from twin.model import dlqr_gain, zoh
+
+    ts = Params().timing.control_dt
+    phi, gamma = zoh(model.A, model.B, ts)
+    phi_ref, gamma_ref, *_ = cont2discrete((model.A, model.B, np.eye(6), np.zeros((6, 2))),
+                                           ts, method="zoh")
+    assert np.array_equal(phi, phi_ref) and np.array_equal(gamma, gamma_ref)
+    q, r = bryson_weights(Params().lqr)
+    k_ref, _, _ = control.dlqr(phi, gamma, q, r)
+    assert np.array_equal(dlqr_gain(phi, gamma, q, r), np.asarray(k_ref))

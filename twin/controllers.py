@@ -28,11 +28,9 @@ from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
-import scipy.linalg
-from scipy.signal import cont2discrete
 
 from twin.lqr import StateFeedback, lqr_gain
-from twin.model import derived_model, paper_model
+from twin.model import derived_model, dlqr_gain, paper_model, zoh
 from twin.params import Params
 from twin.runlog import STATE_NAMES
 
@@ -149,24 +147,26 @@ def augment_with_wheel_angle(a3: np.ndarray, b3: np.ndarray) -> tuple[np.ndarray
     return a, b
 
 
-def dlqr(phi: np.ndarray, gamma: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """Discrete LQR gain ``K = (R + Γᵀ P Γ)⁻¹ Γᵀ P Φ`` with P from the DARE."""
-    p = scipy.linalg.solve_discrete_are(phi, gamma, q, r)
-    return np.linalg.solve(r + gamma.T @ p @ gamma, gamma.T @ p @ phi)
-
-
-def survey_lqr_gain(a3: np.ndarray, b3_duty: np.ndarray, supply_voltage: float,
-                    ts: float) -> np.ndarray:
-    """The survey's LQR gain (1, 4) [V per state unit] for one axis of this robot.
+def axis_lqr_gain(a3: np.ndarray, b3_duty: np.ndarray, supply_voltage: float, ts: float,
+                  q: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """An LQR gain (1, 4) [V per state unit] for one axis on (angle, rate, wheel angle,
+    wheel speed).
 
     ``a3, b3_duty`` are the axis's continuous model on [wheel speed, angle, rate] with
     the duty as input (paper eqs. 20–22 or the derived model); the survey's input is
     volts, so ``B_V = B_duty / V_supply``. Augmented with the wheel angle, ZOH at ``ts``,
-    DLQR with ``Q = diag(350, 10, 100, 10)``, ``R = 1``.
+    DLQR with weights ``q`` (4, 4) and ``r`` (1, 1).
     """
     a4, b4 = augment_with_wheel_angle(a3, b3_duty / supply_voltage)
-    phi, gamma, *_ = cont2discrete((a4, b4, np.eye(4), np.zeros((4, 1))), ts, method="zoh")
-    return dlqr(phi, gamma, SURVEY_Q, SURVEY_R)
+    phi, gamma = zoh(a4, b4, ts)
+    return dlqr_gain(phi, gamma, q, r)
+
+
+def survey_lqr_gain(a3: np.ndarray, b3_duty: np.ndarray, supply_voltage: float,
+                    ts: float) -> np.ndarray:
+    """The survey's LQR gain for one axis: :func:`axis_lqr_gain` with
+    ``Q = diag(350, 10, 100, 10)``, ``R = 1``."""
+    return axis_lqr_gain(a3, b3_duty, supply_voltage, ts, SURVEY_Q, SURVEY_R)
 
 
 class SurveyLqr:

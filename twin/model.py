@@ -23,7 +23,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
-import control
 import numpy as np
 import scipy.linalg
 
@@ -133,9 +132,20 @@ def bryson_weights(lqr: Lqr) -> tuple[np.ndarray, np.ndarray]:
 
 
 def dlqr(model: DiscreteModel, q: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """Discrete LQR gain K (eqs. 30–33) for ``u = -K x``, via python-control."""
-    k, _, _ = control.dlqr(model.Phi, model.Gamma, q, r)
-    return np.asarray(k)
+    """Discrete LQR gain K (eqs. 30–33) for ``u = -K x`` of a discretized model."""
+    return dlqr_gain(model.Phi, model.Gamma, q, r)
+
+
+def dlqr_gain(phi: np.ndarray, gamma: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Discrete LQR gain ``K = (R + Γᵀ P Γ)⁻¹ Γᵀ P Φ``, P from the discrete Riccati equation.
+
+    The computation python-control's ``dlqr`` makes (SciPy's DARE, then this solve):
+    ``tests/test_model.py`` checks the two agree bit for bit. SciPy is called directly
+    because importing python-control takes over a second (it imports SciPy's signal
+    module and matplotlib), longer than a whole 10 s run of the twin.
+    """
+    p = scipy.linalg.solve_discrete_are(phi, gamma, q, r)
+    return np.linalg.solve(r + gamma.T @ p @ gamma, gamma.T @ p @ phi)
 
 
 @dataclass(frozen=True)

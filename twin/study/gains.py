@@ -31,7 +31,6 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 
 import numpy as np
-from scipy.signal import cont2discrete
 
 from twin.controllers import (
     SURVEY_PITCH_PID,
@@ -39,8 +38,7 @@ from twin.controllers import (
     PidGains,
     SurveyLqr,
     SurveyPid,
-    augment_with_wheel_angle,
-    dlqr,
+    axis_lqr_gain,
     restoring_sign,
 )
 from twin.params import Params
@@ -72,10 +70,8 @@ def check_gain(name: str, value: float) -> None:
 
 def _axis_gain(a3: np.ndarray, b3_duty: np.ndarray, supply: float, ts: float,
                q: np.ndarray, r: float) -> np.ndarray:
-    """:func:`twin.controllers.survey_lqr_gain` with the weights as arguments."""
-    a4, b4 = augment_with_wheel_angle(a3, b3_duty / supply)
-    phi, gamma, *_ = cont2discrete((a4, b4, np.eye(4), np.zeros((4, 1))), ts, method="zoh")
-    return dlqr(phi, gamma, np.diag(q), np.array([[r]]))
+    """:func:`twin.controllers.axis_lqr_gain` with the diagonal of Q and the scalar R."""
+    return axis_lqr_gain(a3, b3_duty, supply, ts, np.diag(q), np.array([[r]]))
 
 
 def build_controller(name: str, params: Params, gains: Mapping[str, float]
