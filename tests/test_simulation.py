@@ -133,3 +133,26 @@ def test_pool_keeps_at_most_its_size_and_only_matching_worlds():
     assert pool.acquire(params) is b
     c.close()
     b.close()
+
+
+def test_gui_without_a_display_is_one_clear_error_not_a_silent_exit(monkeypatch, tmp_path,
+                                                                    capsys):
+    # PyBullet's GUI connect exits the process (status 1, the code for "fell") when there
+    # is no X server; the twin checks first and reports it as an input error (exit 2).
+    import sys
+
+    from twin.cli import EXIT_INPUT, run
+    from twin.simulation import DisplayError, display_problem
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("the display check is Linux-only")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    assert display_problem() == "no X display (DISPLAY is not set)"
+    with pytest.raises(DisplayError, match="needs a display"):
+        Simulation(Params(), gui=True)
+    monkeypatch.setenv("DISPLAY", ":4711")  # no such local X server socket
+    assert display_problem() == "no X server on display :4711"
+    assert run(["simulate", "--gui", "--seconds", "0.1", "--out", str(tmp_path)]) == EXIT_INPUT
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["twin: error: --gui needs a display: no X server on display :4711; "
+                   "run without --gui"]

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from twin.params import ParameterError, Params, load_params
-from twin.simulation import SimulationError
+from twin.simulation import DisplayError, SimulationError
 
 EXIT_OK, EXIT_FELL, EXIT_INPUT, EXIT_SIM = 0, 1, 2, 3
 CONTROLLERS = ("lqr", "pid", "survey-lqr")
@@ -218,6 +218,9 @@ def run(argv: Sequence[str] | None = None) -> int:
     except SimulationError as exc:
         print(f"twin: simulation failed: {exc}", file=sys.stderr)
         return EXIT_SIM
+    except DisplayError as exc:
+        print(f"twin: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
     except OSError as exc:
         print(f"twin: error: {exc}", file=sys.stderr)
         return EXIT_INPUT

@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import functools
 import math
+import os
+import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -48,6 +50,29 @@ from twin.urdf import (
 
 class SimulationError(RuntimeError):
     """The simulation cannot go on (for example a non-finite state)."""
+
+
+class DisplayError(RuntimeError):
+    """PyBullet's window (``gui=True``) cannot open here."""
+
+
+def display_problem() -> str | None:
+    """Why PyBullet's window could not open on this machine, or None if it may.
+
+    PyBullet's GUI connection ends the whole process (exit status 1, a message on the C
+    stderr) when it finds no X server, so the check comes first. Linux only: PyBullet
+    draws through X11 there; other systems are left to PyBullet.
+    """
+    if not sys.platform.startswith("linux"):
+        return None
+    display = os.environ.get("DISPLAY", "")
+    if not display:
+        return "no X display (DISPLAY is not set)"
+    host, _, screen = display.rpartition(":")
+    number = screen.split(".")[0]
+    if host in ("", "unix") and not Path(f"/tmp/.X11-unix/X{number}").exists():
+        return f"no X server on display {display}"
+    return None
 
 
 @dataclass(frozen=True, slots=True)
@@ -96,6 +121,8 @@ class Simulation:
     def __init__(self, params: Params | None = None, *, gui: bool = False) -> None:
         self.params = params or Params()
         p = self.params
+        if gui and (problem := display_problem()) is not None:
+            raise DisplayError(f"--gui needs a display: {problem}; run without --gui")
         mode = pybullet.GUI if gui else pybullet.DIRECT
         with c_output_silenced():
             self.client = bullet_client.BulletClient(connection_mode=mode)
