@@ -212,16 +212,10 @@ def run(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except ParameterError as exc:
-        print(f"twin: error: {exc}", file=sys.stderr)
-        return EXIT_INPUT
     except SimulationError as exc:
         print(f"twin: simulation failed: {exc}", file=sys.stderr)
         return EXIT_SIM
-    except DisplayError as exc:
-        print(f"twin: error: {exc}", file=sys.stderr)
-        return EXIT_INPUT
-    except OSError as exc:
+    except (ParameterError, DisplayError, OSError) as exc:
         print(f"twin: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
 
