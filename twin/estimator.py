@@ -265,17 +265,13 @@ class Estimator:
         self.roll_filter = self.tilt.axis(0)
         self.pitch_filter = self.tilt.axis(1)
         imu, g = params.imu, params.robot.gravity
-        lsb = np.array(
-            [imu.accel_lsb_per_m_s2(g)] * 3 + [imu.gyro_lsb_per_rad_s] * 3, dtype=dtype
-        )
-        self._per_count = (1.0 / lsb).astype(dtype)
-        self._body_from_sensor = body_from_sensor(imu).astype(dtype)
         # counts -> body-frame SI in one product: the mounting rotation with each
         # column scaled by its LSB size, once per sensor (accelerometer, gyro)
-        rotation = body_from_sensor(imu)
-        zero = np.zeros((3, 3))
+        rotation, zero = body_from_sensor(imu), np.zeros((3, 3))
+        lsb_accel = np.array(imu.accel_lsb_per_m_s2(g), dtype=dtype)
+        lsb_gyro = np.array(imu.gyro_lsb_per_rad_s, dtype=dtype)
         self._body_si_per_count = np.block(
-            [[rotation / lsb[0], zero], [zero, rotation / lsb[3]]]).astype(dtype)
+            [[rotation / lsb_accel, zero], [zero, rotation / lsb_gyro]]).astype(dtype)
         self._set_offsets(np.zeros(2), np.zeros(2, dtype=dtype))
         enc = params.encoders
         self.rw_speed = SpeedEstimator(enc.rw_counts_per_rev, ts, enc.speed_lpf_cutoff_hz)
@@ -288,10 +284,8 @@ class Estimator:
         The mean accelerometer tilt becomes the zero of the accelerometer angles and the
         mean gyro the starting bias, as a firmware does on a level jig at power-up.
         """
-        counts = np.asarray(still_counts, dtype=self.dtype)
-        si = counts * self._per_count
-        f = si[:, :3] @ self._body_from_sensor.T
-        w = si[:, 3:] @ self._body_from_sensor.T
+        si = np.asarray(still_counts, dtype=self.dtype) @ self._body_si_per_count.T
+        f, w = si[:, :3], si[:, 3:]
         tilts = np.array([tilt_from_specific_force(float(a), float(b), float(c))
                           for a, b, c in f])
         self._set_offsets(tilts.mean(axis=0), w.mean(axis=0)[:2])
