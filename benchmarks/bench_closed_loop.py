@@ -58,6 +58,7 @@ from twin.lqr import _designed_gain as lqr_designs
 from twin.motor import DriveTorques
 from twin.params import Params
 from twin.simulation import POOL, Simulation
+from twin.urdf import REACTION_WHEEL_JOINT, WHEEL_JOINT
 
 
 class RecordedRun:
@@ -90,22 +91,27 @@ class RecordedRun:
             raise RuntimeError("the replay did not reproduce the run: not the same work")
 
 
+def raw_stepping(sim: Simulation) -> tuple[Callable[..., None], Callable[[], None]]:
+    """PyBullet's torque call and step bound to ``sim``'s client, nothing of the twin's
+    around them: ``set_torques(forces=(tau_rw, -tau_wheel))`` (the wheel joint's sign is
+    flipped in the URDF, see twin.urdf, as Simulation does) and ``step()``."""
+    cid = sim.client._client
+    joints = [sim.joints[REACTION_WHEEL_JOINT], sim.joints[WHEEL_JOINT]]
+    set_torques = functools.partial(pybullet.setJointMotorControlArray, sim.robot, joints,
+                                    pybullet.TORQUE_CONTROL, physicsClientId=cid)
+    return set_torques, functools.partial(pybullet.stepSimulation, physicsClientId=cid)
+
+
 def replay_wall(params: Params, run: RecordedRun) -> float:
     """Wall seconds of stepping while replaying the run's torques open loop."""
     with Simulation(params) as sim:
         sim.reset(paper_scenario().initial_state())
-        cid = sim.client._client
-        joints = [sim.joints["reaction_wheel_joint"], sim.joints["wheel_joint"]]
-        step = functools.partial(pybullet.stepSimulation, physicsClientId=cid)
-        set_torques = functools.partial(pybullet.setJointMotorControlArray, sim.robot, joints,
-                                        pybullet.TORQUE_CONTROL, physicsClientId=cid)
+        set_torques, step = raw_stepping(sim)
         start = time.perf_counter()
         for tau_rw, tau_wheel in run.torques:
-            # wheel_joint's sign is flipped in the URDF (see twin.urdf), as Simulation does
             set_torques(forces=(tau_rw, -tau_wheel))
             step()
         wall = time.perf_counter() - start
-        sim.step_count = len(run.torques)
         run.check(sim)
     return wall
 
@@ -118,8 +124,8 @@ def queries_wall(params: Params, run: RecordedRun) -> float:
     n = params.timing.substeps
     with Simulation(params) as sim:
         sim.reset(paper_scenario().initial_state())
+        set_torques, step = raw_stepping(sim)
         read_body, read_joints = sim._get_body_state, sim._get_joint_states
-        step = sim.step_with_joint_torques
         torques = iter(run.torques)
         start = time.perf_counter()
         for _ in run.duties:
@@ -128,7 +134,9 @@ def queries_wall(params: Params, run: RecordedRun) -> float:
             for i in range(n):
                 if i:
                     read_joints()
-                step(*next(torques))
+                tau_rw, tau_wheel = next(torques)
+                set_torques(forces=(tau_rw, -tau_wheel))
+                step()
                 if i == n - 2:
                     read_body()
         wall = time.perf_counter() - start
