@@ -1,0 +1,189 @@
+"""The pieces behind the closed loop's cost, each timed alone (docs/sensors-and-control.md).
+
+    PYTHONPATH=. python benchmarks/bench_pieces.py [--calls 20000]
+
+Prints one JSON object:
+
+``build_ms``
+    Building a world: ``pybullet.connect`` (DIRECT), the ground plane (the first
+    ``createMultiBody`` of a ``GEOM_PLANE``), a whole ``Simulation``, and a GY-86
+    ``ClosedLoop`` as the first run in a process (no pooled simulation, no LQR design,
+    no Kalman gain schedule) and as a later one. Best of 5.
+``call_us``
+    One call, in a tight loop (hot caches), of the PyBullet queries the loop makes
+    (``getJointStates`` of both joints, ``getLinkState`` of the body with its
+    velocity), of filterpy on the twin's tilt filter (full ``predict`` + ``update``, and
+    the functional ``predict_steadystate`` + ``update_steadystate`` the estimator uses
+    once a step's gain is known), and of the twin's ``SensorSuite.read`` and
+    ``Estimator.update`` (gain known). Best of 3 batches of ``--calls``.
+``import_s``
+    ``import`` of python-control, ``scipy.signal`` and ``filterpy.kalman`` in a fresh
+    interpreter each (best of 3).
+``max_electrical_torque_nm``
+    The largest reaction-wheel electrical torque before the motor's limit
+    (``motor_rw.max_torque``) in the shipped scenarios, GY-86 sensors, 5 s: whether the
+    limit binds there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+import timeit
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pybullet
+from filterpy.kalman import predict_steadystate, update_steadystate
+from pybullet_utils import bullet_client
+
+from twin.estimator import Estimator, TiltFilters, axis_noise, gain_schedule
+from twin.loop import ClosedLoop
+from twin.lqr import _designed_gain as lqr_designs
+from twin.params import Params
+from twin.quiet import c_output_silenced
+from twin.scenario import load_scenario
+from twin.sensing import SensorSuite, spawn_generators
+from twin.simulation import POOL, Simulation
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def best_ms(make: Callable[[], object], repeat: int = 5) -> float:
+    """Best wall time [ms] of ``make()``, closing what it returns if it can close."""
+    best = float("inf")
+    for _ in range(repeat):
+        start = time.perf_counter()
+        made = make()
+        best = min(best, time.perf_counter() - start)
+        close = getattr(made, "close", None)
+        if close is not None:
+            close()
+    return 1e3 * best
+
+
+def build_ms(params: Params) -> dict[str, float]:
+    def connect() -> bullet_client.BulletClient:
+        with c_output_silenced():
+            return bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+
+    def plane_ms() -> float:
+        client = connect()
+        shape = client.createCollisionShape(pybullet.GEOM_PLANE)
+        start = time.perf_counter()
+        client.createMultiBody(baseMass=0.0, baseCollisionShapeIndex=shape)
+        wall = time.perf_counter() - start
+        client.disconnect()
+        return 1e3 * wall
+
+    class Disconnecting:
+        def __init__(self) -> None:
+            self.client = connect()
+
+        def close(self) -> None:
+            self.client.disconnect()
+
+    def first_loop() -> ClosedLoop:
+        POOL.close()
+        gain_schedule.cache_clear()
+        lqr_designs.cache_clear()
+        return ClosedLoop(params)
+
+    first = best_ms(first_loop)
+    ClosedLoop(params).close()  # leaves a pooled world, a design and a schedule
+    return {
+        "connect": best_ms(Disconnecting),
+        "ground_plane": min(plane_ms() for _ in range(5)),
+        "simulation": best_ms(lambda: Simulation(params)),
+        "loop_first_run": first,
+        "loop_later_run": best_ms(lambda: ClosedLoop(params)),
+    }
+
+
+def call_us(params: Params, calls: int) -> dict[str, float]:
+    def per_call(f: Callable[[], object]) -> float:
+        return 1e6 * min(timeit.repeat(f, number=calls, repeat=3)) / calls
+
+    loop = ClosedLoop(params)
+    for _ in range(100):
+        loop.step_values()
+    sim = loop.sim
+    out = {"getJointStates": per_call(sim._get_joint_states),
+           "getLinkState": per_call(sim._get_body_state)}
+    body = sim.body_motion()
+    loop.close()
+
+    tilt = TiltFilters(axis_noise(params), params.timing.control_dt)
+    tilt.step(0.0, 0.0, 0.0, 0.0)
+    kf, u, z = tilt._kf, np.zeros((2, 1)), np.zeros((2, 1))
+    out["filterpy_predict_update"] = per_call(lambda: (kf.predict(u=u), kf.update(z, H=kf.H)))
+    out["filterpy_steadystate_pair"] = per_call(
+        lambda: update_steadystate(predict_steadystate(kf.x, kf.F, u, kf.B), z, kf.K, kf.H))
+
+    sensors = SensorSuite(params, spawn_generators(0)["imu"])
+    accel = (0.1, -0.2, 0.05)
+    reading = sensors.read(body.rotation, body.omega, accel, 0.1, 0.2)
+    out["sensor_read"] = per_call(
+        lambda: sensors.read(body.rotation, body.omega, accel, 0.1, 0.2))
+    estimator = Estimator(params)
+    # run the schedule to its fixed point first, so every timed update knows its gain
+    estimator.tilt.seed((0.0, 0.0, 0.0, 0.0), (0.0, 0.0), updates=10_000)
+    out["estimator_update"] = per_call(lambda: estimator.update(reading.imu, 0, 0))
+    return out
+
+
+def import_s(module: str) -> float:
+    code = f"import time; t = time.perf_counter(); import {module}; print(time.perf_counter() - t)"
+    return min(float(subprocess.run([sys.executable, "-c", code], capture_output=True,
+                                    text=True, check=True).stdout.split()[-1])
+               for _ in range(3))
+
+
+def max_electrical_torque(params: Params) -> dict[str, float]:
+    motor = params.motor_rw
+    gain = motor.torque_constant / motor.resistance
+    out = {}
+    for path in sorted((ROOT / "examples" / "scenarios").glob("*.toml")):
+        name, scenario = path.stem, load_scenario(path)
+        loop = ClosedLoop(params, scenario=scenario)
+        drive, peak = loop.drive, [0.0]
+
+        def watched(duty_rw: float, duty_wheel: float, w_rw: float, w_wheel: float,
+                    volts: float, drive=drive, peak=peak) -> tuple[float, float]:
+            torques = drive(duty_rw, duty_wheel, w_rw, w_wheel, volts)
+            duty = min(1.0, max(-1.0, drive.filtered[0]))
+            peak[0] = max(peak[0], abs(gain * (volts * duty - motor.emf_constant * w_rw)))
+            return torques
+
+        loop.drive = watched  # type: ignore[assignment]
+        for _ in range(round(5.0 / params.timing.control_dt)):
+            loop.step_values()
+            if loop.fell:
+                break
+        loop.close()
+        out[name] = round(peak[0], 2)
+    out["limit"] = motor.max_torque
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--calls", type=int, default=20000)
+    args = ap.parse_args()
+    params = Params()
+    result = {
+        "build_ms": {k: round(v, 2) for k, v in build_ms(params).items()},
+        "call_us": {k: round(v, 2) for k, v in call_us(params, args.calls).items()},
+        "import_s": {m: round(import_s(m), 2)
+                     for m in ("control", "scipy.signal", "filterpy.kalman")},
+        "max_electrical_torque_nm": max_electrical_torque(params),
+    }
+    print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()
