@@ -51,11 +51,6 @@ def body_rotation(roll: float, pitch: float, yaw: float = 0.0) -> np.ndarray:
     return rot_z(yaw) @ rot_x(roll) @ rot_y(pitch)
 
 
-def euler_from_rotation(r: np.ndarray) -> tuple[float, float, float]:
-    """(roll φ, pitch ψ, yaw γ) [rad] of ``R = Rz(γ) Rx(φ) Ry(ψ)``."""
-    return euler_from_rows(np.asarray(r, dtype=float).ravel().tolist())
-
-
 def euler_from_rows(r: Sequence[float]) -> tuple[float, float, float]:
     """(roll φ, pitch ψ, yaw γ) [rad] of R given as its 9 entries, row by row.
 
@@ -87,11 +82,6 @@ def euler_rates(omega_world: Sequence[float], roll: float,
     roll_rate = cg * wx + sg * wy
     pitch_rate = (cg * wy - sg * wx) / math.cos(roll)
     return roll_rate, pitch_rate, wz - math.sin(roll) * pitch_rate
-
-
-def rotation_from_quaternion(q: Sequence[float]) -> np.ndarray:
-    """3×3 rotation of a PyBullet quaternion (x, y, z, w)."""
-    return np.array(rotation_rows(q)).reshape(3, 3)
 
 
 def rotation_rows(q: Sequence[float]) -> tuple[float, ...]:

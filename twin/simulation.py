@@ -330,10 +330,6 @@ class Simulation:
             )
         return values
 
-    def yaw(self) -> float:
-        """Heading γ [rad]."""
-        return kinematics.euler_from_rows(self.body_motion().rotation)[2]
-
     # --- actuation ------------------------------------------------------------------
     def apply_joint_torques(self, tau_rw: float, tau_wheel: float) -> None:
         """Torques on the reaction wheel and travel wheel joints for the next step [N m]."""
