@@ -46,7 +46,7 @@ def test_roll_and_pitch_decouple_at_upright(models):
 
 
 def test_identification_sees_the_rim():
-    # A wider rim lowers the roll gravity term in PyBullet too (g M r, DESIGN.md).
+    # A wider rim lowers the roll gravity term in PyBullet too (g M r, docs/paper-check.md).
     small = identified_model(Params().replace({"robot.rim_radius": 0.002}))
     large = identified_model(Params().replace({"robot.rim_radius": 0.02}))
     assert large.A[2, 1] < small.A[2, 1] * 0.95

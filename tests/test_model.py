@@ -47,7 +47,7 @@ def test_bryson_weights_match_eq_36():
 
 
 def test_dlqr_reproduces_printed_pitch_gains(paper_design):
-    # DESIGN.md: the pitch gains of eq. 38 reproduce to the third decimal.
+    # docs/paper-check.md: the pitch gains of eq. 38 reproduce to the third decimal.
     np.testing.assert_allclose(paper_design.K[1, PITCH], PAPER_K_PITCH, atol=5e-4)
     # Decoupled plant, decoupled gain (to Riccati-solver round-off).
     assert np.all(np.abs(paper_design.K[1, ROLL]) < 1e-10)
@@ -64,7 +64,7 @@ def test_dlqr_does_not_reproduce_printed_roll_gains(paper_design):
 
 
 def test_published_open_loop_poles():
-    # DESIGN.md section 2: roll {-52.2, -4.43, +4.47}, pitch {-78.5, -4.22, +4.71}.
+    # docs/paper-check.md: roll {-52.2, -4.43, +4.47}, pitch {-78.5, -4.22, +4.71}.
     ev = paper_model().eig.real
     np.testing.assert_allclose(ev, [-78.49, -52.16, -4.43, -4.22, 4.47, 4.71], atol=0.01)
 
@@ -80,7 +80,7 @@ def test_linearized_lagrangian_equals_closed_form():
 
 
 def test_literal_pitch_equations_are_close_to_published():
-    # DESIGN.md: eqs. 2-16 read literally with Table I give pitch within about 1-3 %.
+    # docs/paper-check.md: eqs. 2-16 read literally with Table I give pitch within about 1-3 %.
     p = Params().replace({"robot.rim_radius": 1e-12})
     lit = derived_model(p, "paper")
     pub = paper_model()
@@ -91,14 +91,14 @@ def test_literal_pitch_equations_are_close_to_published():
 
 
 def test_literal_roll_equations_differ_by_about_twenty_percent():
-    # DESIGN.md: roll entries are ~20 % off; the gravity entry most clearly.
+    # docs/paper-check.md: roll entries are ~20 % off; the gravity entry most clearly.
     lit = derived_model(Params().replace({"robot.rim_radius": 1e-12}), "paper")
     pub = paper_model()
     assert 0.15 < lit.A[2, 1] / pub.A[2, 1] - 1 < 0.25
 
 
 def test_rim_lowers_roll_gravity_by_g_m_r():
-    # First order: the roll gravity term drops by g M_total r (DESIGN.md).
+    # First order: the roll gravity term drops by g M_total r (docs/paper-check.md).
     p0 = Params().replace({"robot.rim_radius": 1e-12})
     p1 = Params().replace({"robot.rim_radius": 0.01})
     # B[φ̇, duty_rw] = -k_r / I_φ gives the roll inertia about the contact.

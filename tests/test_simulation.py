@@ -1,4 +1,4 @@
-"""PyBullet pitfalls that silently change the physics (DESIGN.md section 3), each tested."""
+"""PyBullet pitfalls that silently change the physics (docs/paper-check.md), each tested."""
 
 import math
 

@@ -8,7 +8,7 @@ Pure pieces, each off by default (:class:`twin.sensor_params.Actuation`):
   terminal voltage sags with the load current and the drawn charge;
 * :class:`BacklashTransmission` is the gearbox with backlash.
 
-Backlash: of the two ways DESIGN.md names, this is the transmission model. The motor
+Backlash: of the two ways docs/paper-check.md names, this is the transmission model. The motor
 side is a rotor of inertia ``J_m`` (reflected to the output shaft) with its own angle and
 speed relative to the body; the mesh passes ``τ = k·dz(θ_m − θ_j) + c·(ω_m − ω_j)`` only
 when the angle difference is outside ±half the band (``dz`` removes the band), so

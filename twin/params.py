@@ -2,7 +2,8 @@
 
 Every physical number the URDF, the analytic model, the simulation and the controller
 design use comes from here. Defaults are Table I of Neves & Angélico ("A discrete LQR
-applied to a self-balancing reaction wheel unicycle", ``../shared/seeds/000_…``) unless a
+applied to a self-balancing reaction wheel unicycle: modeling, construction and
+control"; facts checked in docs/paper-check.md) unless a
 field's ``source`` says otherwise. Derived values are properties, never stored copies.
 
 Parameters are grouped in sections (frozen dataclasses). A TOML file may override any
@@ -264,7 +265,7 @@ class Motor(Section):
 
 
 def _wheel_motor() -> Motor:
-    # Table I's wheel motor; eq. 16 prints K_er where K_tw belongs (DESIGN.md, docs/model.md).
+    # Table I's wheel motor; eq. 16 prints K_er where K_tw belongs (docs/paper-check.md).
     return Motor(
         torque_constant=0.3531,
         emf_constant=1.3465,

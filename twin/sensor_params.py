@@ -229,7 +229,7 @@ class Estimator(Section):
     calibration_s: float = nonnegative(
         1.0, "s", "level calibration before the run: the IMU averaged upright and at rest "
         "gives the accelerometer's zero tilt and the gyro's zero-rate offset; 0 disables",
-        "assumption: the firmware calibrates on a level jig at power-up (DESIGN.md: the "
+        "assumption: the firmware calibrates on a level jig at power-up (docs/paper-check.md: the "
         "gyro offset is calibrated at start-up on a real robot)",
     )
     warmup_s: float = nonnegative(

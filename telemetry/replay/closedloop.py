@@ -1,7 +1,7 @@
 """The ``closed-loop`` replay mode: the twin's own loop against the log, by statistics.
 
 Two closed loops started alike drift apart sample by sample (noise, an unstable plant),
-so they are compared by envelopes and distributions (DESIGN.md section 5): the twin runs
+so they are compared by envelopes and distributions (docs/paper-check.md): the twin runs
 its controller from the log's initial state (true if logged, else the onboard estimate)
 for the log's duration, with the sensed loop when the log has readings (its own seeded
 sensor noise) and the true-state loop otherwise. Disturbances a field log does not

@@ -4,7 +4,7 @@ The robot is open-loop unstable (a pole near +4.5 1/s), so one long open-loop ru
 the logged duties diverges whatever the twin's quality. Instead the twin is restarted
 from the logged state at the start of every window and driven with the logged duties;
 its state after h control periods is compared with the logged state h periods later
-(DESIGN.md section 5).
+(docs/paper-check.md, "Replaying an unstable plant").
 
 Per window:
 
@@ -35,7 +35,7 @@ from twin.params import Params
 from twin.simulation import Simulation, SimulationError
 
 HORIZONS_MS: tuple[int, ...] = (10, 50, 100, 200)
-"""Prediction horizons [ms] (DESIGN.md section 5)."""
+"""Prediction horizons [ms] (docs/paper-check.md, "Replaying an unstable plant")."""
 
 
 @dataclass(frozen=True)
