@@ -1,4 +1,4 @@
-"""The ``telemetry`` command: emulate, record, decode, info, ports.
+"""The ``telemetry`` command: emulate, record, decode, info, export, ports.
 
 Each subcommand parses its arguments and calls one library function. Exit codes:
 0 success, 1 the input held no usable frame, 2 usage error or unusable input file,
@@ -171,6 +171,21 @@ def cmd_info(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    from telemetry.export import ExportError, export_log
+    from telemetry.sources import InputError
+
+    cmap = _column_map(args.columns)
+    try:
+        stats = export_log(args.file, args.output, args.format, column_map=cmap,
+                           replay_dir=args.replay)
+    except (ExportError, InputError) as exc:
+        raise CliError(str(exc)) from None
+    print(f"export: {stats.rows} rows -> {stats.path} ({args.format}: "
+          + ", ".join(f"{k} {v}" for k, v in stats.channels.items()) + ")", file=sys.stderr)
+    return EXIT_OK
+
+
 def cmd_ports(args: argparse.Namespace) -> int:
     from telemetry.recorder import list_ports
 
@@ -229,6 +244,15 @@ def parser() -> argparse.ArgumentParser:
     inf.add_argument("--json", action="store_true")
     inf.add_argument("--columns", help="TOML column map for a printf-CSV log")
     inf.set_defaults(func=cmd_info)
+
+    ex = sub.add_parser("export", help="a log as MCAP (Foxglove) or PlotJuggler CSV")
+    ex.add_argument("file")
+    ex.add_argument("-o", "--output", required=True, help="OUT.mcap or OUT.csv")
+    ex.add_argument("--format", choices=("mcap", "plotjuggler"), default="mcap")
+    ex.add_argument("--columns", help="TOML column map for a printf-CSV log")
+    ex.add_argument("--replay", metavar="DIR",
+                    help="a telemetry replay --out folder: its aligned table as /replay (mcap)")
+    ex.set_defaults(func=cmd_export)
 
     po = sub.add_parser("ports", help="list serial ports")
     po.add_argument("--json", action="store_true")
