@@ -117,6 +117,19 @@ def test_bad_specs_fail_with_one_line_naming_the_field(tables, message):
     assert text.startswith("bad.toml: ") and message in text and "\n" not in text
 
 
+@pytest.mark.parametrize("tables", [
+    {"study": {"samples": 10**9}, "vary": [{"name": "robot.rim_radius",
+                                           "random": {"low": 0.001, "high": 0.01}}]},
+    {"vary": [{"name": "robot.rim_radius", "grid": {"start": 0.001, "stop": 0.01,
+                                                    "num": 10**8}}]},
+])
+def test_huge_studies_are_refused_before_anything_is_built(tables):
+    # A billion draws or a 1e8-point grid would exhaust memory if built first; the size
+    # check must come before the draws (this returns at once, it does not allocate).
+    with pytest.raises(SpecError, match="more than 1000000 runs"):
+        parse_spec(tables, source="huge.toml")
+
+
 def test_files_bad_toml_and_params_file(tmp_path: Path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[study\n")

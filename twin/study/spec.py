@@ -232,6 +232,9 @@ def _parse(data: Mapping[str, Any], source: str, root: Path) -> Spec:
     samples = study.get("samples", 0)
     if not _is_int(samples) or samples < 0:
         raise SpecError(f"study.samples: expected a non-negative integer, got {samples!r}")
+    if samples * len(seeds) > MAX_RUNS:  # refused before a single draw is made
+        raise SpecError(f"study.samples: {samples} samples x {len(seeds)} seeds is more "
+                        f"than {MAX_RUNS} runs")
     settings["scenario"] = ""
     if "scenario" in study:
         if not isinstance(study["scenario"], str):
@@ -442,6 +445,8 @@ def _grid(g: Mapping[str, Any], where: str) -> list[float]:
         raise SpecError(f"{where}: expected {{ start, stop, num }}") from None
     if not _is_int(num) or num < 1:
         raise SpecError(f"{where}.num: expected a positive integer, got {num!r}")
+    if num > MAX_RUNS:  # refused before the grid is built
+        raise SpecError(f"{where}.num: {num} points is more than {MAX_RUNS} runs")
     if g.get("log", False):
         if start <= 0 or stop <= 0:
             raise SpecError(f"{where}: a log grid needs start and stop > 0")
