@@ -1,4 +1,4 @@
-"""The ``telemetry`` command: emulate, record, decode, info, ports.
+"""The ``telemetry`` command: emulate, record, decode, info, ports, replay, fit.
 
 Each subcommand parses its arguments and calls one library function. Exit codes:
 0 success, 1 the input held no usable frame, 2 usage error or unusable input file,

@@ -24,6 +24,7 @@ pitch moment until PyBullet zeroes the tensor.
 
 from __future__ import annotations
 
+import difflib
 import math
 import time
 from collections.abc import Sequence
@@ -151,7 +152,10 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
         raise FitError("no free parameters")
     for name in free:
         if name not in flat:
-            raise FitError(f"{name}: unknown parameter (see `twin params`)")
+            close = difflib.get_close_matches(name, flat, n=3)
+            hint = f"; did you mean {', '.join(close)}?" if close else \
+                " (dotted names such as robot.rw_inertia, listed in twin/params.py)"
+            raise FitError(f"{name}: unknown parameter{hint}")
         v = flat[name]
         if isinstance(v, bool) or not isinstance(v, float) or v == 0.0:
             raise FitError(f"{name}: not a non-zero real parameter, cannot be fitted")

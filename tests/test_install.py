@@ -40,3 +40,9 @@ def test_non_editable_install_runs_simulate(tmp_path):
     where = subprocess.run([sys.executable, "-c", "import twin; print(twin.__file__)"],
                            capture_output=True, text=True, cwd=tmp_path, env=env)
     assert str(target) in where.stdout
+    # `twin urdf` writes into the current folder, never into the installed package.
+    made = subprocess.run([sys.executable, "-m", "twin", "urdf"], capture_output=True,
+                          text=True, timeout=120, cwd=tmp_path, env=env)
+    assert made.returncode == 0, made.stderr
+    assert (tmp_path / "unicycle.urdf").read_text(encoding="utf-8").startswith("<?xml")
+    assert not (target / "urdf").exists()

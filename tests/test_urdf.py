@@ -21,13 +21,28 @@ def test_committed_urdf_equals_regenerated():
     assert DEFAULT_URDF_PATH.read_text(encoding="utf-8") == render_urdf(Params())
 
 
-def test_per_link_tensors_reproduce_table_one_combinations():
-    # docs/model.md: J_bw = body roll + wheel diametral; J_br = body pitch + RW diametral.
-    rb = Params().robot
-    assert rb.body_roll_inertia + rb.wheel_diametral_inertia == pytest.approx(
-        rb.body_wheel_roll_inertia)
-    assert rb.body_pitch_inertia + rb.rw_diametral_inertia == pytest.approx(
-        rb.body_rw_pitch_inertia)
+def test_rendered_link_tensors_add_up_to_table_one():
+    # Expected values: Table I of Neves & Angélico, copied by hand (kg m²): J_bw = 0.03458
+    # (body + travel wheel about roll), J_br = 0.03937 (body + reaction wheel about pitch),
+    # J_r = 0.013472, J_w = 0.00077. The URDF holds per-link tensors (docs/model.md); read
+    # back from its text they must add up to the printed combinations. The tolerance is
+    # the relative rounding of repr(float) (exact up to one ulp per addend).
+    import xml.etree.ElementTree as ET
+
+    robot = ET.fromstring(render_urdf(Params()))
+    inertia = {
+        link.get("name"): {k: float(v) for k, v in link.find("inertial/inertia").attrib.items()
+                           if k in ("ixx", "iyy", "izz")}
+        for link in robot.iter("link")
+    }
+    body, wheel, rw = inertia[BODY_LINK], inertia[WHEEL_LINK], inertia[REACTION_WHEEL_LINK]
+    assert body["ixx"] + wheel["ixx"] == pytest.approx(0.03458, rel=1e-12)
+    assert body["iyy"] + rw["iyy"] == pytest.approx(0.03937, rel=1e-12)
+    assert rw["ixx"] == pytest.approx(0.013472, rel=1e-12)
+    assert wheel["iyy"] == pytest.approx(0.00077, rel=1e-12)
+    # The diametral moments are half the spin moments (thin disk / plate).
+    assert wheel["ixx"] == pytest.approx(0.00077 / 2, rel=1e-12)
+    assert rw["iyy"] == pytest.approx(0.013472 / 2, rel=1e-12)
 
 
 @pytest.fixture(scope="module")

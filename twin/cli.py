@@ -99,10 +99,10 @@ def cmd_model(args: argparse.Namespace) -> int:
 
 
 def cmd_urdf(args: argparse.Namespace) -> int:
-    """Regenerate the URDF from the parameters."""
-    from twin.urdf import DEFAULT_URDF_PATH, write_urdf
+    """Write the URDF of the parameters (default ``unicycle.urdf`` in the current folder)."""
+    from twin.urdf import write_urdf
 
-    path = write_urdf(args.out or DEFAULT_URDF_PATH, _params(args))
+    path = write_urdf(args.out, _params(args))
     print(f"wrote {path}")
     return EXIT_OK
 
@@ -186,8 +186,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="write the paper-vs-derived comparison as Markdown")
     mod.set_defaults(func=cmd_model)
 
-    urdf = sub.add_parser("urdf", parents=[common], help="regenerate urdf/unicycle.urdf")
-    urdf.add_argument("--out", help="output path (default: the repository's urdf/unicycle.urdf)")
+    urdf = sub.add_parser("urdf", parents=[common], help="write the URDF of the parameters")
+    urdf.add_argument("--out", default="unicycle.urdf",
+                      help="output path (default: unicycle.urdf in the current folder; "
+                           "urdf/unicycle.urdf in a checkout is the default parameters')")
     urdf.set_defaults(func=cmd_urdf)
 
     st = sub.add_parser("study", help="what-if sweeps and Monte Carlo (docs/studies.md)")

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import csv
 import io
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -100,20 +100,6 @@ _DEFAULTS: tuple[float | int, ...] = tuple(
     float("nan") if c.dtype.startswith("f") else 0 for c in COLUMNS
 )
 _INDEX = {c.name: i for i, c in enumerate(COLUMNS)}
-
-
-def make_row(values: dict[str, float | int]) -> np.void:
-    """One run-log row from column values; the rest NaN (floats) or 0 (integers).
-
-    Raises
-    ------
-    KeyError
-        A name is not a run-log column.
-    """
-    row = blank_values()
-    for name, value in values.items():
-        row[_INDEX[name]] = value
-    return row_from_values(row)
 
 
 def blank_values() -> list[float | int]:
@@ -205,14 +191,4 @@ def read_csv(path: str | Path) -> np.ndarray:
             rows[c.name] = [cast(r[i]) for r in records]
         except (ValueError, IndexError) as exc:
             raise ValueError(f"{path}: column {c.name}: {exc}") from None
-    return rows
-
-
-def from_records(records: Iterable[dict[str, float]]) -> np.ndarray:
-    """A table from dicts of column values (missing columns stay NaN or 0)."""
-    records = list(records)
-    rows = empty(len(records))
-    for i, rec in enumerate(records):
-        for k, v in rec.items():
-            rows[i][k] = v
     return rows

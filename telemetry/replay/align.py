@@ -87,10 +87,6 @@ class Drift:
     offset_s: float
     bins: int
 
-    def host_time(self, t_us: np.ndarray) -> np.ndarray:
-        """Host time [s] of MCU times [µs]."""
-        return self.offset_s + self.slope * np.asarray(t_us, dtype=float) * 1e-6
-
 
 NO_DRIFT = Drift(float("nan"), 1.0, 0.0, 0)
 

@@ -61,13 +61,6 @@ class ReplayLog:
         x = runlog.states(self.rows, "true")
         return bool(len(x)) and bool(np.all(np.isfinite(x)))
 
-    @property
-    def has_estimate(self) -> bool:
-        """Whether every row has a finite onboard estimate."""
-        x = runlog.states(self.rows, "est")
-        return bool(len(x)) and bool(np.all(np.isfinite(x)))
-
-
 def from_table(rows: np.ndarray, host_s: np.ndarray | None = None,
                calibration: Calibration | None = None) -> ReplayLog:
     """Wrap an in-memory run-log table; ``calibration`` is the level calibration its

@@ -64,3 +64,6 @@ def test_fit_cli_json_and_toml(perturbed_rows, tmp_path, capsys):
 def test_fit_rejects_unknown_parameter(perturbed_rows):
     with pytest.raises(FitError, match="unknown parameter"):
         fit(from_table(perturbed_rows), NOMINAL, ["robot.nope"])
+    # A misspelt name points to the real one (the message used to name a missing command).
+    with pytest.raises(FitError, match="did you mean robot.rw_inertia"):
+        fit(from_table(perturbed_rows), NOMINAL, ["robot.rw_inertai"])

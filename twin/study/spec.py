@@ -506,18 +506,3 @@ def _is_int(v: Any) -> bool:
 
 def _label(v: Any) -> str:
     return f"{v:.6g}" if isinstance(v, float) else str(v)
-
-
-def describe(spec: Spec) -> str:
-    """One line: how many points, seeds and runs the spec defines."""
-    return (f"{spec.name}: {len(spec.points)} points x {len(spec.seeds)} seeds = "
-            f"{len(spec.points) * len(spec.seeds)} runs of {spec.settings['seconds']:g} s")
-
-
-def axis_of(spec: Spec, name: str) -> Axis:
-    """The axis that varies ``name``."""
-    for a in spec.axes:
-        if name in a.names:
-            return a
-    raise KeyError(name)
-
