@@ -20,9 +20,15 @@ def test_bench_closed_loop_runs_and_its_replays_reproduce_the_run():
          "--seconds", "0.3", "--repeat", "1"],
         capture_output=True, text=True, timeout=300, check=True, cwd=ROOT,
     )
+    # The exit status is the check (check=True): the script raises when a replay does not
+    # reproduce the recorded run. Below: the figures docs/sensors-and-control.md quotes
+    # are all there under these names (a renamed or missing one would leave the docs
+    # quoting nothing), and the options reached the script.
     result = json.loads(out.stdout.strip().splitlines()[-1])
-    for name in ("bare", "replay", "truth", "truth_warm", "gy86", "gy86_warm"):
-        assert result[f"{name}_rt_factor"] > 0
-    for layer in ("physics", "queries", "motor", "truth", "gy86_warm"):
-        assert result[f"layer_{layer}_us_per_control_step"] > 0
+    quoted = ({f"{name}_rt_factor" for name in
+               ("bare", "replay", "truth", "truth_warm", "gy86", "gy86_warm")}
+              | {f"layer_{layer}_us_per_control_step" for layer in
+                 ("physics", "queries", "motor", "truth", "gy86_warm")})
+    assert quoted <= set(result)
+    assert all(isinstance(result[k], float) for k in quoted)
     assert result["seconds"] == 0.3

@@ -1,4 +1,5 @@
-"""Balancing with the true state (sensors="truth"): the paper's scenario, printed gains."""
+"""Balancing with the true state (sensors="truth"): the paper's scenario with the default
+gains (the Bryson DLQR designed on the derived model, ``lqr.gain_source = "derived"``)."""
 
 import json
 import subprocess
@@ -20,6 +21,8 @@ def paper_run():
 
 def test_balances_the_paper_scenario(paper_run):
     # Sec. V: from φ0 = -5°, ψ0 = +5° the DLQR stabilizes without saturating torque.
+    # Bound: after 10 s both angles are inside half the 2 % settling band of the 5° start
+    # (0.1°), i.e. settled with margin; the torque bound is the gearbox limit (Table I).
     r = paper_run
     assert not r.fell
     s = summarize(r.rows, fell=r.fell, seconds=r.seconds, rt_factor=r.rt_factor)
@@ -94,7 +97,10 @@ def test_simulate_json_contract(tmp_path):
 def test_simulate_writes_a_plot(tmp_path):
     res = _twin("simulate", "--seconds", "0.5", "--out", str(tmp_path))
     assert res.returncode == 0, res.stderr
-    assert (tmp_path / "run.png").stat().st_size > 10_000
+    # A smoke test of the file only (what is drawn is twin.plots' concern): a PNG
+    # (its 8-byte signature), not truncated (even empty axes at this size are > 10 kB).
+    png = (tmp_path / "run.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
     assert "balanced" in res.stdout
 
 

@@ -55,11 +55,13 @@ def test_backlash_changes_behaviour():
 
 
 def test_cli_summary_keys(tmp_path, capsys):
-    code = run(["simulate", "--seconds", "0.3", "--seed", "5", "--controller", "pid",
+    # survey-lqr balances the paper's scenario with GY-86 sensors in 5 of 5 seeds
+    # (docs/sensors-and-control.md's table), so a fall here is a defect: exit 0 required.
+    code = run(["simulate", "--seconds", "0.3", "--seed", "5", "--controller", "survey-lqr",
                 "--json", "--no-plot", "--out", str(tmp_path)])
     summary = json.loads(capsys.readouterr().out)
-    assert code in (0, 1)
-    assert summary["controller"] == "pid" and summary["seed"] == 5
+    assert code == 0 and summary["fell"] is False
+    assert summary["controller"] == "survey-lqr" and summary["seed"] == 5
     assert set(summary["estimator_rms_deg"]) == {"roll", "pitch"}
 
 

@@ -65,5 +65,5 @@ def test_fit_rejects_unknown_parameter(perturbed_rows):
     with pytest.raises(FitError, match="unknown parameter"):
         fit(from_table(perturbed_rows), NOMINAL, ["robot.nope"])
     # A misspelt name points to the real one (the message used to name a missing command).
-    with pytest.raises(FitError, match="did you mean robot.rw_inertia"):
+    with pytest.raises(FitError, match=r"did you mean robot\.rw_inertia"):
         fit(from_table(perturbed_rows), NOMINAL, ["robot.rw_inertai"])
