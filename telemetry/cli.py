@@ -133,14 +133,21 @@ def _column_map(path: str | None) -> ColumnMap | None:
 def cmd_decode(args: argparse.Namespace) -> int:
     from telemetry.output import OutputError, TableWriter
     from telemetry.sources import InputError, decode_file
+    from twin.progressbar import progress_bar
 
     cmap = _column_map(args.columns)
     try:
         writer = TableWriter(args.output)
     except (OutputError, OSError) as exc:
         raise CliError(str(exc)) from None
+    def write(rows: np.ndarray) -> None:
+        writer.write(rows)
+        bar.update(len(rows))
+
     try:
-        result = decode_file(args.file, column_map=cmap, on_rows=writer.write)
+        with progress_bar(None, desc="decode", unit="row",
+                          enabled=not args.no_progress) as bar:
+            result = decode_file(args.file, column_map=cmap, on_rows=write)
     except InputError as exc:
         writer.abort()
         raise CliError(str(exc)) from None
@@ -222,6 +229,8 @@ def parser() -> argparse.ArgumentParser:
     de.add_argument("file")
     de.add_argument("-o", "--output", required=True, help="OUT.csv or OUT.parquet")
     de.add_argument("--columns", help="TOML column map for a printf-CSV log")
+    de.add_argument("--no-progress", action="store_true",
+                    help="no progress bar on stderr (there is none unless it is a terminal)")
     de.set_defaults(func=cmd_decode)
 
     inf = sub.add_parser("info", help="frames, duration, rate, errors of a log")

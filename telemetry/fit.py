@@ -27,7 +27,7 @@ from __future__ import annotations
 import difflib
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -115,7 +115,8 @@ def apply(base: Params, free: Sequence[str], values: np.ndarray) -> Params:
 
 
 def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFAULT_FREE, *,
-        windows: int = 12, horizon_ms: int = 100, max_nfev: int = 30) -> FitResult:
+        windows: int = 12, horizon_ms: int = 100, max_nfev: int = 30,
+        on_evaluation: Callable[[int], None] | None = None) -> FitResult:
     """Fit ``free`` parameters to ``log`` (module docstring).
 
     Parameters
@@ -131,7 +132,10 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
     horizon_ms
         Window length [ms].
     max_nfev
-        Most residual evaluations of the optimizer.
+        Most residual evaluations of the optimizer (each finite-difference Jacobian
+        takes one more per free parameter).
+    on_evaluation
+        Called with the count of residual evaluations after each one (a progress display).
 
     Raises
     ------
@@ -188,6 +192,8 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
             sims[key] = Simulation(p)
         pred = plant.predict_windows(rows, p, starts, steps, sim=sims[key])
         err = (pred.predicted[:, 1:] - pred.reference[:, 1:]) / scale
+        if on_evaluation is not None:
+            on_evaluation(evaluations)
         return np.nan_to_num(err, nan=1e3)  # a failed window is a large residual
 
     def residuals(theta: np.ndarray) -> np.ndarray:

@@ -85,6 +85,7 @@ def _twin(*args: str) -> subprocess.CompletedProcess:
 def test_simulate_json_contract(tmp_path):
     res = _twin("simulate", "--seconds", "2", "--json", "--out", str(tmp_path), "--no-plot")
     assert res.returncode == 0, res.stderr
+    assert res.stderr == ""  # no progress bar when stderr is not a terminal
     out = json.loads(res.stdout)
     for key in ("fell", "seconds", "max_abs_deg", "final_abs_deg", "settling_time_s",
                 "peak_torque_nm", "rt_factor"):
@@ -117,6 +118,7 @@ def test_bad_parameter_file_is_one_line_and_exit_2(tmp_path):
 def test_model_json_contract():
     res = _twin("model", "--json")
     assert res.returncode == 0, res.stderr
+    assert res.stderr == ""  # no progress bar when stderr is not a terminal
     out = json.loads(res.stdout)
     assert out["states"] == list(runlog.STATE_NAMES)
     assert out["inputs"] == list(runlog.INPUT_NAMES)

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from twin.params import ParameterError, Params, load_params
+from twin.progressbar import progress_bar
 from twin.simulation import DisplayError, SimulationError
 
 EXIT_OK, EXIT_FELL, EXIT_INPUT, EXIT_SIM = 0, 1, 2, 3
@@ -38,6 +39,16 @@ def _real_time_pacer() -> Callable[[Any], None]:
     return pace
 
 
+def _counter(bar: Any) -> Callable[[Any], None]:
+    """Count each logged row on a progress bar."""
+
+    def count(row: Any) -> None:
+        del row
+        bar.update(1)
+
+    return count
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Run the closed loop, print a summary, write the run log and the plot."""
     from twin.loop import paper_scenario, simulate
@@ -52,9 +63,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     else:
         scenario = paper_scenario(args.roll0, args.pitch0)
     seconds = scenario.duration if scenario.duration is not None else args.seconds
-    result = simulate(params, seconds=seconds, seed=args.seed, controller=args.controller,
-                      sensors=args.sensors, scenario=scenario, gui=args.gui,
-                      on_row=_real_time_pacer() if args.gui else None)
+    steps = round(seconds * 1e6 / params.timing.control_dt_us)
+    with progress_bar(steps, desc="simulate", unit="step",
+                      enabled=not (args.no_progress or args.gui)) as bar:
+        on_row = _real_time_pacer() if args.gui else None if bar.disable else _counter(bar)
+        result = simulate(params, seconds=seconds, seed=args.seed, controller=args.controller,
+                          sensors=args.sensors, scenario=scenario, gui=args.gui,
+                          on_row=on_row)
     summary = summarize(result.rows, fell=result.fell, seconds=result.seconds,
                         rt_factor=result.rt_factor)
     summary.update({
@@ -112,13 +127,13 @@ def cmd_study(args: argparse.Namespace) -> int:
     import os
 
     from twin.study import BackendError, JournalError, SpecError, load_spec, make_backend
-    from twin.study.progress import Progress
+    from twin.study.progress import StudyProgress
     from twin.study.runner import run_study
 
     try:
         spec = load_spec(args.spec)
         workers = args.workers or (2 if args.dask == "local" else os.cpu_count() or 1)
-        progress = None if args.no_progress else Progress(sys.stderr)
+        progress = StudyProgress(enabled=not args.no_progress)
         result = run_study(spec, args.out, backend=make_backend(workers, args.dask),
                            resume=args.resume, progress=progress, plots=not args.no_plot)
     except (SpecError, JournalError, BackendError) as exc:
@@ -173,6 +188,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", default="runs/latest", help="output folder (default runs/latest)")
     sim.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     sim.add_argument("--no-plot", action="store_true", help="skip the PNG")
+    sim.add_argument("--no-progress", action="store_true",
+                     help="no progress bar on stderr (there is none unless it is a terminal)")
     sim.add_argument("--gui", action="store_true",
                      help="watch in PyBullet's window, in real time (needs a display)")
     sim.set_defaults(func=cmd_simulate)

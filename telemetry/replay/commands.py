@@ -74,12 +74,16 @@ def cmd_fit(args: argparse.Namespace) -> int:
 
     from telemetry.cli import CliError
     from telemetry.fit import DEFAULT_FREE, FitError, fit
+    from twin.progressbar import progress_bar
 
     params = _params(args.params)
     log = _log(args.log)
     try:
-        result = fit(log, params, args.free or DEFAULT_FREE, windows=args.windows,
-                     horizon_ms=args.horizon_ms)
+        with progress_bar(None, desc="fit", unit="evaluation",
+                          enabled=not args.no_progress) as bar:
+            result = fit(log, params, args.free or DEFAULT_FREE, windows=args.windows,
+                         horizon_ms=args.horizon_ms,
+                         on_evaluation=None if bar.disable else lambda n: bar.update(1))
     except FitError as exc:
         raise CliError(str(exc)) from None
     out = Path(args.out)
@@ -124,4 +128,6 @@ def add_commands(sub: Any) -> None:
     ft.add_argument("--windows", type=int, default=12, help="plant-replay windows")
     ft.add_argument("--horizon-ms", type=int, default=100, help="window length [ms]")
     ft.add_argument("--json", action="store_true")
+    ft.add_argument("--no-progress", action="store_true",
+                    help="no progress bar on stderr (there is none unless it is a terminal)")
     ft.set_defaults(func=cmd_fit)

@@ -34,7 +34,7 @@ from twin.study.tables import (
 
 
 class ProgressSink(Protocol):
-    """What :func:`run_study` reports progress to (see :class:`twin.study.progress.Progress`)."""
+    """What :func:`run_study` reports progress to (:class:`twin.study.progress.StudyProgress`)."""
 
     def start(self, total: int, done: int = 0) -> None: ...
     def update(self, record: dict[str, Any]) -> None: ...
