@@ -51,10 +51,9 @@ def _counter(bar: Any) -> Callable[[Any], None]:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Run the closed loop, print a summary, write the run log and the plot."""
-    from twin.loop import paper_scenario, simulate
-    from twin.metrics import estimator_rms_deg, format_summary, summarize
-    from twin.plots import plot_run
-    from twin.runlog import write_csv
+    from twin.api import simulate
+    from twin.loop import paper_scenario
+    from twin.metrics import format_summary
     from twin.scenario import load_scenario
 
     params = _params(args)
@@ -67,34 +66,22 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     with progress_bar(steps, desc="simulate", unit="step",
                       enabled=not (args.no_progress or args.gui)) as bar:
         on_row = _real_time_pacer() if args.gui else None if bar.disable else _counter(bar)
-        result = simulate(params, seconds=seconds, seed=args.seed, controller=args.controller,
-                          sensors=args.sensors, scenario=scenario, gui=args.gui,
-                          on_row=on_row)
-    summary = summarize(result.rows, fell=result.fell, seconds=result.seconds,
-                        rt_factor=result.rt_factor)
-    summary.update({
-        "controller": args.controller,
-        "seed": args.seed,
-        "sensors": args.sensors,
-        "scenario": scenario.name,
-        "estimator_rms_deg": estimator_rms_deg(result.rows),
-    })
+        run = simulate(params, scenario=scenario, seconds=seconds, seed=args.seed,
+                       controller=args.controller, sensors=args.sensors, gui=args.gui,
+                       on_row=on_row)
+    summary = run.summary()
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    log_path = out / "run.csv"
-    write_csv(result.rows, log_path)
-    summary["log"] = str(log_path)
+    summary["log"] = str(run.to_csv(out / "run.csv"))
     if not args.no_plot:
-        summary["plot"] = str(plot_run(result.rows, out / "run.png",
-                                       title=f"{scenario.name}, {args.controller}, "
-                                             f"sensors {args.sensors}, seed {args.seed}"))
+        summary["plot"] = str(run.plot(out / "run.png"))
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     if args.json:
         print(json.dumps(summary))
     else:
         print(format_summary(summary))
-        print(f"  wrote {log_path}" + (f" and {summary['plot']}" if "plot" in summary else ""))
-    return EXIT_FELL if result.fell else EXIT_OK
+        plot = f" and {summary['plot']}" if "plot" in summary else ""
+        print(f"  wrote {summary['log']}{plot}")
+    return EXIT_FELL if run.fell else EXIT_OK
 
 
 def cmd_model(args: argparse.Namespace) -> int:

@@ -1,26 +1,28 @@
-"""Plots of a run, like the paper's Figs. 4–5. Matplotlib is imported here only, headless."""
+"""Plots of a run, like the paper's Figs. 4–5. Matplotlib is imported here only.
+
+Figures are made with ``matplotlib.figure.Figure`` directly, not through pyplot: no
+global figure manager, no backend switch, and a returned figure still displays in a
+notebook.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 
-def plot_run(rows: np.ndarray, path: str | Path, title: str = "") -> Path:
-    """Angles, wheel speeds and motor torques against time, saved as a PNG at ``path``."""
-    plt = _pyplot()
+def run_figure(rows: np.ndarray, title: str = "") -> Figure:
+    """Angles (estimates dashed), wheel speeds and motor torques against time."""
+    from matplotlib.figure import Figure
+
     t = rows["t_us"] * 1e-6
-    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    fig = Figure(figsize=(8, 8))
+    axes = fig.subplots(3, 1, sharex=True)
     angles, speeds, torques = axes
     angles.plot(t, np.rad2deg(rows["true_roll"]), label="roll φ")
     angles.plot(t, np.rad2deg(rows["true_pitch"]), label="pitch ψ")
@@ -39,8 +41,12 @@ def plot_run(rows: np.ndarray, path: str | Path, title: str = "") -> Path:
     if title:
         fig.suptitle(title)
     fig.tight_layout()
+    return fig
+
+
+def plot_run(rows: np.ndarray, path: str | Path, title: str = "") -> Path:
+    """:func:`run_figure` saved as a PNG at ``path`` (folders created); the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    run_figure(rows, title).savefig(path, dpi=100)
     return path
