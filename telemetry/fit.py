@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from telemetry.frontdoor import make_callable
 from twin.params import ParameterError, Params
 
 if TYPE_CHECKING:
@@ -239,3 +240,6 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
     fitted = apply(base, free, theta * nominal)
     return FitResult(estimates, fitted, 0.5 * float(r0 @ r0), float(res.cost), n_w,
                      evaluations, wall, str(res.message), notes)
+
+
+make_callable(__name__)  # telemetry.fit(...) is telemetry.api.fit (telemetry/frontdoor.py)

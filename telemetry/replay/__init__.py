@@ -12,6 +12,8 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+from telemetry.frontdoor import make_callable
+
 _EXPORTS = {
     "ReplayError": "telemetry.replay.api",
     "replay": "telemetry.replay.api",
@@ -33,3 +35,6 @@ def __getattr__(name: str) -> Any:
     if name not in _EXPORTS:
         raise AttributeError(f"module 'telemetry.replay' has no attribute {name!r}")
     return getattr(importlib.import_module(_EXPORTS[name]), name)
+
+
+make_callable(__name__)  # telemetry.replay(...) is telemetry.api.replay (telemetry/frontdoor.py)

@@ -29,19 +29,20 @@ def _params(path: str | None) -> Any:
 
 
 def _log(path: str) -> Any:
+    from telemetry.api import open_log
     from telemetry.cli import CliError
-    from telemetry.replay import load_log
     from telemetry.sources import InputError
 
     try:
-        return load_log(path)
+        return open_log(path)
     except InputError as exc:
         raise CliError(str(exc)) from None
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
+    from telemetry.api import replay
     from telemetry.cli import CliError
-    from telemetry.replay import ReplayError, ThresholdError, load_thresholds, replay, write_report
+    from telemetry.replay import ReplayError, ThresholdError, load_thresholds
 
     try:
         thresholds = load_thresholds(args.thresholds)
@@ -50,11 +51,12 @@ def cmd_replay(args: argparse.Namespace) -> int:
     params = _params(args.params)
     log = _log(args.log)
     try:
-        result = replay(log, args.mode, params, thresholds, apply_lag=args.apply_lag,
-                        max_windows=args.max_windows, controller=args.controller)
+        result = replay(log, args.mode, params, thresholds=thresholds,
+                        apply_lag=args.apply_lag, max_windows=args.max_windows,
+                        controller=args.controller)
     except ReplayError as exc:
         raise CliError(str(exc)) from None
-    write_report(result, args.out)
+    result.write_report(args.out)
     if args.json:
         print(json.dumps(result.to_json()))
     else:
@@ -72,8 +74,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
 def cmd_fit(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from telemetry.api import fit
     from telemetry.cli import CliError
-    from telemetry.fit import DEFAULT_FREE, FitError, fit
+    from telemetry.fit import FitError
     from twin.progressbar import progress_bar
 
     params = _params(args.params)
@@ -81,7 +84,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
     try:
         with progress_bar(None, desc="fit", unit="evaluation",
                           enabled=not args.no_progress) as bar:
-            result = fit(log, params, args.free or DEFAULT_FREE, windows=args.windows,
+            result = fit(log, args.free, params, windows=args.windows,
                          horizon_ms=args.horizon_ms,
                          on_evaluation=None if bar.disable else lambda n: bar.update(1))
     except FitError as exc:
