@@ -24,14 +24,16 @@ pitch moment until PyBullet zeroes the tensor.
 
 from __future__ import annotations
 
+import difflib
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from telemetry.frontdoor import make_callable
 from twin.params import ParameterError, Params
 
 if TYPE_CHECKING:
@@ -114,7 +116,8 @@ def apply(base: Params, free: Sequence[str], values: np.ndarray) -> Params:
 
 
 def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFAULT_FREE, *,
-        windows: int = 12, horizon_ms: int = 100, max_nfev: int = 30) -> FitResult:
+        windows: int = 12, horizon_ms: int = 100, max_nfev: int = 30,
+        on_evaluation: Callable[[int], None] | None = None) -> FitResult:
     """Fit ``free`` parameters to ``log`` (module docstring).
 
     Parameters
@@ -130,7 +133,10 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
     horizon_ms
         Window length [ms].
     max_nfev
-        Most residual evaluations of the optimizer.
+        Most residual evaluations of the optimizer (each finite-difference Jacobian
+        takes one more per free parameter).
+    on_evaluation
+        Called with the count of residual evaluations after each one (a progress display).
 
     Raises
     ------
@@ -151,7 +157,10 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
         raise FitError("no free parameters")
     for name in free:
         if name not in flat:
-            raise FitError(f"{name}: unknown parameter (see `twin params`)")
+            close = difflib.get_close_matches(name, flat, n=3)
+            hint = f"; did you mean {', '.join(close)}?" if close else \
+                " (dotted names such as robot.rw_inertia, listed in twin/params.py)"
+            raise FitError(f"{name}: unknown parameter{hint}")
         v = flat[name]
         if isinstance(v, bool) or not isinstance(v, float) or v == 0.0:
             raise FitError(f"{name}: not a non-zero real parameter, cannot be fitted")
@@ -184,6 +193,8 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
             sims[key] = Simulation(p)
         pred = plant.predict_windows(rows, p, starts, steps, sim=sims[key])
         err = (pred.predicted[:, 1:] - pred.reference[:, 1:]) / scale
+        if on_evaluation is not None:
+            on_evaluation(evaluations)
         return np.nan_to_num(err, nan=1e3)  # a failed window is a large residual
 
     def residuals(theta: np.ndarray) -> np.ndarray:
@@ -229,3 +240,6 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
     fitted = apply(base, free, theta * nominal)
     return FitResult(estimates, fitted, 0.5 * float(r0 @ r0), float(res.cost), n_w,
                      evaluations, wall, str(res.message), notes)
+
+
+make_callable(__name__)  # telemetry.fit(...) is telemetry.api.fit (telemetry/frontdoor.py)

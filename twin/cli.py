@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from twin.params import ParameterError, Params, load_params
+from twin.progressbar import progress_bar
 from twin.simulation import DisplayError, SimulationError
 
 EXIT_OK, EXIT_FELL, EXIT_INPUT, EXIT_SIM = 0, 1, 2, 3
@@ -38,12 +39,21 @@ def _real_time_pacer() -> Callable[[Any], None]:
     return pace
 
 
+def _counter(bar: Any) -> Callable[[Any], None]:
+    """Count each logged row on a progress bar."""
+
+    def count(row: Any) -> None:
+        del row
+        bar.update(1)
+
+    return count
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Run the closed loop, print a summary, write the run log and the plot."""
-    from twin.loop import paper_scenario, simulate
-    from twin.metrics import estimator_rms_deg, format_summary, summarize
-    from twin.plots import plot_run
-    from twin.runlog import write_csv
+    from twin.api import simulate
+    from twin.loop import paper_scenario
+    from twin.metrics import format_summary
     from twin.scenario import load_scenario
 
     params = _params(args)
@@ -52,34 +62,26 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     else:
         scenario = paper_scenario(args.roll0, args.pitch0)
     seconds = scenario.duration if scenario.duration is not None else args.seconds
-    result = simulate(params, seconds=seconds, seed=args.seed, controller=args.controller,
-                      sensors=args.sensors, scenario=scenario, gui=args.gui,
-                      on_row=_real_time_pacer() if args.gui else None)
-    summary = summarize(result.rows, fell=result.fell, seconds=result.seconds,
-                        rt_factor=result.rt_factor)
-    summary.update({
-        "controller": args.controller,
-        "seed": args.seed,
-        "sensors": args.sensors,
-        "scenario": scenario.name,
-        "estimator_rms_deg": estimator_rms_deg(result.rows),
-    })
+    steps = round(seconds * 1e6 / params.timing.control_dt_us)
+    with progress_bar(steps, desc="simulate", unit="step",
+                      enabled=not (args.no_progress or args.gui)) as bar:
+        on_row = _real_time_pacer() if args.gui else None if bar.disable else _counter(bar)
+        run = simulate(params, scenario=scenario, seconds=seconds, seed=args.seed,
+                       controller=args.controller, sensors=args.sensors, gui=args.gui,
+                       on_row=on_row)
+    summary = run.summary()
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    log_path = out / "run.csv"
-    write_csv(result.rows, log_path)
-    summary["log"] = str(log_path)
+    summary["log"] = str(run.to_csv(out / "run.csv"))
     if not args.no_plot:
-        summary["plot"] = str(plot_run(result.rows, out / "run.png",
-                                       title=f"{scenario.name}, {args.controller}, "
-                                             f"sensors {args.sensors}, seed {args.seed}"))
+        summary["plot"] = str(run.plot(out / "run.png"))
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     if args.json:
         print(json.dumps(summary))
     else:
         print(format_summary(summary))
-        print(f"  wrote {log_path}" + (f" and {summary['plot']}" if "plot" in summary else ""))
-    return EXIT_FELL if result.fell else EXIT_OK
+        plot = f" and {summary['plot']}" if "plot" in summary else ""
+        print(f"  wrote {summary['log']}{plot}")
+    return EXIT_FELL if run.fell else EXIT_OK
 
 
 def cmd_model(args: argparse.Namespace) -> int:
@@ -99,10 +101,10 @@ def cmd_model(args: argparse.Namespace) -> int:
 
 
 def cmd_urdf(args: argparse.Namespace) -> int:
-    """Regenerate the URDF from the parameters."""
-    from twin.urdf import DEFAULT_URDF_PATH, write_urdf
+    """Write the URDF of the parameters (default ``unicycle.urdf`` in the current folder)."""
+    from twin.urdf import write_urdf
 
-    path = write_urdf(args.out or DEFAULT_URDF_PATH, _params(args))
+    path = write_urdf(args.out, _params(args))
     print(f"wrote {path}")
     return EXIT_OK
 
@@ -112,13 +114,13 @@ def cmd_study(args: argparse.Namespace) -> int:
     import os
 
     from twin.study import BackendError, JournalError, SpecError, load_spec, make_backend
-    from twin.study.progress import Progress
+    from twin.study.progress import StudyProgress
     from twin.study.runner import run_study
 
     try:
         spec = load_spec(args.spec)
         workers = args.workers or (2 if args.dask == "local" else os.cpu_count() or 1)
-        progress = None if args.no_progress else Progress(sys.stderr)
+        progress = StudyProgress(enabled=not args.no_progress)
         result = run_study(spec, args.out, backend=make_backend(workers, args.dask),
                            resume=args.resume, progress=progress, plots=not args.no_plot)
     except (SpecError, JournalError, BackendError) as exc:
@@ -173,6 +175,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", default="runs/latest", help="output folder (default runs/latest)")
     sim.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     sim.add_argument("--no-plot", action="store_true", help="skip the PNG")
+    sim.add_argument("--no-progress", action="store_true",
+                     help="no progress bar on stderr (there is none unless it is a terminal)")
     sim.add_argument("--gui", action="store_true",
                      help="watch in PyBullet's window, in real time (needs a display)")
     sim.set_defaults(func=cmd_simulate)
@@ -186,8 +190,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="write the paper-vs-derived comparison as Markdown")
     mod.set_defaults(func=cmd_model)
 
-    urdf = sub.add_parser("urdf", parents=[common], help="regenerate urdf/unicycle.urdf")
-    urdf.add_argument("--out", help="output path (default: the repository's urdf/unicycle.urdf)")
+    urdf = sub.add_parser("urdf", parents=[common], help="write the URDF of the parameters")
+    urdf.add_argument("--out", default="unicycle.urdf",
+                      help="output path (default: unicycle.urdf in the current folder; "
+                           "urdf/unicycle.urdf in a checkout is the default parameters')")
     urdf.set_defaults(func=cmd_urdf)
 
     st = sub.add_parser("study", help="what-if sweeps and Monte Carlo (docs/studies.md)")
