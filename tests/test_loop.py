@@ -12,6 +12,7 @@ from twin import runlog
 from twin.loop import simulate
 from twin.metrics import settling_time, summarize
 from twin.params import Params
+from twin.study.runmetrics import METRICS
 
 
 @pytest.fixture(scope="module")
@@ -26,9 +27,9 @@ def test_balances_the_paper_scenario(paper_run):
     r = paper_run
     assert not r.fell
     s = summarize(r.rows, fell=r.fell, seconds=r.seconds, rt_factor=r.rt_factor)
-    assert s["final_abs_deg"]["roll"] < 0.05 and s["final_abs_deg"]["pitch"] < 0.05
-    assert s["settling_time_s"]["roll"] is not None and s["settling_time_s"]["pitch"] is not None
-    assert s["peak_torque_nm"]["reaction_wheel"] < Params().motor_rw.max_torque
+    assert s["final_roll_deg"] < 0.05 and s["final_pitch_deg"] < 0.05
+    assert s["settling_roll_s"] is not None and s["settling_pitch_s"] is not None
+    assert s["peak_torque_rw_nm"] < Params().motor_rw.max_torque
 
 
 def test_first_row_is_the_initial_condition(paper_run):
@@ -87,11 +88,9 @@ def test_simulate_json_contract(tmp_path):
     assert res.returncode == 0, res.stderr
     assert res.stderr == ""  # no progress bar when stderr is not a terminal
     out = json.loads(res.stdout)
-    for key in ("fell", "seconds", "max_abs_deg", "final_abs_deg", "settling_time_s",
-                "peak_torque_nm", "rt_factor"):
-        assert key in out
-    assert set(out["max_abs_deg"]) == {"roll", "pitch"}
-    assert set(out["peak_torque_nm"]) == {"reaction_wheel", "wheel"}
+    # the study table's figure names, one for one (twin.study.runmetrics.METRICS)
+    assert {"fell", "seconds", "rt_factor", *METRICS} <= set(out)
+    assert out["disturbance_settling_roll_s"] is None  # no impulse in the paper's scenario
     assert (tmp_path / "run.csv").exists()
 
 

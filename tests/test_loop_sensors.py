@@ -62,7 +62,7 @@ def test_cli_summary_keys(tmp_path, capsys):
     summary = json.loads(capsys.readouterr().out)
     assert code == 0 and summary["fell"] is False
     assert summary["controller"] == "survey-lqr" and summary["seed"] == 5
-    assert set(summary["estimator_rms_deg"]) == {"roll", "pitch"}
+    assert {"estimator_rms_roll_deg", "estimator_rms_pitch_deg"} <= set(summary)
 
 
 def test_cli_bad_scenario_is_one_line_exit_2(tmp_path, capsys):

@@ -74,3 +74,23 @@ def test_a_fall_has_its_time_and_no_settling_time():
 def test_an_empty_log_is_all_nan_and_not_balanced():
     m = run_metrics(log(0), fell=False, seconds=0.0, params=P)
     assert m["balanced"] == 0.0 and math.isnan(m["rms_roll_deg"])
+
+
+def test_settling_after_a_disturbance_is_measured_from_the_disturbance():
+    # Two pushes at 1 s and 6 s, each followed by exp(-(t - t0)) [deg]: inside 2 % of the
+    # window's peak from -ln 0.02 = 3.912 s after each push on (the closed form of
+    # tests/test_loop.py), i.e. 3.92 s on the 10 ms grid; from release that would be 9.92 s.
+    rows = log(1000)
+    t = rows["t_us"] * 1e-6
+    y = np.where(t >= 1.0, np.exp(-(t - 1.0)), 0.0)
+    y = np.where(t >= 6.0, 2.0 * np.exp(-(t - 6.0)), y)
+    rows["true_roll"] = np.deg2rad(y)
+    m = run_metrics(rows, fell=False, seconds=10.0, params=P, disturbances=(6.0, 1.0))
+    assert m["disturbance_settling_roll_s"] == pytest.approx(3.92, abs=0.011)
+    assert m["settling_roll_s"] == pytest.approx(9.92, abs=0.011)
+    assert m["disturbance_settling_pitch_s"] == 0.0  # pitch stays at zero: settled at once
+    assert math.isnan(run_metrics(rows, fell=False, seconds=10.0,
+                                  params=P)["disturbance_settling_roll_s"])  # no impulse
+    # a push whose window ends before it settles (the next push 1 s later) never settles
+    late = run_metrics(rows, fell=False, seconds=10.0, params=P, disturbances=(1.0, 2.0))
+    assert math.isnan(late["disturbance_settling_roll_s"])

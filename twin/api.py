@@ -60,6 +60,8 @@ class SimulationResult:
     sensors: str
     seed: int
     scenario: str
+    disturbances: tuple[float, ...] = ()
+    """Start times of the scenario's impulses [s] (the disturbance settling figures)."""
 
     @property
     def rt_factor(self) -> float:
@@ -69,21 +71,24 @@ class SimulationResult:
     def summary(self) -> dict[str, Any]:
         """The run's summary: the dictionary ``twin simulate --json`` prints.
 
-        Keys: ``fell``, ``seconds``, ``max_abs_deg``, ``final_abs_deg``,
-        ``settling_time_s`` (2 % band), ``peak_torque_nm``, ``rt_factor``,
-        ``controller``, ``seed``, ``sensors``, ``scenario``, ``estimator_rms_deg``
-        (the command adds the paths it wrote, ``log`` and ``plot``).
+        Keys: ``fell``, ``seconds``, ``rt_factor``, every figure of
+        :data:`twin.study.runmetrics.METRICS` under the study table's name
+        (``balanced``, ``settling_roll_s``, ``disturbance_settling_roll_s``,
+        ``peak_roll_deg``, ``peak_torque_rw_nm``, ``saturation_rw_s``,
+        ``estimator_rms_roll_deg``, …; None where the run cannot have one), then
+        ``controller``, ``seed``, ``sensors``, ``scenario`` (the command adds the paths it
+        wrote, ``log`` and ``plot``).
         """
-        from twin.metrics import estimator_rms_deg, summarize
+        from twin.metrics import summarize
 
         out = summarize(self.table, fell=self.fell, seconds=self.seconds,
-                        rt_factor=self.rt_factor)
+                        rt_factor=self.rt_factor, params=self.params,
+                        disturbances=self.disturbances)
         out.update({
             "controller": self.controller,
             "seed": self.seed,
             "sensors": self.sensors,
             "scenario": self.scenario,
-            "estimator_rms_deg": estimator_rms_deg(self.table),
         })
         return out
 
@@ -182,4 +187,4 @@ def simulate(params: Params | str | Path | None = None, *,
         scenario = paper_scenario()
     return SimulationResult(result.rows, result.fell, result.seconds, result.wall_seconds,
                             result.params, _controller_name(controller), sensors, seed,
-                            scenario.name)
+                            scenario.name, scenario.disturbance_starts)

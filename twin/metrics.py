@@ -1,10 +1,20 @@
-"""Summary figures of a run: what ``twin simulate`` prints and ``--json`` reports."""
+"""Summary figures of a run: what ``twin simulate`` prints and ``--json`` reports.
+
+The figures themselves are :func:`twin.study.runmetrics.run_metrics`'s, so a run's
+figure has one name and one implementation everywhere (``twin simulate --json``, study
+tables, ``[expect]`` bounds); this module holds the settling and estimator-error pieces
+they are built from.
+"""
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+
+from twin.params import Params
 
 SETTLING_BAND = 0.02
 """Settling band: 2 % of the run's peak |angle| (the initial deviation in the paper's
@@ -40,29 +50,22 @@ def estimator_rms_deg(rows: np.ndarray) -> dict[str, float | None]:
     return out
 
 
-def summarize(rows: np.ndarray, *, fell: bool, seconds: float,
-              rt_factor: float) -> dict[str, Any]:
-    """The run summary of the ``twin simulate --json`` contract (angles in degrees)."""
-    t = rows["t_us"] * 1e-6
+def summarize(rows: np.ndarray, *, fell: bool, seconds: float, rt_factor: float,
+              params: Params | None = None,
+              disturbances: Sequence[float] = ()) -> dict[str, Any]:
+    """The run summary of the ``twin simulate --json`` contract.
+
+    ``fell``, ``seconds`` and ``rt_factor``, then every figure of
+    :data:`twin.study.runmetrics.METRICS` under the same name as in a study's table and
+    a scenario's ``[expect]`` table (one implementation, :func:`run_metrics`); a figure
+    the run cannot have (NaN there) is None here, so the JSON stays valid.
+    """
+    from twin.study.runmetrics import run_metrics
+
+    figures = run_metrics(rows, fell=fell, seconds=seconds, params=params or Params(),
+                          disturbances=disturbances)
     out: dict[str, Any] = {"fell": bool(fell), "seconds": float(seconds)}
-    angles = {a: np.rad2deg(rows[f"true_{a}"]) for a in AXES}
-    if len(rows):
-        out["max_abs_deg"] = {a: float(np.max(np.abs(v))) for a, v in angles.items()}
-        out["final_abs_deg"] = {a: float(abs(v[-1])) for a, v in angles.items()}
-    else:
-        out["max_abs_deg"] = {a: None for a in AXES}
-        out["final_abs_deg"] = {a: None for a in AXES}
-    out["settling_time_s"] = {
-        a: (None if fell else settling_time(t, v)) for a, v in angles.items()
-    }
-    out["peak_torque_nm"] = {
-        "reaction_wheel": float(np.max(np.abs(rows["torque_rw"]))) if len(rows) else None,
-        "wheel": float(np.max(np.abs(rows["torque_wheel"]))) if len(rows) else None,
-    }
-    out["peak_duty"] = {
-        "reaction_wheel": float(np.max(np.abs(rows["duty_rw"]))) if len(rows) else None,
-        "wheel": float(np.max(np.abs(rows["duty_wheel"]))) if len(rows) else None,
-    }
+    out.update({k: (None if math.isnan(v) else v) for k, v in figures.items()})
     out["rt_factor"] = float(rt_factor)
     return out
 
@@ -71,7 +74,7 @@ def format_summary(summary: dict[str, Any]) -> str:
     """A short human-readable summary of :func:`summarize`'s output."""
 
     def num(v: Any, fmt: str = ".2f") -> str:
-        return "never" if v is None else format(v, fmt)
+        return "n/a" if v is None else format(v, fmt)
 
     verdict = "FELL" if summary["fell"] else "balanced"
     lines = [
@@ -79,15 +82,17 @@ def format_summary(summary: dict[str, Any]) -> str:
         f"({summary['rt_factor']:.0f}x real time)",
     ]
     for a in AXES:
-        ts = summary["settling_time_s"][a]
+        ts = summary[f"settling_{a}_s"]
         settle = "does not settle (2 %)" if ts is None else f"settles (2 %) at {ts:.2f} s"
+        after = summary[f"disturbance_settling_{a}_s"]
+        if after is not None:
+            settle += f", {after:.2f} s after the slowest disturbance"
         lines.append(
-            f"  {a:5s}: peak {num(summary['max_abs_deg'][a])} deg, "
-            f"final {num(summary['final_abs_deg'][a], '.3f')} deg, {settle}"
+            f"  {a:5s}: peak {num(summary[f'peak_{a}_deg'])} deg, "
+            f"final {num(summary[f'final_{a}_deg'], '.3f')} deg, {settle}"
         )
-    pt = summary["peak_torque_nm"]
     lines.append(
-        f"  peak torque: reaction wheel {num(pt['reaction_wheel'])} N m, "
-        f"wheel {num(pt['wheel'])} N m"
+        f"  peak torque: reaction wheel {num(summary['peak_torque_rw_nm'])} N m, "
+        f"wheel {num(summary['peak_torque_wheel_nm'])} N m"
     )
     return "\n".join(lines)

@@ -21,6 +21,9 @@ A scenario file (examples in ``examples/scenarios/``)::
     height = 0.337                  # force only: application height above the axle
                                     # on the body's centreline [m] (default: body CM)
 
+    [expect]                        # optional: bounds for `twin check` (twin.check.expect)
+    disturbance_settling_roll_s = { max = 2.0 }
+
 Impulses are applied to the body link by the simulation, in the world frame, during
 ``t <= time < t + duration`` (whole physics steps). Bad files raise :class:`ScenarioError`
 with one line naming the problem.
@@ -28,6 +31,7 @@ with one line naming the problem.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -89,6 +93,18 @@ class Scenario:
     duration: float | None = None
     initial: Initial = field(default_factory=Initial)
     impulses: tuple[Impulse, ...] = ()
+    expect: dict[str, Any] = field(default_factory=dict, compare=False)
+    """The file's ``[expect]`` table as read; :mod:`twin.check.expect` validates it."""
+
+    @property
+    def disturbance_starts(self) -> tuple[float, ...]:
+        """Start times of the impulses [s], in time order."""
+        return tuple(sorted(i.t for i in self.impulses))
+
+    def with_magnitude(self, magnitude: float) -> Scenario:
+        """A copy with every impulse's magnitude [N or N m] set to ``magnitude``."""
+        return dataclasses.replace(self, impulses=tuple(
+            dataclasses.replace(i, magnitude=float(magnitude)) for i in self.impulses))
 
     def active(self, time: float) -> list[Impulse]:
         """Impulses acting at ``time``."""
@@ -100,7 +116,7 @@ class Scenario:
                          self.initial.pitch, self.initial.pitch_rate])
 
 
-_TOP = {"name", "description", "duration", "initial", "impulse"}
+_TOP = {"name", "description", "duration", "initial", "impulse", "expect"}
 _INITIAL = {"roll_deg", "pitch_deg", "roll_rate", "pitch_rate"}
 _IMPULSE = {"kind", "t", "duration", "magnitude", "direction", "height"}
 
@@ -157,6 +173,9 @@ def parse_scenario(data: dict[str, Any]) -> Scenario:
             direction=(float(direction[0]), float(direction[1]), float(direction[2])),
             height=None if height is None else _number(imp, "height", where),
         ))
+    expect = data.get("expect", {})
+    if not isinstance(expect, dict):
+        raise ScenarioError("expect: expected a table")
     duration = data.get("duration")
     return Scenario(
         name=str(data.get("name", "scenario")),
@@ -164,6 +183,7 @@ def parse_scenario(data: dict[str, Any]) -> Scenario:
         duration=None if duration is None else _number(data, "duration", "scenario"),
         initial=initial,
         impulses=tuple(impulses),
+        expect=expect,
     )
 
 

@@ -38,9 +38,15 @@ def check_controller(name: str) -> None:
 
 
 def _scenario(settings: dict[str, Any]) -> Scenario:
-    """The run's scenario: the spec's file, or a tilt from roll0_deg and pitch0_deg."""
+    """The run's scenario: the spec's file, or a tilt from roll0_deg and pitch0_deg.
+
+    A ``impulse_magnitude`` setting replaces the magnitude of every impulse of the file
+    (the push search of :mod:`twin.check.maxpush`).
+    """
     if settings.get("scenario"):
-        return load_scenario(settings["scenario"])
+        scenario = load_scenario(settings["scenario"])
+        magnitude = settings.get("impulse_magnitude")
+        return scenario if magnitude is None else scenario.with_magnitude(magnitude)
     return Scenario(name="initial-tilt", initial=Initial(
         roll=math.radians(settings["roll0_deg"]), pitch=math.radians(settings["pitch0_deg"])))
 
@@ -68,11 +74,12 @@ def run_one(run: RunSpec) -> dict[str, Any]:
         params = load_params(run.params_file).replace(run.overrides)
         s = run.settings
         gains = {k: v for k, v in s.items() if k in GAINS}
+        scenario = _scenario(s)
         result = loop.simulate(params, seconds=s["seconds"], seed=run.seed,
                                controller=build_controller(s["controller"], params, gains),
-                               sensors=s["sensors"], scenario=_scenario(s))
+                               sensors=s["sensors"], scenario=scenario)
         metrics = run_metrics(result.rows, fell=result.fell, seconds=result.seconds,
-                              params=params)
+                              params=params, disturbances=scenario.disturbance_starts)
         record.update(metrics)
     except Exception as exc:  # a failed run is data, not a crash (module docstring)
         record.update({k: math.nan for k in METRICS})

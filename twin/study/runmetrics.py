@@ -9,10 +9,11 @@ run cannot have (time to fall of a balanced run, settling time of a fallen one) 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
-from twin.metrics import settling_time
+from twin.metrics import estimator_rms_deg, settling_time
 from twin.params import Params
 
 SATURATION_FRACTION = 0.999
@@ -30,6 +31,11 @@ METRICS: dict[str, str] = {
     "settling_roll_s": "2 % settling time of roll [s] (twin.metrics.settling_time); NaN "
                        "if fell or never settled",
     "settling_pitch_s": "2 % settling time of pitch [s]; NaN if fell or never settled",
+    "disturbance_settling_roll_s": "2 % settling time of roll after a disturbance, from "
+                                   "the disturbance's start [s], the longest over the "
+                                   "scenario's impulses (disturbance_settling_times); NaN "
+                                   "without impulses, if fell, or if one never settled",
+    "disturbance_settling_pitch_s": "the same for pitch [s]",
     "rms_roll_deg": "RMS roll over the run [deg]",
     "rms_pitch_deg": "RMS pitch over the run [deg]",
     "rms_roll_after_1s_deg": "RMS roll over t >= 1 s [deg]; NaN if fell or shorter",
@@ -48,13 +54,37 @@ METRICS: dict[str, str] = {
                                    "wheel motor saturated [-]; NaN if fell or shorter",
     "peak_rw_speed_rad_s": "max |reaction wheel speed| relative to the body [rad/s]",
     "energy_j": "mechanical shaft work of both motors, sum over steps of |τ ω| Ts [J]",
+    "estimator_rms_roll_deg": "RMS of estimated minus true roll [deg]; NaN with "
+                              "sensors = truth (no estimator)",
+    "estimator_rms_pitch_deg": "RMS of estimated minus true pitch [deg]; NaN with "
+                               "sensors = truth",
     "simulated_s": "simulated time of the run [s]",
 }
 """Every per-run figure with its meaning and unit; the columns of the study table."""
 
 
+def disturbance_settling_times(t: np.ndarray, y: np.ndarray,
+                               starts: Sequence[float]) -> list[float]:
+    """Settling time [s] of ``y`` after each disturbance, measured from its start.
+
+    The window of disturbance k runs from its start ``starts[k]`` [s] to the next
+    disturbance's start (or the end of the log). Within it, the settling time is
+    :func:`twin.metrics.settling_time` (2 % of the window's peak |y|) minus the start:
+    the time the robot needed to recover from that push, not from the release at t = 0.
+    NaN for a window that holds no step or in which ``y`` never settles.
+    """
+    order = sorted(float(s) for s in starts)
+    out = []
+    for k, t0 in enumerate(order):
+        t1 = order[k + 1] if k + 1 < len(order) else math.inf
+        window = (t >= t0) & (t < t1)
+        st = settling_time(t[window], y[window]) if np.any(window) else None
+        out.append(math.nan if st is None else st - t0)
+    return out
+
+
 def run_metrics(rows: np.ndarray, *, fell: bool, seconds: float,
-                params: Params) -> dict[str, float]:
+                params: Params, disturbances: Sequence[float] = ()) -> dict[str, float]:
     """The :data:`METRICS` of one run log.
 
     Parameters
@@ -67,6 +97,9 @@ def run_metrics(rows: np.ndarray, *, fell: bool, seconds: float,
         Simulated time of the run [s].
     params : Params
         The run's parameters (control period, fall angle, torque limits).
+    disturbances : sequence of float
+        Start times [s] of the scenario's impulses (:attr:`twin.scenario.Impulse.t`), for
+        the ``disturbance_settling_*`` figures.
 
     Notes
     -----
@@ -92,9 +125,14 @@ def run_metrics(rows: np.ndarray, *, fell: bool, seconds: float,
         beyond = np.flatnonzero((np.abs(roll) > limit) | (np.abs(pitch) > limit))
         out["time_to_fall_s"] = float(t[beyond[0]]) if len(beyond) else float(t[-1])
     else:
-        for name, y in (("settling_roll_s", roll), ("settling_pitch_s", pitch)):
+        for axis, y in (("roll", roll), ("pitch", pitch)):
             st = settling_time(t, y)
-            out[name] = nan if st is None else st
+            out[f"settling_{axis}_s"] = nan if st is None else st
+            if len(disturbances):
+                # the longest recovery; a NaN (never settled) is the worst of all
+                after = disturbance_settling_times(t, y, disturbances)
+                out[f"disturbance_settling_{axis}_s"] = (
+                    nan if any(math.isnan(v) for v in after) else max(after))
     out["rms_roll_deg"] = float(np.sqrt(np.mean(roll**2)))
     out["rms_pitch_deg"] = float(np.sqrt(np.mean(pitch**2)))
     out["peak_roll_deg"] = float(np.max(np.abs(roll)))
@@ -122,4 +160,6 @@ def run_metrics(rows: np.ndarray, *, fell: bool, seconds: float,
     w_w = rows["true_wheel_speed"] - rows["true_pitch_rate"]
     out["peak_rw_speed_rad_s"] = float(np.max(np.abs(w_rw)))
     out["energy_j"] = float(np.sum(np.abs(tau_rw * w_rw) + np.abs(tau_w * w_w)) * ts)
+    for axis, rms in estimator_rms_deg(rows).items():
+        out[f"estimator_rms_{axis}_deg"] = nan if rms is None else rms
     return out
