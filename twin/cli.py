@@ -1,7 +1,8 @@
-"""``twin`` command line: simulate, model, urdf, study. Each command parses and calls the library.
+"""``twin`` command line: simulate, model, urdf, study, check. Each command parses and calls the library.
 
 Exit codes: 0 success (and, for ``simulate``, balanced); 1 the robot fell; 2 bad input
-(arguments, parameter or scenario files); 3 the simulation failed (non-finite state).
+(arguments, parameter or scenario files); 3 the simulation failed (non-finite state);
+4 (``check``) an expectation failed (:mod:`twin.check.cli`).
 """
 
 from __future__ import annotations
@@ -209,6 +210,10 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--no-plot", action="store_true", help="skip the plots")
     st.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     st.set_defaults(func=cmd_study)
+
+    from twin.check.cli import add_parser as add_check_parser
+
+    add_check_parser(sub, common)
     return parser
 
 

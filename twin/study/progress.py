@@ -19,16 +19,19 @@ class StudyProgress:
     ----------
     enabled
         False draws nothing (``--no-progress``).
+    label
+        The bar's name: ``study``, or ``check`` for :mod:`twin.check`.
     """
 
-    def __init__(self, enabled: bool = True) -> None:
+    def __init__(self, enabled: bool = True, label: str = "study") -> None:
         self.enabled = enabled
+        self.label = label
         self.failed = 0
         self._bar: Any = None
 
     def start(self, total: int, done: int = 0) -> None:
         """Begin with ``done`` of ``total`` runs already finished (resumed)."""
-        self._bar = progress_bar(total, desc="study", unit="run", initial=done,
+        self._bar = progress_bar(total, desc=self.label, unit="run", initial=done,
                                  enabled=self.enabled)
 
     def update(self, record: dict[str, Any]) -> None:
