@@ -105,11 +105,11 @@ def cmd_max_push(args: argparse.Namespace) -> int:
         return EXIT_OK
     for c in found:
         if c.rejected is None:
-            text = f"falls even at {c.falls:g} (the search's low end)"
+            text = f"falls even at {c.falls:.2f} (the search's low end)"
         elif c.falls is None:
-            text = f"rejects {c.rejected:g} or more (the search's high end)"
+            text = f"rejects {c.rejected:.2f} or more (the search's high end)"
         else:
-            text = f"rejects {c.rejected:g}, falls at {c.falls:g}"
+            text = f"rejects {c.rejected:.2f}, falls at {c.falls:.2f}"
         print(f"{c.controller:10s} {c.sensors:5s}: {text} ({c.runs} runs)")
     return EXIT_OK
 

@@ -28,12 +28,10 @@ from twin.scenario import load_scenario
 from twin.study.backends import Backend, InlineBackend
 from twin.study.spec import RunSpec
 
-DEFAULT_LOW, DEFAULT_HIGH, DEFAULT_RESOLUTION = 0.0, 40.0, 0.25
-"""Default search bounds and resolution [N]: 0 N is the unpushed robot; 40 N for 50 ms
-(2 N s) is ten times the paper's assumed 4 N push and well beyond what the reaction
-wheel's 6 N m gearbox limit can catch (docs/check.md); 0.25 N is 1 % of that range and
-half of one percent of the robot's weight times ... no: simply 1/160 of the range, eight
-rounds."""
+DEFAULT_LOW, DEFAULT_HIGH, DEFAULT_RESOLUTION = 0.0, 40.0, 0.1
+"""Default search bounds and resolution [N]: 0 N is the unpushed robot, 40 N ten times the
+4 N push the shipped Fig. 7 scenario assumes; 0.1 N takes nine rounds after the bounds.
+A case whose high end is still rejected is reported as such, not as a threshold."""
 
 
 class PushSearchError(ValueError):
