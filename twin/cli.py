@@ -1,4 +1,4 @@
-"""``twin`` command line: simulate, model, urdf, study, check. Each command parses and calls the library.
+"""``twin`` command line: simulate, model, urdf, study, check; each parses and calls the library.
 
 Exit codes: 0 success (and, for ``simulate``, balanced); 1 the robot fell; 2 bad input
 (arguments, parameter or scenario files); 3 the simulation failed (non-finite state);

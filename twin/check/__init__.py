@@ -16,7 +16,7 @@ Modules: :mod:`~twin.check.expect` (the ``[expect]`` table and its bounds),
 rejected push by bisection) and :mod:`~twin.check.cli` (the command's parser).
 """
 
-from twin.check.expect import Bound, ExpectError, Expectations, parse_expect
+from twin.check.expect import Bound, Expectations, ExpectError, parse_expect
 from twin.check.maxpush import PushCase, PushSearchError, largest_rejected_push
 from twin.check.report import format_lines, junit_tree, write_junit
 from twin.check.suite import (

@@ -66,7 +66,7 @@ def add_parser(sub: argparse._SubParsersAction, common: argparse.ArgumentParser)
     ck.set_defaults(func=cmd_check)
 
 
-def _backend(args: argparse.Namespace):  # noqa: ANN202 (a twin.study backend)
+def _backend(args: argparse.Namespace):
     from twin.study import make_backend
 
     workers = args.workers or (2 if args.dask == "local" else os.cpu_count() or 1)

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from twin.check.expect import Bound, ExpectError, Expectations, parse_expect
+from twin.check.expect import Bound, Expectations, ExpectError, parse_expect
 from twin.params import ParameterError, load_params
 from twin.scenario import Scenario, load_scenario
 from twin.study.backends import Backend, InlineBackend
