@@ -13,6 +13,10 @@ import json
 import os
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from twin.study.backends import Backend
 
 EXIT_OK, EXIT_INPUT, EXIT_SIM, EXIT_FAILED = 0, 2, 3, 4
 CONTROLLERS = ("lqr", "pid", "survey-lqr")
@@ -66,7 +70,8 @@ def add_parser(sub: argparse._SubParsersAction, common: argparse.ArgumentParser)
     ck.set_defaults(func=cmd_check)
 
 
-def _backend(args: argparse.Namespace):
+def _backend(args: argparse.Namespace) -> Backend:
+    """The backend of --workers and --dask, as `twin study` chooses it."""
     from twin.study import make_backend
 
     workers = args.workers or (2 if args.dask == "local" else os.cpu_count() or 1)

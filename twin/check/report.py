@@ -13,7 +13,8 @@ JUnit XML as CI systems read it (GitLab, Jenkins, GitHub test-report actions, Az
 
 One test case per scenario × expectation; a broken bound or a regression is a
 ``<failure>`` (``type`` ``bound`` or ``regression``), a bound broken because runs raised is
-an ``<error>``; ``time`` is the wall time of the scenario's runs [s].
+an ``<error>``. A suite's ``time`` is the wall time of the scenario's runs [s], shared
+evenly among its test cases (the runs serve all of its bounds at once).
 """
 
 from __future__ import annotations
