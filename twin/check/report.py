@@ -20,7 +20,6 @@ evenly among its test cases (the runs serve all of its bounds at once).
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
 from pathlib import Path
 
 from twin.check.suite import CheckResult, Outcome
@@ -40,10 +39,14 @@ def format_lines(result: CheckResult) -> list[str]:
     bad = sum(not o.ok for o in result.outcomes)
     lines.append(
         f"{'ok' if result.ok else 'FAILED'}: {len(result.outcomes) - bad}/"
-        f"{len(result.outcomes)} expectations hold in {len(result.cases)} scenarios "
-        f"({len(result.records)} runs, {result.failed_runs} failed, "
-        f"{result.seconds:.1f} s)")
+        f"{_count(len(result.outcomes), 'expectation')} hold in "
+        f"{_count(len(result.cases), 'scenario')} ({_count(len(result.records), 'run')}, "
+        f"{result.failed_runs} failed, {result.seconds:.1f} s)")
     return lines
+
+
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}{'' if n == 1 else 's'}"
 
 
 def _details(o: Outcome) -> str:
@@ -66,7 +69,7 @@ def junit_tree(result: CheckResult) -> ET.ElementTree:
         "time": f"{result.seconds:.3f}"})
     for case in result.cases:
         name = case.scenario.name
-        mine: Sequence[Outcome] = [o for o in result.outcomes if o.scenario == name]
+        mine = [o for o in result.outcomes if o.scenario == name]
         suite = ET.SubElement(root, "testsuite", {
             "name": name, "tests": str(len(mine)),
             "failures": str(sum(o.status in ("fail", "regression") for o in mine)),
