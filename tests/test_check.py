@@ -15,7 +15,8 @@ import pytest
 
 from twin.check import ExpectError, largest_rejected_push, parse_expect
 from twin.check.expect import Bound
-from twin.check.suite import RESULTS, judge
+from twin.check.settings import RESULTS
+from twin.check.suite import judge
 from twin.cli import run
 from twin.simulation import SimulationError
 from twin.study.runmetrics import METRICS

@@ -13,21 +13,30 @@
 Modules: :mod:`~twin.check.expect` (the ``[expect]`` table and its bounds),
 :mod:`~twin.check.suite` (collect, run on the study backends, judge, baseline),
 :mod:`~twin.check.report` (text lines, JUnit XML), :mod:`~twin.check.maxpush` (the largest
-rejected push by bisection) and :mod:`~twin.check.cli` (the command's parser).
+rejected push by bisection), :mod:`~twin.check.settings` (defaults) and
+:mod:`~twin.check.cli` (the command's parser).
 """
 
-from twin.check.expect import Bound, Expectations, ExpectError, parse_expect
-from twin.check.maxpush import PushCase, PushSearchError, largest_rejected_push
-from twin.check.report import format_lines, junit_tree, write_junit
-from twin.check.suite import (
-    CheckCase,
-    CheckError,
-    CheckResult,
-    Outcome,
-    collect,
-    read_baseline,
-    run_check,
-)
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "Bound": "expect", "ExpectError": "expect", "Expectations": "expect",
+    "parse_expect": "expect", "PushCase": "maxpush", "PushSearchError": "maxpush",
+    "largest_rejected_push": "maxpush", "format_lines": "report", "junit_tree": "report",
+    "write_junit": "report", "CheckCase": "suite", "CheckError": "suite",
+    "CheckResult": "suite", "Outcome": "suite", "collect": "suite",
+    "read_baseline": "suite", "run_check": "suite",
+}
+"""Public name -> submodule. Loaded on first use (PEP 562), so that the ``twin`` parser,
+which imports :mod:`twin.check.cli`, does not pay for PyBullet and SciPy."""
+
+
+def __getattr__(name: str) -> Any:
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(f"twin.check.{_EXPORTS[name]}"), name)
+    raise AttributeError(f"module 'twin.check' has no attribute {name!r}")
+
 
 __all__ = [
     "Bound",

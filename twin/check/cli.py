@@ -25,8 +25,13 @@ SENSOR_MODES = ("gy86", "ideal", "truth")
 
 def add_parser(sub: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:
     """Add the ``check`` subcommand to the ``twin`` parser's subparsers."""
-    from twin.check.maxpush import DEFAULT_HIGH, DEFAULT_LOW, DEFAULT_RESOLUTION
-    from twin.check.suite import DEFAULT_MARGIN, RESULTS
+    from twin.check.settings import (
+        DEFAULT_HIGH,
+        DEFAULT_LOW,
+        DEFAULT_MARGIN,
+        DEFAULT_RESOLUTION,
+        RESULTS,
+    )
 
     ck = sub.add_parser("check", parents=[common],
                         help="run scenario files' [expect] bounds; exit 4 if one fails "
@@ -122,7 +127,8 @@ def cmd_max_push(args: argparse.Namespace) -> int:
 def cmd_check(args: argparse.Namespace) -> int:
     """Run the expectations of the scenario files given; exit 0, 3 or 4."""
     from twin.check.report import format_lines, write_junit
-    from twin.check.suite import RESULTS, collect, run_check
+    from twin.check.settings import RESULTS
+    from twin.check.suite import collect, run_check
     from twin.study import BackendError
     from twin.study.progress import StudyProgress
 

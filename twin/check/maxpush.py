@@ -23,15 +23,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from twin.check.settings import DEFAULT_HIGH, DEFAULT_LOW, DEFAULT_RESOLUTION
 from twin.params import load_params
 from twin.scenario import load_scenario
 from twin.study.backends import Backend, InlineBackend
 from twin.study.spec import RunSpec
-
-DEFAULT_LOW, DEFAULT_HIGH, DEFAULT_RESOLUTION = 0.0, 40.0, 0.1
-"""Default search bounds and resolution [N]: 0 N is the unpushed robot, 40 N ten times the
-4 N push the shipped Fig. 7 scenario assumes; 0.1 N takes nine rounds after the bounds.
-A case whose high end is still rejected is reported as such, not as a threshold."""
 
 
 class PushSearchError(ValueError):

@@ -25,17 +25,12 @@ from pathlib import Path
 from typing import Any
 
 from twin.check.expect import Bound, Expectations, ExpectError, parse_expect
+from twin.check.settings import DEFAULT_MARGIN, RESULTS
 from twin.params import ParameterError, load_params
 from twin.scenario import Scenario, load_scenario
 from twin.study.backends import Backend, InlineBackend
 from twin.study.runmetrics import METRICS
 from twin.study.spec import RunSpec
-
-RESULTS = "check.json"
-"""The file a check writes into its output folder, and a baseline folder must hold."""
-
-DEFAULT_MARGIN = 0.10
-"""Default baseline margin: 10 % of the bound's size (:attr:`Bound.scale`)."""
 
 
 class CheckError(ParameterError):
