@@ -151,6 +151,16 @@ def test_cli_bad_expect_is_one_line_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "expect.settling_time_s: unknown metric" in err
     assert run(["check", str(tmp_path / "missing"), "--out", str(tmp_path)]) == 2
+    good = tmp_path / "good.toml"
+    good.write_text(TILT)
+    capsys.readouterr()
+    params = tmp_path / "p.toml"
+    params.write_text("[lqr]\nmax_angle_degs = 3.0\n")
+    assert run(["check", str(good), "--params", str(params), "--out", str(tmp_path)]) == 2
+    assert "lqr.max_angle_degs: unknown parameter" in capsys.readouterr().err
+    assert run(["check", str(good), "--seconds", "-1", "--out", str(tmp_path)]) == 2
+    assert run(["check", "--max-push", str(good), "--out", str(tmp_path)]) == 2  # no push
+    assert "no [[impulse]]" in capsys.readouterr().err
 
 
 # --- the command on real runs ---

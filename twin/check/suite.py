@@ -180,6 +180,8 @@ def collect(paths: Iterable[str | Path], *, controller: str = "lqr", sensors: st
     CheckError
         No path, or no expectation in any of the files.
     """
+    if not (math.isfinite(seconds) and seconds > 0):
+        raise CheckError(f"--seconds: expected a positive number of seconds, got {seconds!r}")
     cases, skipped = [], []
     files = scenario_files(paths)
     if not files:
