@@ -7,6 +7,7 @@ shipped examples, which are the contract the docs state.
 
 import json
 import math
+import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
 from types import SimpleNamespace
@@ -63,8 +64,11 @@ def fake_case(n_seeds):
 
 
 def check_junit(path: Path) -> ET.Element:
-    """Parse a JUnit file and check the structure CI systems read (the JUnit XSD's
-    testsuites > testsuite > testcase > failure|error, with their count attributes)."""
+    """Parse a JUnit file and check the structure CI systems read: the JUnit XSDs'
+    testsuites > testsuite (properties first) > testcase > failure|error, with the
+    attributes the Ant/Jenkins schemas require (suite name, tests, failures, errors, time,
+    timestamp, hostname; case name, classname; failure message, type) and counts that
+    add up."""
     root = ET.parse(path).getroot()
     assert root.tag == "testsuites"
     total = {"tests": 0, "failures": 0, "errors": 0}
@@ -75,7 +79,12 @@ def check_junit(path: Path) -> ET.Element:
         errors = sum(c.find("error") is not None for c in cases)
         assert int(suite.get("tests")) == len(cases)
         assert int(suite.get("failures")) == fails and int(suite.get("errors")) == errors
-        assert float(suite.get("time")) >= 0.0
+        assert float(suite.get("time")) >= 0.0 and suite.get("hostname")
+        # xs:dateTime without a zone, as Ant's JUnit formatter writes it
+        assert re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d", suite.get("timestamp"))
+        props = suite.find("properties")
+        assert props is not None and list(suite).index(props) == 0  # before the cases
+        assert all(p.get("name") and p.get("value") is not None for p in props)
         for c in cases:
             assert c.get("name") and c.get("classname") and float(c.get("time")) >= 0.0
             for bad in (*c.findall("failure"), *c.findall("error")):

@@ -3,7 +3,8 @@
 JUnit XML as CI systems read it (GitLab, Jenkins, GitHub test-report actions, Azure)::
 
     <testsuites name="twin check" tests="N" failures="F" errors="E" time="S">
-      <testsuite name="SCENARIO" tests="n" failures="f" errors="e" skipped="0" time="s">
+      <testsuite name="SCENARIO" tests="n" failures="f" errors="e" skipped="0" time="s"
+                 timestamp="2026-01-31T12:00:00" hostname="HOST">
         <properties><property name="file" value="PATH"/> ...</properties>
         <testcase classname="twin.check.SCENARIO" name="METRIC BOUND" file="PATH">
           <failure type="bound" message="MEASURED NOT BOUND (...)">per-seed values</failure>
@@ -19,6 +20,7 @@ evenly among its test cases (the runs serve all of its bounds at once).
 
 from __future__ import annotations
 
+import socket
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -59,6 +61,7 @@ def _details(o: Outcome) -> str:
 
 def junit_tree(result: CheckResult) -> ET.ElementTree:
     """The JUnit XML document of a check (see the module docstring)."""
+    host = socket.gethostname()
     walls: dict[str, float] = {}
     for r in result.records:
         walls[r["scenario"]] = walls.get(r["scenario"], 0.0) + r["wall_s"]
@@ -74,7 +77,8 @@ def junit_tree(result: CheckResult) -> ET.ElementTree:
             "name": name, "tests": str(len(mine)),
             "failures": str(sum(o.status in ("fail", "regression") for o in mine)),
             "errors": str(sum(o.status == "error" for o in mine)), "skipped": "0",
-            "time": f"{walls.get(name, 0.0):.3f}"})
+            "time": f"{walls.get(name, 0.0):.3f}", "timestamp": result.started,
+            "hostname": host})
         props = ET.SubElement(suite, "properties")
         for key, value in (("file", str(case.path)), ("controller", case.controller),
                            ("sensors", case.sensors), ("seconds", f"{case.seconds:g}"),

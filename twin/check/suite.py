@@ -21,6 +21,7 @@ import math
 import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -111,6 +112,8 @@ class CheckResult:
     records: tuple[dict[str, Any], ...]
     seconds: float
     skipped: tuple[Path, ...] = field(default=())
+    started: str = ""
+    """When the check started, ISO 8601 UTC to the second (``2026-01-31T12:00:00``)."""
 
     @property
     def failed_runs(self) -> int:
@@ -125,7 +128,7 @@ class CheckResult:
     def as_json(self) -> dict[str, Any]:
         """The ``--json`` output and the ``check.json`` file (a later baseline)."""
         return {
-            "ok": self.ok, "expectations": len(self.outcomes),
+            "ok": self.ok, "started": self.started, "expectations": len(self.outcomes),
             "failed": sum(not o.ok for o in self.outcomes), "runs": len(self.records),
             "failed_runs": self.failed_runs, "seconds": round(self.seconds, 3),
             "skipped": [str(p) for p in self.skipped],
@@ -299,6 +302,7 @@ def run_check(cases: Sequence[CheckCase], *, params_file: str | Path | None = No
         The baseline cannot be read, or the margin is negative.
     """
     start = time.perf_counter()
+    started = datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%S")
     if not (margin >= 0 and math.isfinite(margin)):
         raise CheckError(f"--margin: expected a fraction >= 0, got {margin!r}")
     load_params(params_file)  # a bad file fails here, once, not in every run
@@ -327,4 +331,4 @@ def run_check(cases: Sequence[CheckCase], *, params_file: str | Path | None = No
                         "error": rec["error"], "wall_s": float(rec["wall_s"]),
                         **{k: float(rec[k]) for k in METRICS}})
     return CheckResult(tuple(cases), tuple(outcomes), tuple(ordered),
-                       time.perf_counter() - start, tuple(skipped))
+                       time.perf_counter() - start, tuple(skipped), started)
