@@ -115,11 +115,11 @@ def cmd_max_push(args: argparse.Namespace) -> int:
         return EXIT_OK
     for c in found:
         if c.rejected is None:
-            text = f"falls even at {c.falls:.2f} (the search's low end)"
+            text = f"falls even at {c.falls:.2f} {c.unit} (the search's low end)"
         elif c.falls is None:
-            text = f"rejects {c.rejected:.2f} or more (the search's high end)"
+            text = f"rejects {c.rejected:.2f} {c.unit} or more (the search's high end)"
         else:
-            text = f"rejects {c.rejected:.2f}, falls at {c.falls:.2f}"
+            text = f"rejects {c.rejected:.2f} {c.unit}, falls at {c.falls:.2f} {c.unit}"
         print(f"{c.controller:10s} {c.sensors:5s}: {text} ({c.runs} runs)")
     return EXIT_OK
 

@@ -45,11 +45,14 @@ class PushCase:
     falls: float | None
     """Smallest magnitude measured to make a seed fall; None if even ``high`` is rejected."""
     runs: int
+    unit: str = "N"
+    """Unit of the magnitudes: "N" for force impulses, "N m" for torques."""
 
     def as_json(self) -> dict[str, Any]:
         """Plain JSON of the result."""
         return {"controller": self.controller, "sensors": self.sensors,
-                "rejected": self.rejected, "falls": self.falls, "runs": self.runs}
+                "rejected": self.rejected, "falls": self.falls, "unit": self.unit,
+                "runs": self.runs}
 
 
 def rounds_needed(low: float, high: float, resolution: float) -> int:
@@ -159,5 +162,7 @@ def largest_rejected_push(scenario: str | Path, cases: Sequence[tuple[str, str]]
                 rejected[i] = open_cases[i]
             else:
                 falls[i] = open_cases[i]
-    return [PushCase(c, s, rejected[i], falls[i], runs_of[i])
+    kinds = {i.kind for i in sc.impulses}
+    unit = {"force": "N", "torque": "N m"}[kinds.pop()] if len(kinds) == 1 else "N or N m"
+    return [PushCase(c, s, rejected[i], falls[i], runs_of[i], unit)
             for i, (c, s) in enumerate(cases)]
