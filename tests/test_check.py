@@ -128,7 +128,9 @@ def test_baseline_regression_beyond_the_margin_fails_a_holding_bound():
     base = {("x", "saturation_rw_s"): 0.20}
     assert judge(case, b, records("saturation_rw_s", [0.249]), base).status == "pass"
     worse = judge(case, b, records("saturation_rw_s", [0.26]), base)
-    assert worse.status == "regression" and "baseline 0.2" in worse.message()
+    assert worse.status == "regression"
+    assert worse.message() == ("0.26 <= 0.5 (1/1 seeds meet it, 1 needed), baseline 0.2: "
+                               "worse by more than the allowed 0.05")
     # a min bound regresses downwards (allowed: 10 % of 0.5 = 0.05)
     up = Bound("rms_roll_deg", low=0.5)
     base = {("x", "rms_roll_deg"): 1.0}

@@ -23,7 +23,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from twin.check.expect import Bound, Expectations, ExpectError, parse_expect
 from twin.check.settings import DEFAULT_MARGIN, RESULTS
@@ -32,6 +32,9 @@ from twin.scenario import Scenario, load_scenario
 from twin.study.backends import Backend, InlineBackend
 from twin.study.runmetrics import METRICS
 from twin.study.spec import RunSpec
+
+if TYPE_CHECKING:
+    from twin.study.runner import ProgressSink
 
 
 class CheckError(ParameterError):
@@ -79,7 +82,8 @@ class Outcome:
 
     def message(self) -> str:
         """Measured against bound (and baseline), e.g. ``1.41 <= 2 (4/4 seeds)``."""
-        text = (f"{_num(self.measured)} {'' if self.ok else 'NOT '}{self.bound.describe()} "
+        broken = self.status in ("fail", "error")
+        text = (f"{_num(self.measured)} {'NOT ' if broken else ''}{self.bound.describe()} "
                 f"({self.passing}/{len(self.seeds)} seeds meet it, {self.needed} needed)")
         if self.baseline is not None:
             text += f", baseline {_num(self.baseline)}"
@@ -260,20 +264,19 @@ def judge(case: CheckCase, bound: Bound, records: Sequence[Mapping[str, Any]],
     measured = ranked[needed - 1]
     passing = sum(bound.holds(v) for v in values)
     status = "pass" if passing >= needed else ("error" if errors else "fail")
-    base = allowed = None
-    if baseline is not None:
-        base = baseline.get((case.scenario.name, bound.metric))
-        if base is not None and status == "pass":
-            allowed = margin * bound.scale
-            if bound.excess(measured) - bound.excess(base) > allowed:
-                status = "regression"
+    base = baseline.get((case.scenario.name, bound.metric)) if baseline else None
+    allowed = None
+    if base is not None and status == "pass":  # a broken bound fails on its own
+        allowed = margin * bound.scale
+        if bound.excess(measured) - bound.excess(base) > allowed:
+            status = "regression"
     return Outcome(case.scenario.name, str(case.path), bound, case.expect.seeds, values,
                    measured, passing, needed, status, errors, base, allowed)
 
 
 def run_check(cases: Sequence[CheckCase], *, params_file: str | Path | None = None,
               backend: Backend | None = None, baseline: str | Path | None = None,
-              margin: float = DEFAULT_MARGIN, progress: Any = None,
+              margin: float = DEFAULT_MARGIN, progress: ProgressSink | None = None,
               skipped: Sequence[Path] = ()) -> CheckResult:
     """Run every case with its seeds and judge its bounds.
 
@@ -289,7 +292,7 @@ def run_check(cases: Sequence[CheckCase], *, params_file: str | Path | None = No
         A folder holding a previous check's ``check.json``.
     margin : float
         Allowed worsening against the baseline, as a fraction of each bound's size.
-    progress : twin.study.progress.Progress, optional
+    progress : twin.study.runner.ProgressSink, optional
         Told the total, then every finished run.
     skipped : sequence of Path
         Files without expectations, reported as such.
