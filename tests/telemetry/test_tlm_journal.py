@@ -1,4 +1,5 @@
-"""The raw journal: round trip, truncation anywhere, and a recorder killed mid-recording."""
+"""The raw journal: round trip, truncation anywhere, recovery after a torn or corrupt record,
+the old format, and a recorder killed mid-recording."""
 
 from __future__ import annotations
 
@@ -10,13 +11,45 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from telemetry import emulator, synthetic
-from telemetry.journal import JournalSummary, JournalWriter, read_journal
+from telemetry.journal import (
+    FILE_HEADER,
+    RECORD,
+    RECORD_V1,
+    JournalSummary,
+    JournalWriter,
+    read_journal,
+)
 from telemetry.sources import decode_file
 
 ROOT = Path(__file__).resolve().parents[2]
+EXAMPLE = ROOT / "examples" / "logs" / "perturbed-rw-inertia.journal"
+"""A version-1 journal (magic TLMJRNL1), shipped before the format had record markers."""
+
+
+def read_all(path: Path) -> tuple[list[bytes], JournalSummary]:
+    s = JournalSummary()
+    with path.open("rb") as fh:
+        return [r.payload for r in read_journal(fh, s)], s
+
+
+def session(path: Path, payloads: list[bytes], t0: int) -> list[int]:
+    """Append one recording session; the file offset where each record starts."""
+    starts = []
+    with JournalWriter(path) as j:
+        for k, p in enumerate(payloads):
+            starts.append(j._fh.tell())
+            j.data(p, host_ns=t0 + k)
+    return starts
+
+
+def payloads(n: int, seed: int) -> list[bytes]:
+    """Binary frames and text lines, as a recorder sees from either kind of firmware."""
+    _, frames = synthetic.frames(n)
+    return [f if k % 2 else f"{seed},{k},-4.5,12000\n".encode() for k, f in enumerate(frames)]
 
 
 def wait_until_recording(journal: Path, proc: subprocess.Popen, timeout: float = 20.0) -> None:
@@ -49,7 +82,9 @@ def test_round_trip_and_truncation_anywhere(tmp_path: Path) -> None:
         (tmp_path / "cut.tlmj").write_bytes(raw[:cut])
         s = JournalSummary()
         got = list(read_journal((tmp_path / "cut.tlmj").open("rb"), s))
-        assert sum(len(r.payload) + 16 for r in got) + s.truncated_bytes + 16 == cut
+        size = sum(len(r.payload) + RECORD.size for r in got)
+        assert size + s.truncated_bytes + FILE_HEADER.size == cut
+        assert s.skipped.count == 0 and s.version == 2
 
 
 def test_appending_keeps_old_records(tmp_path: Path) -> None:
@@ -111,3 +146,92 @@ def test_record_stops_cleanly_on_signal(tmp_path: Path, sig: signal.Signals) -> 
     assert result.journal is not None
     assert [e["event"] for e in result.journal.events][-1] == "close"  # closed, not killed
     assert result.frames > 0
+
+
+def test_torn_record_then_appended_session_is_read(tmp_path: Path) -> None:
+    # power loss tears session A's last record; a recorder started later appends session B:
+    # every record of B and every complete record of A must come back, at any tear offset
+    a, b = payloads(8, 1), payloads(8, 2)
+    whole = tmp_path / "a.tlmj"
+    starts = session(whole, a, 1000)
+    raw_a = whole.read_bytes()
+    last = starts[-1]
+    for cut in range(last + 1, len(raw_a)):
+        path = tmp_path / "torn.tlmj"
+        path.write_bytes(raw_a[:cut])
+        session(path, b, 2000)
+        got, s = read_all(path)
+        assert got == a[:-1] + b, cut
+        assert s.skipped.count == 1 and s.skipped.first_offsets == [last]
+        assert s.skipped_bytes == cut - last and s.truncated_bytes == 0
+
+
+def test_tear_anywhere_in_the_middle(tmp_path: Path) -> None:
+    # a tear at any byte of session A (header, payload, inside the file header excluded):
+    # what follows is read back, and every byte is accounted for as record, skipped or cut
+    a, b = payloads(6, 1), payloads(6, 2)
+    starts = session(tmp_path / "a.tlmj", a, 1000)
+    raw_a = (tmp_path / "a.tlmj").read_bytes()
+    session(tmp_path / "b.tlmj", b, 2000)
+    raw_b = (tmp_path / "b.tlmj").read_bytes()[FILE_HEADER.size:]
+    for cut in range(FILE_HEADER.size, len(raw_a) + 1):
+        path = tmp_path / "torn.tlmj"
+        path.write_bytes(raw_a[:cut] + raw_b)
+        got, s = read_all(path)
+        complete = [p for p, st in zip(a, starts, strict=True) if st + RECORD.size + len(p) <= cut]
+        assert got == complete + b, cut
+        size = sum(len(p) + RECORD.size for p in got)
+        assert size + s.skipped_bytes + s.truncated_bytes + FILE_HEADER.size == path.stat().st_size
+
+
+@pytest.mark.parametrize("value", [0, 1, 81, 83, 1 << 20, 1 << 31])
+def test_a_corrupt_length_field_costs_one_record(tmp_path: Path, value: int) -> None:
+    # expected: every record except the one whose length field was overwritten
+    a = payloads(10, 1)
+    path = tmp_path / "j.tlmj"
+    starts = session(path, a, 1000)
+    raw = bytearray(path.read_bytes())
+    for k in (0, 4, 9):
+        bad = bytearray(raw)
+        at = starts[k] + 8  # marker 4, kind 1, reserved 3: the uint32 length
+        bad[at : at + 4] = value.to_bytes(4, "little")
+        path.write_bytes(bytes(bad))
+        got, s = read_all(path)
+        assert got == a[:k] + a[k + 1 :]
+        assert (s.skipped.count, s.truncated_bytes > 0) == ((1, False) if k < 9 else (0, True))
+        assert (s.skipped.first_offsets or [s.truncated_at]) == [starts[k]]
+
+
+def test_flipped_payload_bit_costs_one_record(tmp_path: Path) -> None:
+    a = payloads(6, 1)
+    path = tmp_path / "j.tlmj"
+    starts = session(path, a, 1000)
+    raw = bytearray(path.read_bytes())
+    raw[starts[2] + RECORD.size + 5] ^= 0x10
+    path.write_bytes(bytes(raw))
+    got, s = read_all(path)
+    assert got == a[:2] + a[3:] and s.skipped.count == 1
+
+
+def test_old_format_still_reads(tmp_path: Path) -> None:
+    # the shipped example was written in version 1: it reads whole, with nothing skipped
+    got, s = read_all(EXAMPLE)
+    assert s.version == 1 and s.skipped.count == 0 and s.truncated_bytes == 0
+    assert sum(len(p) + RECORD_V1.size for p in got) + FILE_HEADER.size == EXAMPLE.stat().st_size
+    assert decode_file(EXAMPLE).frames > 500
+    # appending to it keeps version 1; a torn version-1 record is resynchronised too
+    raw = EXAMPLE.read_bytes()
+    path = tmp_path / "v1.tlmj"
+    path.write_bytes(raw[:-30])  # the last record (a sample frame) torn
+    session(path, [b"after", b"power loss"], 2000)
+    again, s = read_all(path)
+    assert again[-2:] == [b"after", b"power loss"] and again[:-2] == got[:-1]
+    assert s.version == 1 and s.skipped.count == 1
+    # and a corrupt version-1 length field costs that record only
+    offsets = np.cumsum([FILE_HEADER.size] + [RECORD_V1.size + len(p) for p in got])
+    k = len(got) // 2
+    bad = bytearray(raw)
+    bad[offsets[k] + 4 : offsets[k] + 8] = (1 << 20).to_bytes(4, "little")
+    path.write_bytes(bytes(bad))
+    again, s = read_all(path)
+    assert again == got[:k] + got[k + 1 :] and s.skipped.first_offsets == [offsets[k]]
