@@ -100,22 +100,26 @@ def _stop_on_signals() -> None:
 def cmd_record(args: argparse.Namespace) -> int:
     from telemetry import recorder
 
+    overwrite = sys.stderr.isatty()  # on a pipe or file: one status line per update
+
     def show(st: recorder.RecordStatus) -> None:
         if not args.quiet:
-            print("\r" + st.line(), end="", file=sys.stderr, flush=True)
+            print(("\r" if overwrite else "") + st.line(), end="" if overwrite else "\n",
+                  file=sys.stderr, flush=True)
 
     stop = threading.Event()
     _stop_on_signals()
     try:
-        status = recorder.record(args.port, args.baud, args.out, seconds=args.seconds,
-                                 stop=stop.is_set, on_status=show)
+        recorder.record(args.port, args.baud, args.out, seconds=args.seconds,
+                        stop=stop.is_set, on_status=show)  # shows the final figures too
     except recorder.PortError as exc:
         raise CliError(str(exc), EXIT_PORT) from None
     except KeyboardInterrupt:
-        print("\nrecord: interrupted, journal closed", file=sys.stderr)
+        print(("\n" if overwrite and not args.quiet else "")
+              + "record: interrupted, journal closed", file=sys.stderr)
         return EXIT_OK
-    if not args.quiet:
-        print("\r" + status.line(), file=sys.stderr)
+    if not args.quiet and overwrite:
+        print(file=sys.stderr)  # end the overwritten status line
     return EXIT_OK
 
 

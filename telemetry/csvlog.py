@@ -17,10 +17,12 @@ fills which run-log column and in which unit it was printed::
     pwm_rw   = { to = "duty_rw", unit = "-", scale = 0.001 }   # printed as per mille
 
 A value becomes ``raw * scale * factor(unit -> run-log unit)``; integer columns are rounded.
-Map mistakes (unknown run-log column, a unit that does not fit the column, a mapped column
-missing from the header, a printed column neither mapped nor ignored) raise
-:class:`CsvMapError` with one clear line. Bad data lines are counted with their line
-numbers, never fatal. Without a ``seq`` column, seq is the data line's index.
+The header line is the first line that holds every mapped column; lines before it (a
+firmware's boot banner) are skipped and counted. Map mistakes (unknown run-log column, a
+unit that does not fit the column, no line holding every mapped column, a printed column
+neither mapped nor ignored) raise :class:`CsvMapError` with one clear line. Bad data lines
+are counted with their line numbers, never fatal. Without a ``seq`` column, seq is the data
+row's index.
 """
 
 from __future__ import annotations
@@ -117,97 +119,195 @@ def load_column_map(path: str | Path) -> ColumnMap:
 
 @dataclass
 class CsvStats:
+    """What a printf-CSV reader saw.
+
+    ``bad_lines`` offsets are 1-based line numbers; ``bad_values`` (a non-finite value for
+    an integer column, stored as 0) and ``time_backwards`` offsets are row indices.
+    ``banner_lines`` counts the lines before the header line (a firmware's boot banner).
+    """
+
     lines: int = 0
     rows: int = 0
+    banner_lines: int = 0
     bad_lines: Tally = field(default_factory=Tally)
     bad_values: Tally = field(default_factory=Tally)
     time_backwards: Tally = field(default_factory=Tally)
     duration_s: float = 0.0
-    """``bad_lines`` offsets are 1-based line numbers; ``bad_values`` (a non-finite value
-    for an integer column, stored as 0) and ``time_backwards`` offsets are row indices."""
+    _t_min: int | None = field(default=None, repr=False)
+    _t_max: int | None = field(default=None, repr=False)
+    _t_last: int | None = field(default=None, repr=False)
 
     def measure(self, rows: np.ndarray) -> None:
-        """Fill the time statistics from the table."""
-        t = rows["t_us"]
-        self.duration_s = float(np.ptp(t)) * 1e-6 if len(t) > 1 else 0.0
-        back = np.flatnonzero(np.diff(t) < 0) + 1
-        self.time_backwards = Tally(len(back), [int(k) for k in back[:FIRST_OFFSETS]])
+        """Fill the time statistics from a whole table."""
+        self._t_min = self._t_max = self._t_last = None
+        self.time_backwards = Tally()
+        self.add_times(rows["t_us"], 0)
+
+    def add_times(self, t_us: np.ndarray, row0: int) -> None:
+        """Extend the time statistics by the times of rows ``row0, row0 + 1, ...`` [us]."""
+        t = np.asarray(t_us, dtype=np.int64)
+        if not len(t):
+            return
+        full = t if self._t_last is None else np.concatenate([[self._t_last], t])
+        back = np.flatnonzero(np.diff(full) < 0) + row0 + (1 if self._t_last is None else 0)
+        for k in back[:FIRST_OFFSETS]:
+            self.time_backwards.add(int(k))
+        self.time_backwards.count += max(0, len(back) - FIRST_OFFSETS)
+        lo, hi = int(t.min()), int(t.max())
+        self._t_min = lo if self._t_min is None else min(self._t_min, lo)
+        self._t_max = hi if self._t_max is None else max(self._t_max, hi)
+        self._t_last = int(t[-1])
+        self.duration_s = (self._t_max - self._t_min) * 1e-6
 
     def to_json(self) -> dict[str, Any]:
         return {
             "lines": self.lines,
             "frames": self.rows,
+            "banner_lines": self.banner_lines,
             "duration_s": self.duration_s,
             "bad_lines": {"count": self.bad_lines.count,
                           "first_lines": self.bad_lines.first_offsets},
             "bad_values": {"count": self.bad_values.count,
                            "first_rows": self.bad_values.first_offsets},
             "time_backwards": self.time_backwards.count,
+            "time_backwards_rows": self.time_backwards.first_offsets,
         }
+
+
+def header_fields(text: str, cmap: ColumnMap) -> list[str]:
+    """The stripped fields of a line split at the map's delimiter."""
+    return [h.strip() for h in text.split(cmap.delimiter)]
+
+
+def is_header(text: str, cmap: ColumnMap) -> bool:
+    """Whether a line holds every mapped column name (the header line)."""
+    fields = set(header_fields(text, cmap))
+    return all(c.source in fields for c in cmap.columns)
+
+
+class CsvRows:
+    """printf-CSV text lines to run-log rows, one line at a time, in bounded memory.
+
+    Feed lines with :meth:`add`, take the rows converted so far with :meth:`take_rows`
+    whenever convenient, and call :meth:`finish` at the end. The header line is the first
+    line that holds every mapped column; lines before it (a firmware's boot banner) are
+    counted as ``banner_lines`` and skipped.
+
+    Raises
+    ------
+    CsvMapError
+        From :meth:`add`: the header line has a column neither mapped nor ignored. From
+        :meth:`finish`: no line held every mapped column.
+    """
+
+    def __init__(self, cmap: ColumnMap, where: str = "CSV") -> None:
+        self.cmap = cmap
+        self.where = where
+        self.stats = CsvStats()
+        self._index: list[int] | None = None
+        self._width = 0
+        self._pending: list[list[float]] = []
+        self._likeliest: tuple[int, list[str]] | None = None
+        """The banner line with the most fields (named if no header turns up)."""
+
+    @property
+    def header_found(self) -> bool:
+        return self._index is not None
+
+    def add(self, line: str) -> bool:
+        """One line (its line ending is ignored); True if it became a data row."""
+        self.stats.lines += 1
+        text = line.strip()
+        if not text or text.startswith(self.cmap.comment):
+            return False
+        if self._index is None:
+            self._header(text)
+            return False
+        fields = text.split(self.cmap.delimiter)
+        try:
+            if len(fields) != self._width:
+                raise ValueError
+            self._pending.append([float(fields[i]) for i in self._index])
+        except ValueError:
+            self.stats.bad_lines.add(self.stats.lines)
+            return False
+        return True
+
+    def cut_line(self) -> None:
+        """A line known to be incomplete (cut by a disconnect or the end of a recording):
+        counted, and bad once the header was seen."""
+        self.stats.lines += 1
+        if self._index is None:
+            self.stats.banner_lines += 1
+        else:
+            self.stats.bad_lines.add(self.stats.lines)
+
+    def _header(self, text: str) -> None:
+        fields = header_fields(text, self.cmap)
+        if not is_header(text, self.cmap):
+            self.stats.banner_lines += 1
+            if self._likeliest is None or len(fields) > len(self._likeliest[1]):
+                self._likeliest = (self.stats.lines, fields)
+            return
+        mapped = {c.source for c in self.cmap.columns}
+        extra = [h for h in fields if h not in mapped and h not in self.cmap.ignore]
+        if extra:
+            raise CsvMapError(
+                f"{self.where}: column(s) {', '.join(extra)} neither mapped nor in [csv] ignore"
+            )
+        self._index = [fields.index(c.source) for c in self.cmap.columns]
+        self._width = len(fields)
+
+    def finish(self) -> None:
+        """End of input: raises :class:`CsvMapError` if no header line was found."""
+        if self._index is not None:
+            return
+        if self._likeliest is None:
+            raise CsvMapError(f"{self.where}: no header line")
+        number, fields = self._likeliest
+        missing = [c.source for c in self.cmap.columns if c.source not in fields]
+        raise CsvMapError(
+            f"{self.where}: no header line with every mapped column; line {number} "
+            f"lacks mapped column(s) {', '.join(missing)} (it holds: {', '.join(fields)})"
+        )
+
+    def take_rows(self) -> np.ndarray:
+        """The rows converted since the last call (``twin.runlog.DTYPE``)."""
+        values, self._pending = self._pending, []
+        n = len(values)
+        row0 = self.stats.rows
+        rows = runlog.empty(n)
+        table = np.array(values, dtype=float).reshape(n, len(self.cmap.columns))
+        for j, c in enumerate(self.cmap.columns):
+            v = table[:, j] * c.factor
+            if _COLUMN[c.target].dtype.startswith("i"):
+                bad = ~np.isfinite(v)
+                if bad.any():
+                    for k in np.flatnonzero(bad):
+                        self.stats.bad_values.add(row0 + int(k))
+                    v = np.where(bad, 0, v)
+                v = np.rint(v)
+            rows[c.target] = v
+        if "seq" not in {c.target for c in self.cmap.columns}:
+            rows["seq"] = row0 + np.arange(n)
+        self.stats.rows += n
+        self.stats.add_times(rows["t_us"], row0)
+        return rows
 
 
 def read_csv_log(lines: Iterable[str], cmap: ColumnMap, where: str = "CSV") -> tuple[
     np.ndarray, CsvStats
 ]:
-    """Parse printf-CSV text lines into a run-log table.
+    """Parse printf-CSV text lines into a run-log table (all of it; :class:`CsvRows`
+    converts in pieces).
 
     Raises
     ------
     CsvMapError
         No header line, or the header does not fit the map.
     """
-    stats = CsvStats()
-    it = iter(lines)
-    header: list[str] | None = None
-    for line in it:
-        stats.lines += 1
-        text = line.strip()
-        if text and not text.startswith(cmap.comment):
-            header = [h.strip() for h in text.split(cmap.delimiter)]
-            break
-    if header is None:
-        raise CsvMapError(f"{where}: no header line")
-    missing = [c.source for c in cmap.columns if c.source not in header]
-    if missing:
-        raise CsvMapError(
-            f"{where}: header lacks mapped column(s) {', '.join(missing)} "
-            f"(header: {', '.join(header)})"
-        )
-    mapped = {c.source for c in cmap.columns}
-    extra = [h for h in header if h not in mapped and h not in cmap.ignore]
-    if extra:
-        raise CsvMapError(
-            f"{where}: column(s) {', '.join(extra)} neither mapped nor in [csv] ignore"
-        )
-    index = [header.index(c.source) for c in cmap.columns]
-    width = len(header)
-    values: list[list[float]] = []
-    for line in it:
-        stats.lines += 1
-        text = line.strip()
-        if not text or text.startswith(cmap.comment):
-            continue
-        fields = text.split(cmap.delimiter)
-        try:
-            if len(fields) != width:
-                raise ValueError
-            values.append([float(fields[i]) for i in index])
-        except ValueError:
-            stats.bad_lines.add(stats.lines)
-    rows = runlog.empty(len(values))
-    stats.rows = len(values)
-    table = np.array(values, dtype=float).reshape(len(values), len(index))
-    for j, c in enumerate(cmap.columns):
-        v = table[:, j] * c.factor
-        if _COLUMN[c.target].dtype.startswith("i"):
-            bad = ~np.isfinite(v)
-            if bad.any():
-                for k in np.flatnonzero(bad):
-                    stats.bad_values.add(int(k))
-                v = np.where(bad, 0, v)
-            v = np.rint(v)
-        rows[c.target] = v
-    if "seq" not in {c.target for c in cmap.columns}:
-        rows["seq"] = np.arange(len(rows))
-    stats.measure(rows)
-    return rows, stats
+    reader = CsvRows(cmap, where)
+    for line in lines:
+        reader.add(line)
+    reader.finish()
+    return reader.take_rows(), reader.stats

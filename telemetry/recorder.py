@@ -3,11 +3,14 @@
 :func:`record` opens a port with pyserial (a device path or any pyserial URL such as
 ``loop://``), appends each chunk it reads with its host receive time to a
 :class:`telemetry.journal.JournalWriter` (flushed at least every 0.5 s), and only then
-feeds a count-only :class:`telemetry.decoder.StreamDecoder` for the live status. When the
+feeds a count-only :class:`telemetry.decoder.StreamDecoder` and a
+:class:`telemetry.textlog.LineCounter` for the live status: a stream of frames shows frames
+and errors, a text stream (a firmware printing CSV lines) lines and bad lines. When the
 port goes away it writes a ``disconnect`` event, retries opening it every
 ``retry_s`` seconds and writes ``reconnect`` when it is back. It returns when ``seconds``
 have passed or ``stop()`` returns True; a KeyboardInterrupt in the caller's thread ends it
-the same way (the journal is flushed and closed in a ``finally``).
+the same way (the journal is flushed and closed in a ``finally``). ``on_status`` gets the
+figures every ``status_s`` seconds and once more at the end.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from typing import Any
 
 from telemetry.decoder import StreamDecoder
 from telemetry.journal import JournalWriter
+from telemetry.textlog import LineCounter
 
 
 class PortError(OSError):
@@ -40,14 +44,22 @@ class RecordStatus:
     connected: bool = False
     rate_bps: float = 0.0
     """Received bytes per second over the last status interval."""
+    text: bool = False
+    """No frame and no 0x00 byte so far, only lines: a firmware printing text."""
+    lines: int = 0
+    bad_lines: int = 0
 
     def line(self) -> str:
         """One status line, e.g. for stderr."""
         link = "up" if self.connected else "DOWN"
+        if self.text:
+            counts = f"{self.lines:>8d} lines  {self.bad_lines} bad lines"
+        else:
+            counts = (f"{self.frames:>8d} frames  {self.errors} errors  "
+                      f"{self.dropped_frames} lost")
         return (
-            f"{self.elapsed_s:7.1f} s  {self.bytes:>10d} B  {self.frames:>8d} frames  "
-            f"{self.errors} errors  {self.dropped_frames} lost  {self.rate_bps / 1000:6.1f} kB/s  "
-            f"link {link}  ({self.disconnects} disconnects)"
+            f"{self.elapsed_s:7.1f} s  {self.bytes:>10d} B  {counts}  "
+            f"{self.rate_bps / 1000:6.1f} kB/s  link {link}  ({self.disconnects} disconnects)"
         )
 
 
@@ -85,6 +97,7 @@ def record(
         raise PortError(f"{port}: cannot open: {exc}") from None
     status = RecordStatus(connected=True)
     dec = StreamDecoder(keep_rows=False)
+    text = LineCounter()
     t0 = time.monotonic()
     end = t0 + seconds if seconds is not None else float("inf")
     next_status = t0 + status_s
@@ -115,11 +128,12 @@ def record(
                     if chunk:
                         journal.data(chunk)
                         dec.feed(chunk)
+                        text.feed(chunk)
                     else:
                         journal.maybe_flush()
                 now = time.monotonic()
                 if now >= next_status:
-                    _update(status, dec, now - t0)
+                    _update(status, dec, text, now - t0)
                     span = now - next_status + status_s
                     status.rate_bps = (status.bytes - bytes_at_status) / span
                     bytes_at_status = status.bytes
@@ -131,12 +145,18 @@ def record(
                 _close_quietly(ser)
             journal.event("close", port=port)
             dec.finish()
-            _update(status, dec, time.monotonic() - t0)
+            _update(status, dec, text, time.monotonic() - t0)
+            if on_status is not None:  # the final figures, also when interrupted
+                on_status(status)
     return status
 
 
-def _update(status: RecordStatus, dec: StreamDecoder, elapsed: float) -> None:
+def _update(status: RecordStatus, dec: StreamDecoder, text: LineCounter,
+            elapsed: float) -> None:
     status.elapsed_s = elapsed
+    status.text = dec.stats.frames == 0 and text.looks_like_text
+    status.lines = text.lines
+    status.bad_lines = text.bad_lines
     status.bytes = dec.stats.bytes
     status.frames = dec.stats.frames
     status.errors = dec.stats.rejected

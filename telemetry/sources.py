@@ -1,14 +1,19 @@
 """Decode a telemetry file of any supported kind, chunk by chunk, with bounded memory.
 
-Kinds, told apart by content:
+Kinds, told apart by content (:func:`sniff`):
 
 * ``journal``: the recorder's raw journal (:mod:`telemetry.journal`), recognised by magic;
   stream offsets count the received bytes only, and a recorded disconnect breaks the stream
-  so a frame cut by it is counted ``truncated`` rather than glued to the next bytes.
-* ``csv``: text (no 0x00 byte in the first 4 KiB, valid UTF-8). A run-log CSV written by
-  :func:`twin.runlog.write_csv` is read as is; any other CSV needs a column map
-  (:mod:`telemetry.csvlog`).
-* ``raw``: anything else is taken as the raw byte stream from the serial port.
+  so a frame cut by it is counted ``truncated`` rather than glued to the next bytes. A
+  journal of text lines (a firmware printing CSV) is decoded with a column map
+  (:mod:`telemetry.textlog`): its data holds a header line matching the map before any
+  0x00 byte.
+* ``csv``: text whose header line comes before any 0x00 byte: the run-log CSV header of
+  :func:`twin.runlog.write_csv` (read as is) or, with a column map, a line holding every
+  mapped column (lines before it are a boot banner, skipped). Text with neither, to its
+  end, is also ``csv``: it needs a column map, or one that matches.
+* ``raw``: anything else is taken as the raw byte stream from the serial port, frames after
+  any amount of leading text (a boot banner).
 """
 
 from __future__ import annotations
@@ -20,14 +25,18 @@ from typing import Any
 
 import numpy as np
 
-from telemetry.csvlog import ColumnMap, CsvMapError, CsvStats, read_csv_log
+from telemetry import textlog
+from telemetry.csvlog import ColumnMap, CsvMapError, CsvRows, CsvStats
 from telemetry.decoder import DecodeStats, HeaderRecord, StreamDecoder
-from telemetry.journal import EVENT, JournalSummary, is_journal, read_journal
+from telemetry.journal import EVENT, JournalError, JournalSummary, is_journal, read_journal
 from twin import runlog
 
 CHUNK = 1 << 20
 """Bytes read per step [bytes]."""
-SNIFF = 4096
+SNIFF = 1 << 16
+"""Bytes read per step while telling the kind of a file [bytes]."""
+CSV_BATCH = 1 << 16
+"""Rows converted per batch when reading a text log [rows]."""
 
 
 class InputError(ValueError):
@@ -64,20 +73,17 @@ class DecodeResult:
         return out
 
 
-def sniff(path: Path) -> str:
-    """``"journal"``, ``"csv"`` or ``"raw"`` from a file's first bytes."""
+def sniff(path: Path, column_map: ColumnMap | None = None) -> str:
+    """``"journal"``, ``"csv"`` or ``"raw"`` from a file's content (module docstring).
+
+    Reads only as far as needed: the magic, a header line, or the first 0x00 byte.
+    """
     with path.open("rb") as fh:
-        head = fh.read(SNIFF)
-    if is_journal(head):
-        return "journal"
-    if head and b"\x00" not in head:
-        try:
-            head.decode("utf-8")
-        except UnicodeDecodeError as exc:
-            if exc.start < len(head) - 4:  # not just a character cut by the sniff window
-                return "raw"
-        return "csv"
-    return "raw"
+        if is_journal(fh.read(len(b"TLMJRNL2"))):
+            return "journal"
+        fh.seek(0)
+        kind = textlog.content_kind(iter(lambda: fh.read(SNIFF), b""), column_map)
+    return "raw" if kind == "raw" else "csv"
 
 
 def decode_file(
@@ -92,7 +98,7 @@ def decode_file(
     Parameters
     ----------
     column_map
-        Needed for a CSV that is not a run-log CSV.
+        Needed for a CSV that is not a run-log CSV, and for a journal of text lines.
     on_rows
         Called with each chunk of decoded rows as soon as it is ready (streaming output);
         then ``result.rows`` stays empty.
@@ -102,17 +108,20 @@ def decode_file(
     Raises
     ------
     InputError
-        Missing or unreadable file, or a CSV without a usable column map.
+        Missing or unreadable file, not a journal although it has a journal's magic, or a
+        text log (file or journal) without a usable column map.
     """
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such file")
     try:
-        kind = sniff(path)
+        kind = sniff(path, column_map)
         if kind == "csv":
             return _decode_csv(path, column_map, on_rows, keep_rows)
+        if kind == "journal":
+            return _decode_journal(path, column_map, on_rows, keep_rows)
         return _decode_binary(path, kind, on_rows, keep_rows)
-    except CsvMapError as exc:
+    except (CsvMapError, JournalError) as exc:
         raise InputError(str(exc)) from None
     except OSError as exc:
         raise InputError(f"{path}: {exc.strerror or exc}") from None
@@ -155,6 +164,34 @@ def _decode_binary(
     return DecodeResult(str(path), kind, dec.stats, rows, dec.headers, journal)
 
 
+def _decode_journal(
+    path: Path,
+    column_map: ColumnMap | None,
+    on_rows: Callable[[np.ndarray], None] | None,
+    keep_rows: bool,
+) -> DecodeResult:
+    if column_map is not None and textlog.journal_content(path, column_map) != "raw":
+        return _decode_text_journal(path, column_map, on_rows, keep_rows)
+    result = _decode_binary(path, "journal", on_rows, keep_rows)
+    if (column_map is None and result.frames == 0 and result.journal is not None
+            and result.journal.data_bytes and textlog.journal_content(path, None) == "text"):
+        raise InputError(
+            f"{path}: a journal of text lines needs a column map (--columns MAP.toml); "
+            "see docs/telemetry-format.md"
+        )
+    return result
+
+
+def _decode_text_journal(
+    path: Path,
+    column_map: ColumnMap,
+    on_rows: Callable[[np.ndarray], None] | None,
+    keep_rows: bool,
+) -> DecodeResult:
+    got = textlog.read_text_journal(path, column_map, on_rows, keep_rows)
+    return DecodeResult(str(path), "journal", got.stats, got.rows, journal=got.journal)
+
+
 def _decode_csv(
     path: Path,
     column_map: ColumnMap | None,
@@ -176,12 +213,29 @@ def _decode_csv(
                 f"{path}: a text log needs a column map (--columns MAP.toml); "
                 "see docs/telemetry-format.md"
             )
-    else:
-        with path.open(encoding="utf-8", errors="replace", newline="") as fh:
-            rows, stats = read_csv_log(fh, column_map, str(path))
-    if on_rows is not None:
-        on_rows(rows)
-        rows = runlog.empty(0)
-    elif not keep_rows:
-        rows = runlog.empty(0)
-    return DecodeResult(str(path), "csv", stats, rows)
+        if on_rows is not None:
+            on_rows(rows)
+            rows = runlog.empty(0)
+        elif not keep_rows:
+            rows = runlog.empty(0)
+        return DecodeResult(str(path), "csv", stats, rows)
+    reader = CsvRows(column_map, str(path))
+    kept: list[np.ndarray] = []
+
+    def take() -> None:
+        rows = reader.take_rows()
+        if on_rows is not None:
+            if len(rows):
+                on_rows(rows)
+        elif keep_rows:
+            kept.append(rows)
+
+    with path.open(encoding="utf-8", errors="replace", newline="") as fh:
+        for k, line in enumerate(fh, 1):
+            reader.add(line)
+            if k % CSV_BATCH == 0:
+                take()
+    reader.finish()
+    take()
+    rows = np.concatenate(kept) if kept else runlog.empty(0)
+    return DecodeResult(str(path), "csv", reader.stats, rows)

@@ -3,8 +3,10 @@
 Any file ``telemetry decode`` reads works here (journal, raw stream, run-log CSV), plus a
 run-log Parquet file. For a recorder journal each decoded row also gets the host time
 [s, UNIX] of the journal record that completed its frame, which is what the clock-drift
-fit (:mod:`telemetry.replay.align`) needs. Decoder rejects are kept as data in
-``decode``: replay goes on with the frames that survived.
+fit (:mod:`telemetry.replay.align`) needs; for a journal of text lines (read with a
+column map, :mod:`telemetry.textlog`) the time of the record that completed its line.
+Decoder rejects are kept as data in ``decode``: replay goes on with the frames that
+survived.
 """
 
 from __future__ import annotations
@@ -15,6 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from telemetry import textlog
+from telemetry.csvlog import ColumnMap, CsvMapError
 from telemetry.decoder import StreamDecoder
 from telemetry.journal import EVENT, JournalSummary, is_journal, read_journal
 from telemetry.replay.calibration import Calibration, from_header
@@ -69,8 +73,9 @@ def from_table(rows: np.ndarray, host_s: np.ndarray | None = None,
     return ReplayLog(np.asarray(rows), host_s, calibration=calibration)
 
 
-def load_log(path: str | Path) -> ReplayLog:
-    """Read a log file of any supported kind.
+def load_log(path: str | Path, columns: ColumnMap | None = None) -> ReplayLog:
+    """Read a log file of any supported kind; ``columns`` is the column map of a text log
+    (a printf CSV, or a journal of text lines).
 
     Raises
     ------
@@ -91,14 +96,27 @@ def load_log(path: str | Path) -> ReplayLog:
     else:
         with path.open("rb") as fh:
             journal = is_journal(fh.read(16))
-        log = _load_journal(path) if journal else _load_other(path)
+        if journal and columns is not None and textlog.journal_content(path, columns) != "raw":
+            log = _load_text_journal(path, columns)
+        else:
+            log = _load_journal(path) if journal else _load_other(path, columns)
     if not len(log.rows):
         raise InputError(f"{path}: no decodable sample rows")
     return log
 
 
-def _load_other(path: Path) -> ReplayLog:
-    result = decode_file(path)
+def _load_text_journal(path: Path, columns: ColumnMap) -> ReplayLog:
+    try:
+        got = textlog.read_text_journal(path, columns)
+    except CsvMapError as exc:
+        raise InputError(str(exc)) from None
+    stats: dict[str, Any] = {"file": str(path), "kind": "journal", **got.stats.to_json(),
+                             "journal": got.journal.to_json()}
+    return ReplayLog(got.rows, got.host_s, None, stats, str(path))
+
+
+def _load_other(path: Path, columns: ColumnMap | None) -> ReplayLog:
+    result = decode_file(path, column_map=columns)
     header = result.headers[-1].info if result.headers else None
     return ReplayLog(result.rows, None, header, result.to_json(), str(path))
 

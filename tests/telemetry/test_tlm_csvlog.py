@@ -56,7 +56,7 @@ def test_bad_maps(doc: dict, message: str) -> None:
 def test_header_mismatches() -> None:
     cmap = parse_column_map(_map(time_ms={"to": "t_us", "unit": "ms"},
                                  yaw={"to": "est_roll", "unit": "deg"}))
-    with pytest.raises(CsvMapError, match="header lacks mapped column"):
+    with pytest.raises(CsvMapError, match=r"line 2 lacks mapped column\(s\) yaw"):
         read_csv_log(LOG.open(), cmap)
     strict = parse_column_map({"columns": {"time_ms": {"to": "t_us", "unit": "ms"}}})
     with pytest.raises(CsvMapError, match="neither mapped nor in"):
