@@ -119,8 +119,15 @@ def decode_file(
         if kind == "csv":
             return _decode_csv(path, column_map, on_rows, keep_rows)
         if kind == "journal":
-            return _decode_journal(path, column_map, on_rows, keep_rows)
-        return _decode_binary(path, kind, on_rows, keep_rows)
+            result = _decode_journal(path, column_map, on_rows, keep_rows)
+        else:
+            result = _decode_binary(path, kind, on_rows, keep_rows)
+        if column_map is None and result.frames == 0 and _starts_with_text(path, kind):
+            raise InputError(
+                f"{path}: text lines and no frame: a text log needs a column map "
+                "(--columns MAP.toml); see docs/telemetry-format.md"
+            )
+        return result
     except (CsvMapError, JournalError) as exc:
         raise InputError(str(exc)) from None
     except OSError as exc:
@@ -172,14 +179,14 @@ def _decode_journal(
 ) -> DecodeResult:
     if column_map is not None and textlog.journal_content(path, column_map) != "raw":
         return _decode_text_journal(path, column_map, on_rows, keep_rows)
-    result = _decode_binary(path, "journal", on_rows, keep_rows)
-    if (column_map is None and result.frames == 0 and result.journal is not None
-            and result.journal.data_bytes and textlog.journal_content(path, None) == "text"):
-        raise InputError(
-            f"{path}: a journal of text lines needs a column map (--columns MAP.toml); "
-            "see docs/telemetry-format.md"
-        )
-    return result
+    return _decode_binary(path, "journal", on_rows, keep_rows)
+
+
+def _starts_with_text(path: Path, kind: str) -> bool:
+    with path.open("rb") as fh:
+        if kind == "journal":
+            return textlog.starts_with_text(textlog.journal_data(fh))
+        return textlog.starts_with_text(iter(lambda: fh.read(SNIFF), b""))
 
 
 def _decode_text_journal(

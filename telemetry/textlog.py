@@ -68,16 +68,29 @@ def content_kind(chunks: Iterable[bytes], cmap: ColumnMap | None) -> Kind:
     return "text"
 
 
+def journal_data(fh: BinaryIO) -> Iterable[bytes]:
+    """The data payloads of an open journal, in order."""
+    for rec in read_journal(fh, JournalSummary()):
+        if rec.kind != EVENT:
+            yield rec.payload
+
+
 def journal_content(path: str | Path, cmap: ColumnMap | None) -> Kind:
     """:func:`content_kind` of a journal's data payloads."""
-
-    def chunks(fh: BinaryIO) -> Iterable[bytes]:
-        for rec in read_journal(fh, JournalSummary()):
-            if rec.kind != EVENT:
-                yield rec.payload
-
     with Path(path).open("rb") as fh:
-        return content_kind(chunks(fh), cmap)
+        return content_kind(journal_data(fh), cmap)
+
+
+def starts_with_text(chunks: Iterable[bytes]) -> bool:
+    """Whether a byte stream begins with a line of text: a newline before any 0x00 byte
+    (a text log, possibly with a zero-filled tail, rather than a frame stream)."""
+    for chunk in chunks:
+        nul, newline = chunk.find(b"\x00"), chunk.find(b"\n")
+        if newline >= 0 and (nul < 0 or newline < nul):
+            return True
+        if nul >= 0:
+            return False
+    return False
 
 
 class TextLineDecoder:

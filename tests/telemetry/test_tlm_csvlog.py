@@ -76,3 +76,43 @@ def test_runlog_csv_needs_no_map(tmp_path: Path) -> None:
     runlog.write_csv(rows, tmp_path / "run.csv")
     result = decode_file(tmp_path / "run.csv")
     assert result.kind == "csv" and result.rows.tobytes() == rows.tobytes()
+
+
+BANNER = "".join(f"boot: step {k} of the bring-up, sensors ok, wifi off\r\n" for k in range(200))
+"""A boot banner of 10,800 bytes: more than the 4 KiB once used to tell text from frames."""
+
+
+@pytest.mark.parametrize("banner_bytes", [0, 4096, len(BANNER)])
+def test_frames_after_any_amount_of_leading_text(tmp_path: Path, banner_bytes: int) -> None:
+    # expected: every frame of the same capture without the banner (the decoder resyncs at
+    # the first 0x00 delimiter; the banner costs at most the one frame it runs into)
+    from telemetry import emulator, synthetic
+    from telemetry.sources import sniff
+
+    plain = tmp_path / "plain.bin"
+    emulator.emulate(synthetic.stream(2.0), emulator.FileSink(plain))
+    capture = tmp_path / "capture.bin"
+    capture.write_bytes(BANNER.encode()[:banner_bytes] + plain.read_bytes())
+    assert sniff(capture) == "raw"
+    got, want = decode_file(capture), decode_file(plain)
+    assert got.kind == "raw" and got.rows.tobytes() == want.rows.tobytes()
+
+
+def test_csv_is_recognised_by_its_header_line(tmp_path: Path) -> None:
+    # a printf CSV behind a long banner, ending in the zero bytes a power cut can leave:
+    # still text, decoded from its header line on, the banner counted, not fatal
+    from telemetry.sources import sniff
+
+    cmap = load_column_map(DATA / "printf_map.toml")
+    path = tmp_path / "fw.csv"
+    path.write_bytes(BANNER.encode() + LOG.read_bytes() + b"\x00" * 512)
+    assert sniff(path, cmap) == "csv"
+    want, _ = read_csv_log(LOG.open(), cmap)
+    result = decode_file(path, column_map=cmap)
+    assert result.rows.tobytes() == want.tobytes()
+    assert result.stats.banner_lines == 200
+    # the zero-filled tail is one last line that does not parse
+    assert result.stats.bad_lines.count == 3
+    # without a map the same file needs one: the error says so
+    with pytest.raises(InputError, match="needs a column map"):
+        decode_file(path)
