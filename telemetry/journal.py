@@ -205,7 +205,10 @@ def read_journal(fh: BinaryIO, summary: JournalSummary) -> Iterator[JournalRecor
     """Yield a journal's intact records in order, filling ``summary`` as it goes.
 
     ``fh`` must be seekable (an open file). Damaged stretches are skipped and reported
-    in ``summary`` (module docstring); nothing here raises on damage.
+    in ``summary`` (module docstring); nothing here raises on damage. Where damage was
+    skipped and good records follow, an :data:`EVENT` record ``{"event": "skipped",
+    "offset": ..., "bytes": ...}`` is yielded (not counted in ``summary.records``), so a
+    decoder breaks its stream there as at a disconnect.
 
     Raises
     ------
@@ -227,6 +230,7 @@ def read_journal(fh: BinaryIO, summary: JournalSummary) -> Iterator[JournalRecor
             rec, size = got
             if damage_at is not None:
                 summary.note_damage(damage_at, pos, at_eof=False)
+                yield _gap(damage_at, pos, summary.last_ns or rec.host_ns)
                 damage_at = None
             _count(summary, rec)
             yield rec
@@ -240,6 +244,13 @@ def read_journal(fh: BinaryIO, summary: JournalSummary) -> Iterator[JournalRecor
             summary.note_damage(damage_at, end, at_eof=True)
             return
         pos = nxt
+
+
+def _gap(start: int, end: int, host_ns: int) -> JournalRecord:
+    """The event a reader yields where it skipped damage: bytes are missing there, so a
+    decoder must not glue what comes before and after (not counted as a record)."""
+    payload = json.dumps({"event": "skipped", "offset": start, "bytes": end - start})
+    return JournalRecord(EVENT, host_ns, payload.encode())
 
 
 def _count(summary: JournalSummary, rec: JournalRecord) -> None:

@@ -3,6 +3,7 @@ the old format, and a recorder killed mid-recording."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -16,9 +17,11 @@ import pytest
 
 from telemetry import emulator, synthetic
 from telemetry.journal import (
+    EVENT,
     FILE_HEADER,
     RECORD,
     RECORD_V1,
+    JournalRecord,
     JournalSummary,
     JournalWriter,
     read_journal,
@@ -31,9 +34,17 @@ EXAMPLE = ROOT / "examples" / "logs" / "perturbed-rw-inertia.journal"
 
 
 def read_all(path: Path) -> tuple[list[bytes], JournalSummary]:
+    """The payloads of the records read; checks that each skipped stretch is marked in the
+    record stream by a ``skipped`` event (so a decoder breaks its stream there)."""
     s = JournalSummary()
     with path.open("rb") as fh:
-        return [r.payload for r in read_journal(fh, s)], s
+        recs = list(read_journal(fh, s))
+
+    def mark(r: JournalRecord) -> bool:
+        return r.kind == EVENT and json.loads(r.payload)["event"] == "skipped"
+
+    assert sum(map(mark, recs)) == s.skipped.count
+    return [r.payload for r in recs if not mark(r)], s
 
 
 def session(path: Path, payloads: list[bytes], t0: int) -> list[int]:
@@ -235,3 +246,24 @@ def test_old_format_still_reads(tmp_path: Path) -> None:
     path.write_bytes(bytes(bad))
     again, s = read_all(path)
     assert again == got[:k] + got[k + 1 :] and s.skipped.first_offsets == [offsets[k]]
+
+
+def test_info_reports_what_was_skipped_and_where(tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    from telemetry.cli import main
+
+    _, frames = synthetic.frames(10)
+    path = tmp_path / "j.tlmj"
+    starts = session(path, frames, 1000)
+    path.write_bytes(path.read_bytes()[:-40])  # the last record torn
+    session(path, frames, 2000)  # a second session appended after the power cut
+    assert main(["info", str(path), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    skipped = report["journal"]["skipped"]
+    assert skipped["count"] == 1 and skipped["first_offsets"] == [starts[-1]]
+    assert skipped["bytes"] == RECORD.size + len(frames[-1]) - 40
+    assert report["frames"] == 19  # 9 of the first session, 10 of the second
+    assert main(["info", str(path)]) == 0
+    text = capsys.readouterr().out
+    want = f"skipped       1 damaged stretches, {skipped['bytes']} bytes  at bytes {starts[-1]}"
+    assert want in text

@@ -199,3 +199,27 @@ def test_plant_replay_runs_on_the_text_journal(recording: dict) -> None:
     result = replay(log, "plant", max_windows=4)
     assert result.metric("plant.windows").value >= 1
     assert result.metric("align.drift_ppm").value == pytest.approx(DRIFT_PPM, abs=2000)
+
+
+def test_a_line_cut_by_damage_is_not_glued_to_the_next_session(tmp_path: Path) -> None:
+    # session A's last record is torn by a power cut, session B is appended: the line
+    # "3," before the damage and "7" after it must not become a row "3,7"
+    from telemetry.csvlog import parse_column_map
+    from telemetry.journal import JournalWriter
+    from telemetry.textlog import read_text_journal
+
+    path = tmp_path / "j.tlmj"
+    with JournalWriter(path) as j:
+        for k, chunk in enumerate([b"boot\nt,x\n1,2\n3,", b"4\n5,6\n"]):
+            j.data(chunk, host_ns=1000 + k)
+    path.write_bytes(path.read_bytes()[:-3])
+    with JournalWriter(path) as j:
+        j.data(b"7\n8,9\n", host_ns=2000)
+    cmap = parse_column_map({"columns": {"t": {"to": "t_us", "unit": "us"},
+                                         "x": {"to": "est_roll", "unit": "rad"}}})
+    got = read_text_journal(path, cmap)
+    assert got.rows["t_us"].tolist() == [1, 8] and got.rows["est_roll"].tolist() == [2.0, 9.0]
+    assert got.host_s.tolist() == pytest.approx([1000e-9, 2000e-9], rel=1e-15)  # ns to s
+    # "3," cut at the damage (line 4) and the orphan "7" (line 5) are bad lines
+    assert got.stats.bad_lines.first_offsets == [4, 5] and got.stats.banner_lines == 1
+    assert got.journal.skipped.count == 1
