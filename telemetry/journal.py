@@ -224,8 +224,7 @@ def read_journal(fh: BinaryIO, summary: JournalSummary) -> Iterator[JournalRecor
     pos = FILE_HEADER.size
     damage_at: int | None = None
     while True:
-        fh.seek(pos)
-        got = read_one(fh)
+        got = read_one(fh)  # each read leaves fh at the end of the record it returns
         if got is not None:
             rec, size = got
             if damage_at is not None:
@@ -244,6 +243,7 @@ def read_journal(fh: BinaryIO, summary: JournalSummary) -> Iterator[JournalRecor
             summary.note_damage(damage_at, end, at_eof=True)
             return
         pos = nxt
+        fh.seek(pos)
 
 
 def _gap(start: int, end: int, host_ns: int) -> JournalRecord:
@@ -313,6 +313,7 @@ def _read_v1(fh: BinaryIO) -> tuple[JournalRecord, int] | None:
     # says (or the file ends, possibly inside that next header)
     if len(after) == RECORD_V1.size and not _plausible_v1(after):
         return None
+    fh.seek(-len(after), os.SEEK_CUR)
     return JournalRecord(kind, ns, payload), RECORD_V1.size + length
 
 
