@@ -18,7 +18,8 @@ fills which run-log column and in which unit it was printed::
 
 A value becomes ``raw * scale * factor(unit -> run-log unit)``; integer columns are rounded.
 The header line is the first line that holds every mapped column; lines before it (a
-firmware's boot banner) are skipped and counted. Map mistakes (unknown run-log column, a
+firmware's boot banner) are skipped and counted. ``key=value`` lines (``t=10 roll=-4.5``)
+are read by key, without a header line. Map mistakes (unknown run-log column, a
 unit that does not fit the column, no line holding every mapped column, a printed column
 neither mapped nor ignored) raise :class:`CsvMapError` with one clear line. Bad data lines
 are counted with their line numbers, never fatal. Without a ``seq`` column, seq is the data
@@ -179,10 +180,32 @@ def header_fields(text: str, cmap: ColumnMap) -> list[str]:
     return [h.strip() for h in text.split(cmap.delimiter)]
 
 
+def key_values(text: str, cmap: ColumnMap) -> dict[str, str] | None:
+    """The fields of a ``key=value`` line, split at the map's delimiter (or at white space
+    when the line holds no delimiter), or None if some field is not ``key=value``."""
+    parts = text.split(cmap.delimiter) if cmap.delimiter in text else text.split()
+    out: dict[str, str] = {}
+    for part in parts:
+        key, eq, value = part.partition("=")
+        if not eq:
+            return None
+        out[key.strip()] = value.strip()
+    return out
+
+
+def header_kind(text: str, cmap: ColumnMap) -> str | None:
+    """``"csv"`` for a header line holding every mapped column name, ``"kv"`` for a
+    ``key=value`` line holding every mapped key, else None."""
+    kv = key_values(text, cmap) if "=" in text else None
+    names = set(kv) if kv is not None else set(header_fields(text, cmap))
+    if all(c.source in names for c in cmap.columns):
+        return "kv" if kv is not None else "csv"
+    return None
+
+
 def is_header(text: str, cmap: ColumnMap) -> bool:
-    """Whether a line holds every mapped column name (the header line)."""
-    fields = set(header_fields(text, cmap))
-    return all(c.source in fields for c in cmap.columns)
+    """Whether a line starts the data: a header line, or a first ``key=value`` line."""
+    return header_kind(text, cmap) is not None
 
 
 class CsvRows:
@@ -191,7 +214,9 @@ class CsvRows:
     Feed lines with :meth:`add`, take the rows converted so far with :meth:`take_rows`
     whenever convenient, and call :meth:`finish` at the end. The header line is the first
     line that holds every mapped column; lines before it (a firmware's boot banner) are
-    counted as ``banner_lines`` and skipped.
+    counted as ``banner_lines`` and skipped. A firmware printing ``key=value`` lines
+    (``t=120 roll=-4.5 ...`` or ``t=120,roll=-4.5,...``) needs no header: the first line
+    holding every mapped key starts the data, and each line is read by key.
 
     Raises
     ------
@@ -204,7 +229,9 @@ class CsvRows:
         self.cmap = cmap
         self.where = where
         self.stats = CsvStats()
-        self._index: list[int] | None = None
+        self._mode: str | None = None
+        """None before the header, then ``"csv"`` or ``"kv"`` (key=value lines)."""
+        self._index: list[int] = []
         self._width = 0
         self._pending: list[list[float]] = []
         self._likeliest: tuple[int, list[str]] | None = None
@@ -212,7 +239,7 @@ class CsvRows:
 
     @property
     def header_found(self) -> bool:
-        return self._index is not None
+        return self._mode is not None
 
     def add(self, line: str) -> bool:
         """One line (its line ending is ignored); True if it became a data row."""
@@ -220,15 +247,21 @@ class CsvRows:
         text = line.strip()
         if not text or text.startswith(self.cmap.comment):
             return False
-        if self._index is None:
-            self._header(text)
+        if self._mode is None and not self._header(text):
             return False
-        fields = text.split(self.cmap.delimiter)
         try:
-            if len(fields) != self._width:
-                raise ValueError
-            self._pending.append([float(fields[i]) for i in self._index])
-        except ValueError:
+            if self._mode == "kv":
+                kv = key_values(text, self.cmap)
+                if kv is None:
+                    raise ValueError
+                values = [float(kv[c.source]) for c in self.cmap.columns]
+            else:
+                fields = text.split(self.cmap.delimiter)
+                if len(fields) != self._width:
+                    raise ValueError
+                values = [float(fields[i]) for i in self._index]
+            self._pending.append(values)
+        except (ValueError, KeyError):
             self.stats.bad_lines.add(self.stats.lines)
             return False
         return True
@@ -237,30 +270,37 @@ class CsvRows:
         """A line known to be incomplete (cut by a disconnect or the end of a recording):
         counted, and bad once the header was seen."""
         self.stats.lines += 1
-        if self._index is None:
+        if self._mode is None:
             self.stats.banner_lines += 1
         else:
             self.stats.bad_lines.add(self.stats.lines)
 
-    def _header(self, text: str) -> None:
-        fields = header_fields(text, self.cmap)
-        if not is_header(text, self.cmap):
+    def _header(self, text: str) -> bool:
+        """Look for the header in a line before it; True if the line is also data (the
+        first ``key=value`` line)."""
+        kind = header_kind(text, self.cmap)
+        kv = key_values(text, self.cmap) if kind == "kv" else None
+        fields = list(kv) if kv is not None else header_fields(text, self.cmap)
+        if kind is None:
             self.stats.banner_lines += 1
             if self._likeliest is None or len(fields) > len(self._likeliest[1]):
                 self._likeliest = (self.stats.lines, fields)
-            return
+            return False
         mapped = {c.source for c in self.cmap.columns}
         extra = [h for h in fields if h not in mapped and h not in self.cmap.ignore]
         if extra:
             raise CsvMapError(
                 f"{self.where}: column(s) {', '.join(extra)} neither mapped nor in [csv] ignore"
             )
-        self._index = [fields.index(c.source) for c in self.cmap.columns]
-        self._width = len(fields)
+        self._mode = kind
+        if kind == "csv":
+            self._index = [fields.index(c.source) for c in self.cmap.columns]
+            self._width = len(fields)
+        return kind == "kv"
 
     def finish(self) -> None:
         """End of input: raises :class:`CsvMapError` if no header line was found."""
-        if self._index is not None:
+        if self._mode is not None:
             return
         if self._likeliest is None:
             raise CsvMapError(f"{self.where}: no header line")

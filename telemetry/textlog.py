@@ -207,9 +207,10 @@ def read_text_journal(
 class LineCounter:
     """Lines and bad lines of a text stream, without a column map (live status).
 
-    A firmware prints lines of one width (number of ``delimiter``-separated fields): the
-    most common width so far is the data's, lines before its first one are the banner, and
-    later lines of another width, or holding a control character, are bad. ``nul_bytes``
+    A firmware prints lines of one shape (number of delimiters and of ``=`` signs, the
+    latter for ``key=value`` lines): the most common shape so far is the data's, lines
+    before its first one are the banner, and later lines of another shape, or holding a
+    control character, are bad. ``nul_bytes``
     counts 0x00 bytes, which text never holds (a binary frame stream does).
     """
 
@@ -218,8 +219,8 @@ class LineCounter:
         self.lines = 0
         self.nul_bytes = 0
         self._partial = b""
-        self._widths: Counter[int] = Counter()
-        self._first_line: dict[int, int] = {}
+        self._shapes: Counter[tuple[int, int]] = Counter()
+        self._first_line: dict[tuple[int, int], int] = {}
         self._unreadable = 0
 
     def feed(self, data: bytes) -> None:
@@ -240,25 +241,25 @@ class LineCounter:
         if _CONTROL.search(line):
             self._unreadable += 1
             return
-        width = line.count(self.delimiter) + 1
-        self._widths[width] += 1
-        self._first_line.setdefault(width, self.lines)
+        shape = (line.count(self.delimiter), line.count(b"="))
+        self._shapes[shape] += 1
+        self._first_line.setdefault(shape, self.lines)
 
     @property
     def bad_lines(self) -> int:
-        """Lines after the first line of the data's width that are not of that width."""
-        if not self._widths:
+        """Lines after the first line of the data's shape that are not of that shape."""
+        if not self._shapes:
             return self._unreadable
-        width, count = self._widths.most_common(1)[0]
-        return self.lines - (self._first_line[width] - 1) - count
+        shape, count = self._shapes.most_common(1)[0]
+        return self.lines - (self._first_line[shape] - 1) - count
 
     @property
     def banner_lines(self) -> int:
-        """Lines before the first line of the data's width."""
-        if not self._widths:
+        """Lines before the first line of the data's shape."""
+        if not self._shapes:
             return 0
-        width, _ = self._widths.most_common(1)[0]
-        return self._first_line[width] - 1
+        shape, _ = self._shapes.most_common(1)[0]
+        return self._first_line[shape] - 1
 
     @property
     def looks_like_text(self) -> bool:

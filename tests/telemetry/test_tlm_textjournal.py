@@ -223,3 +223,41 @@ def test_a_line_cut_by_damage_is_not_glued_to_the_next_session(tmp_path: Path) -
     # "3," cut at the damage (line 4) and the orphan "7" (line 5) are bad lines
     assert got.stats.bad_lines.first_offsets == [4, 5] and got.stats.banner_lines == 1
     assert got.journal.skipped.count == 1
+
+
+KV_MAP = {"csv": {"ignore": ["loop_us"]},
+          "columns": {"t": {"to": "t_us", "unit": "ms"}, "roll": {"to": "est_roll", "unit": "deg"},
+                      "vbat": {"to": "battery_v", "unit": "mV"}}}
+KV_TEXT = (b"fw 0.3 booting\r\nimu ok\r\n"
+           b"t=0 roll=-5.0 vbat=12010 loop_us=800\r\n"
+           b"t=10 roll=-4.5 vbat=12000 loop_us=810\r\n"
+           b"imu: i2c timeout\r\n"
+           b"t=20 vbat=11990 loop_us=805\r\n"  # roll missing: bad
+           b"t=30 loop_us=790 roll=-3.5 vbat=11980\r\n")  # any order
+"""A firmware printing key=value lines; expected rows written out by hand below."""
+
+
+@pytest.mark.parametrize("split", [1, 7, 64])
+def test_key_value_lines_from_a_stream_split_anywhere(split: int) -> None:
+    from telemetry.csvlog import parse_column_map
+    from telemetry.textlog import LineCounter, TextLineDecoder
+
+    dec = TextLineDecoder(parse_column_map(KV_MAP))
+    counter = LineCounter()
+    for k in range(0, len(KV_TEXT), split):
+        dec.feed(KV_TEXT[k : k + split], host_ns=k)
+        counter.feed(KV_TEXT[k : k + split])
+    dec.finish()
+    rows, host = dec.take_rows()
+    assert rows["t_us"].tolist() == [0, 10_000, 30_000]
+    np.testing.assert_allclose(rows["est_roll"], np.deg2rad([-5.0, -4.5, -3.5]), atol=1e-15)
+    np.testing.assert_allclose(rows["battery_v"], [12.01, 12.0, 11.98], atol=1e-12)
+    assert dec.stats.banner_lines == 2 and dec.stats.bad_lines.first_offsets == [5, 6]
+    # each row's host time is that of the chunk holding its line's newline
+    ends = [KV_TEXT.index(b"\n", KV_TEXT.index(f"t={t} ".encode())) for t in (0, 10, 30)]
+    assert host.tolist() == [e // split * split for e in ends]
+    # the recorder's map-free count, once data lines outnumber the others (as they soon
+    # do): banner 2, bad 2 (the debug line and the line with a key missing have another
+    # shape than the data's)
+    counter.feed(b"t=40 roll=-3.0 vbat=11970 loop_us=800\r\n" * 5)
+    assert (counter.lines, counter.banner_lines, counter.bad_lines) == (12, 2, 2)
