@@ -28,7 +28,14 @@ import numpy as np
 from telemetry import textlog
 from telemetry.csvlog import ColumnMap, CsvMapError, CsvRows, CsvStats
 from telemetry.decoder import DecodeStats, HeaderRecord, StreamDecoder
-from telemetry.journal import EVENT, JournalError, JournalSummary, is_journal, read_journal
+from telemetry.journal import (
+    EVENT,
+    MAGIC,
+    JournalError,
+    JournalSummary,
+    is_journal,
+    read_journal,
+)
 from twin import runlog
 
 CHUNK = 1 << 20
@@ -62,8 +69,10 @@ class DecodeResult:
         out: dict[str, Any] = {"file": self.path, "kind": self.kind}
         out.update(self.stats.to_json())
         if isinstance(self.stats, CsvStats):
-            # the contract's keys, meaningful for binary logs only
-            out["bytes"] = Path(self.path).stat().st_size
+            # the contract's keys, meaningful for binary logs only; bytes as for frames:
+            # the received bytes of a journal, the file's size otherwise
+            out["bytes"] = (self.journal.data_bytes if self.journal is not None
+                            else Path(self.path).stat().st_size)
             out.update(crc_errors=0, resyncs=0, seq_gaps=0, dropped_frames=0)
         if self.headers:
             out["header_messages"] = len(self.headers)
@@ -79,7 +88,7 @@ def sniff(path: Path, column_map: ColumnMap | None = None) -> str:
     Reads only as far as needed: the magic, a header line, or the first 0x00 byte.
     """
     with path.open("rb") as fh:
-        if is_journal(fh.read(len(b"TLMJRNL2"))):
+        if is_journal(fh.read(len(MAGIC))):
             return "journal"
         fh.seek(0)
         kind = textlog.content_kind(iter(lambda: fh.read(SNIFF), b""), column_map)

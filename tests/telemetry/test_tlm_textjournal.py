@@ -155,6 +155,9 @@ def test_info_and_decode_read_the_text_journal(recording: dict, tmp_path: Path,
     assert report["banner_lines"] == 2 and report["lines"] == STEPS + 4
     assert report["bad_lines"] == {"count": 1, "first_lines": [recording["bad_line"]]}
     assert report["journal"]["skipped"]["count"] == 0 and report["journal"]["version"] == 2
+    # every byte the firmware wrote was journalled (it ends each line with CR LF)
+    printed = recording["text"].read_bytes()
+    assert report["bytes"] == report["journal"]["data_bytes"] == len(printed) + printed.count(b"\n")
     out = tmp_path / "out.csv"
     assert main(["decode", journal, "--columns", cmap_path, "-o", str(out)]) == 0
     from twin import runlog
