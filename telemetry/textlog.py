@@ -38,6 +38,7 @@ TAKE_EVERY = 1 << 14
 
 Kind = Literal["csv", "raw", "text"]
 _CONTROL = re.compile(rb"[\x00-\x08\x0a-\x1f\x7f]")
+_NOT_TEXT = re.compile(rb"[\x01-\x08\x0b\x0c\x0e-\x1f\x7f]")
 
 
 def content_kind(chunks: Iterable[bytes], cmap: ColumnMap | None) -> Kind:
@@ -47,11 +48,14 @@ def content_kind(chunks: Iterable[bytes], cmap: ColumnMap | None) -> Kind:
     every mapped column; without, the run-log CSV header of :mod:`twin.runlog`).
     ``"raw"``: a 0x00 byte (the frame delimiter, never in text) comes first; frames may
     follow any amount of leading text. ``"text"``: neither, to the end (text that needs a
-    column map, or whose header the map does not match).
+    column map, or whose header the map does not match). Bytes without a 0x00 that hold
+    other control characters than tab, CR and LF are not text: ``"raw"``.
     """
     runlog_header = ",".join(runlog.COLUMN_NAMES)
     partial = b""
+    binary = False
     for chunk in chunks:
+        binary = binary or _NOT_TEXT.search(chunk) is not None
         nul = chunk.find(b"\x00")
         text = partial + (chunk if nul < 0 else chunk[:nul])
         *complete, partial = text.split(b"\n")
@@ -65,7 +69,7 @@ def content_kind(chunks: Iterable[bytes], cmap: ColumnMap | None) -> Kind:
     line = partial.decode("utf-8", errors="replace").strip()
     if line and (line == runlog_header if cmap is None else is_header(line, cmap)):
         return "csv"
-    return "text"
+    return "raw" if binary else "text"
 
 
 def journal_data(fh: BinaryIO) -> Iterable[bytes]:
@@ -82,13 +86,18 @@ def journal_content(path: str | Path, cmap: ColumnMap | None) -> Kind:
 
 
 def starts_with_text(chunks: Iterable[bytes]) -> bool:
-    """Whether a byte stream begins with a line of text: a newline before any 0x00 byte
-    (a text log, possibly with a zero-filled tail, rather than a frame stream)."""
+    """Whether a byte stream begins with a line of text: a newline with no 0x00 or other
+    control character before it (a text log, possibly with a zero-filled tail, rather
+    than a frame stream)."""
+    head = b""
     for chunk in chunks:
-        nul, newline = chunk.find(b"\x00"), chunk.find(b"\n")
-        if newline >= 0 and (nul < 0 or newline < nul):
+        newline = chunk.find(b"\n")
+        head += chunk if newline < 0 else chunk[:newline]
+        if _NOT_TEXT.search(head) is not None or b"\x00" in head:
+            return False
+        if newline >= 0:
             return True
-        if nul >= 0:
+        if len(head) > MAX_LINE:
             return False
     return False
 

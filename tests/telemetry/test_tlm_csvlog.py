@@ -116,3 +116,15 @@ def test_csv_is_recognised_by_its_header_line(tmp_path: Path) -> None:
     # without a map the same file needs one: the error says so
     with pytest.raises(InputError, match="needs a column map"):
         decode_file(path)
+
+
+def test_binary_bytes_without_a_zero_byte_are_not_text(tmp_path: Path) -> None:
+    # random bytes 1..255 (no 0x00, so no frame delimiter either): control characters say
+    # it is no text log, so it decodes as a raw stream with no frame (the CLI's exit 1)
+    # rather than being refused as text that lacks a column map
+    from telemetry.sources import sniff
+
+    path = tmp_path / "noise.bin"
+    path.write_bytes(np.random.default_rng(1).integers(1, 256, 4000, dtype=np.uint8).tobytes())
+    assert sniff(path) == "raw"
+    assert decode_file(path).frames == 0
