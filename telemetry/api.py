@@ -37,16 +37,17 @@ def open_log(path: str | Path, columns: str | Path | Any | None = None) -> Repla
     ----------
     path
         A recorder journal, a raw byte stream, a run-log CSV or Parquet file, or a
-        firmware's ``printf`` CSV (with ``columns``).
+        firmware's ``printf`` CSV or a journal of its text lines (with ``columns``).
     columns
-        The column map of a ``printf`` CSV: a TOML file's path, or a
+        The column map of a text log: a TOML file's path, or a
         :class:`telemetry.csvlog.ColumnMap` (docs/telemetry-format.md).
 
     Returns
     -------
     telemetry.replay.logs.ReplayLog
         ``.rows`` (the run-log table, named columns), ``.header``, ``.decode`` (frames,
-        gaps, rejected frames by reason), ``.host_s`` (receive times, journals only).
+        gaps, rejected frames by reason), ``.host_s`` (receive times, journals only, also
+        of text lines).
 
     Raises
     ------
@@ -55,22 +56,15 @@ def open_log(path: str | Path, columns: str | Path | Any | None = None) -> Repla
     """
     from telemetry.replay.logs import load_log
 
-    if columns is None:
-        return load_log(path)
-    from telemetry.csvlog import CsvMapError, load_column_map
-    from telemetry.replay.logs import ReplayLog
-    from telemetry.sources import InputError, decode_file
-
     if isinstance(columns, (str, Path)):
+        from telemetry.csvlog import CsvMapError, load_column_map
+        from telemetry.sources import InputError
+
         try:
             columns = load_column_map(columns)
         except (CsvMapError, OSError) as exc:
             raise InputError(str(exc)) from None
-    decoded = decode_file(path, column_map=columns)
-    if not len(decoded.rows):
-        raise InputError(f"{path}: no decodable sample rows")
-    header = decoded.headers[-1].info if decoded.headers else None
-    return ReplayLog(decoded.rows, None, header, decoded.to_json(), str(path))
+    return load_log(path, columns=columns)
 
 
 @dataclass(frozen=True)

@@ -196,9 +196,10 @@ def test_replay_loader_keeps_host_receive_times(recording: dict) -> None:
 def test_plant_replay_runs_on_the_text_journal(recording: dict) -> None:
     # the synthetic rows are no robot's physics, so only what the log carries is checked:
     # replay ran windows and its alignment took the drift from the host receive times
+    import telemetry
     from telemetry.replay.api import replay
 
-    log = load_log(recording["journal"], columns=load_column_map(recording["map"]))
+    log = telemetry.open_log(recording["journal"], columns=str(recording["map"]))  # front door
     result = replay(log, "plant", max_windows=4)
     assert result.metric("plant.windows").value >= 1
     assert result.metric("align.drift_ppm").value == pytest.approx(DRIFT_PPM, abs=2000)
