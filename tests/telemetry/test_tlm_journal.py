@@ -3,6 +3,8 @@ the old format, and a recorder killed mid-recording."""
 
 from __future__ import annotations
 
+import functools
+import io
 import json
 import os
 import signal
@@ -14,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from telemetry import emulator, synthetic
 from telemetry.journal import (
@@ -33,11 +37,12 @@ EXAMPLE = ROOT / "examples" / "logs" / "perturbed-rw-inertia.journal"
 """A version-1 journal (magic TLMJRNL1), shipped before the format had record markers."""
 
 
-def read_all(path: Path) -> tuple[list[bytes], JournalSummary]:
-    """The payloads of the records read; checks that each skipped stretch is marked in the
-    record stream by a ``skipped`` event (so a decoder breaks its stream there)."""
+def read_all(path: Path | bytes) -> tuple[list[bytes], JournalSummary]:
+    """The payloads of the records read (from a file or its bytes); checks that each
+    skipped stretch is marked in the record stream by a ``skipped`` event (so a decoder
+    breaks its stream there)."""
     s = JournalSummary()
-    with path.open("rb") as fh:
+    with path.open("rb") if isinstance(path, Path) else io.BytesIO(path) as fh:
         recs = list(read_journal(fh, s))
 
     def mark(r: JournalRecord) -> bool:
@@ -267,3 +272,35 @@ def test_info_reports_what_was_skipped_and_where(tmp_path: Path,
     text = capsys.readouterr().out
     want = f"skipped       1 damaged stretches, {skipped['bytes']} bytes  at bytes {starts[-1]}"
     assert want in text
+
+
+@functools.cache
+def clean_journal() -> tuple[bytes, list[int], list[bytes]]:
+    """A version-2 journal's bytes, its record offsets and payloads (made once)."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "j.tlmj"
+        written = payloads(12, 3)
+        starts = session(path, written, 1000)
+        return path.read_bytes(), starts, written
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data())
+def test_damage_anywhere_loses_only_the_records_it_touches(data: st.DataObject) -> None:
+    # expected: every record outside the damaged span reads back, nothing else is made up
+    # (a damaged record would have to pass two CRC-32s), and every byte is accounted for
+    clean, starts, written = clean_journal()
+    raw = bytearray(clean)
+    at = data.draw(st.integers(FILE_HEADER.size, len(raw) - 1), label="at")
+    junk = data.draw(st.binary(min_size=1, max_size=200), label="junk")
+    raw[at : at + len(junk)] = junk  # overwrite (or, past the end, extend)
+    got, s = read_all(bytes(raw))
+    end = at + len(junk)
+    untouched = [p for p, st_ in zip(written, starts, strict=True)
+                 if st_ + RECORD.size + len(p) <= at or st_ >= end]
+    assert [p for p in got if p in untouched] == untouched
+    assert all(p in written for p in got)
+    size = sum(len(p) + RECORD.size for p in got)
+    assert size + s.skipped_bytes + s.truncated_bytes + FILE_HEADER.size == len(raw)
