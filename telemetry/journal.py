@@ -261,7 +261,7 @@ def _count(summary: JournalSummary, rec: JournalRecord) -> None:
     if rec.kind == EVENT:
         try:
             ev = json.loads(rec.payload.decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError):
+        except (ValueError, RecursionError):  # bad UTF-8 or JSON, or absurdly nested
             ev = {"event": "unreadable"}
         if not isinstance(ev, dict):
             ev = {"event": "unreadable"}

@@ -304,3 +304,24 @@ def test_damage_anywhere_loses_only_the_records_it_touches(data: st.DataObject) 
     assert all(p in written for p in got)
     size = sum(len(p) + RECORD.size for p in got)
     assert size + s.skipped_bytes + s.truncated_bytes + FILE_HEADER.size == len(raw)
+
+
+@settings(max_examples=200, deadline=None)
+@given(junk=st.binary(min_size=1, max_size=300), at=st.integers(0, 10_000))
+def test_damaged_old_format_never_fails_and_accounts_for_every_byte(junk: bytes,
+                                                                   at: int) -> None:
+    # version 1 has no checksum, so damage may pass as data; what must hold is that reading
+    # ends, never raises, and every byte is a record, skipped or cut
+    written = [*payloads(12, 4), b'{"event": "close"}']
+    raw = bytearray(FILE_HEADER.pack(b"TLMJRNL1", 0))
+    for k, p in enumerate(written):
+        raw += RECORD_V1.pack(1 if k < 12 else EVENT, len(p), 1000 + k) + p
+    at = FILE_HEADER.size + at % (len(raw) - FILE_HEADER.size)
+    raw[at : at + len(junk)] = junk
+    s = JournalSummary()
+    got = list(read_journal(io.BytesIO(bytes(raw)), s))
+    marks = [r for r in got if r.kind == EVENT and r.payload.startswith(b'{"event": "skipped"')]
+    assert len(marks) == s.skipped.count
+    size = sum(len(r.payload) + RECORD_V1.size for r in got) - sum(
+        len(r.payload) + RECORD_V1.size for r in marks)
+    assert size + s.skipped_bytes + s.truncated_bytes + FILE_HEADER.size == len(raw)
