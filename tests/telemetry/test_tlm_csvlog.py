@@ -128,3 +128,24 @@ def test_binary_bytes_without_a_zero_byte_are_not_text(tmp_path: Path) -> None:
     path.write_bytes(np.random.default_rng(1).integers(1, 256, 4000, dtype=np.uint8).tobytes())
     assert sniff(path) == "raw"
     assert decode_file(path).frames == 0
+
+
+def test_info_text_shows_what_its_json_counts(tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    # the golden log with its time stepping back once (row 3 of 4): bad lines at 6 and 7 as
+    # in test_golden_printf_log, one time reversal at row 3, both in text as in JSON
+    import json
+
+    from telemetry.cli import main
+
+    path = tmp_path / "back.csv"
+    path.write_text(LOG.read_text() + "35,-3.0,4.6,131,30,11980,0,3\n")
+    args = ["info", str(path), "--columns", str(DATA / "printf_map.toml")]
+    assert main([*args, "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["time_backwards"] == 1 and report["time_backwards_rows"] == [3]
+    assert report["bad_lines"] == {"count": 2, "first_lines": [6, 7]}
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert "bad lines       2  at lines 6, 7" in text
+    assert "time backwards  1  at rows 3" in text
