@@ -79,7 +79,7 @@ def test_runlog_csv_needs_no_map(tmp_path: Path) -> None:
 
 
 BANNER = "".join(f"boot: step {k} of the bring-up, sensors ok, wifi off\r\n" for k in range(200))
-"""A boot banner of 10,800 bytes: more than the 4 KiB once used to tell text from frames."""
+"""A boot banner of 10,690 bytes: more than the 4 KiB once used to tell text from frames."""
 
 
 @pytest.mark.parametrize("banner_bytes", [0, 4096, len(BANNER)])
