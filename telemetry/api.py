@@ -47,7 +47,9 @@ def open_log(path: str | Path, columns: str | Path | Any | None = None) -> Repla
     telemetry.replay.logs.ReplayLog
         ``.rows`` (the run-log table, named columns), ``.header``, ``.decode`` (frames,
         gaps, rejected frames by reason), ``.host_s`` (receive times, journals only, also
-        of text lines).
+        of text lines), ``.sensors`` (the robot's sensor facts: the map's ``[sensors]``,
+        the header's encoder resolution), ``.logged`` (the columns a mapped text log
+        carried).
 
     Raises
     ------
@@ -56,14 +58,6 @@ def open_log(path: str | Path, columns: str | Path | Any | None = None) -> Repla
     """
     from telemetry.replay.logs import load_log
 
-    if isinstance(columns, (str, Path)):
-        from telemetry.csvlog import CsvMapError, load_column_map
-        from telemetry.sources import InputError
-
-        try:
-            columns = load_column_map(columns)
-        except (CsvMapError, OSError) as exc:
-            raise InputError(str(exc)) from None
     return load_log(path, columns=columns)
 
 

@@ -15,8 +15,18 @@ fills which run-log column and in which unit it was printed::
     rpm_w    = { to = "est_wheel_speed", unit = "rpm" }
     vbat_mv  = { to = "battery_v", unit = "mV" }
     pwm_rw   = { to = "duty_rw", unit = "-", scale = 0.001 }   # printed as per mille
+    gy       = { to = "imu_gy", unit = "count", sign = -1 }     # axis mounted flipped
+    enc      = { to = ["enc_rw", "enc_wheel"], unit = "count" } # one column, two targets
 
-A value becomes ``raw * scale * factor(unit -> run-log unit)``; integer columns are rounded.
+    [sensors]                 # the logging robot's sensor facts (twin.sensor_params)
+    "encoders.rw_counts_per_rev" = 1000
+    "imu.gyro_range_dps" = 250
+
+A value becomes ``raw * sign * scale * factor(unit -> run-log unit)``; integer columns are
+rounded. ``sign`` is +1 or -1 (an axis mounted or wired the other way round); ``to`` is
+one run-log column or a list of them (each gets the same value). ``[sensors]`` holds
+dotted names of the :mod:`twin.sensor_params` sections :data:`SENSOR_SECTIONS`, checked
+by the parameters' own validation; replay and fit apply them to the twin's parameters.
 The header line is the first line that holds every mapped column; lines before it (a
 firmware's boot banner) are skipped and counted. ``key=value`` lines (``t=10 roll=-4.5``)
 are read by key, without a header line. Map mistakes (unknown run-log column, a
@@ -53,6 +63,10 @@ UNITS: dict[str, dict[str, float]] = {
 
 _COLUMN = {c.name: c for c in runlog.COLUMNS}
 
+SENSOR_SECTIONS: tuple[str, ...] = ("imu", "encoders", "estimator")
+"""Parameter sections a column map's ``[sensors]`` table may set: what the logging robot's
+sensors and onboard estimator are (ranges, counts per revolution, mounting, precision)."""
+
 
 class CsvMapError(ValueError):
     """A column map that is invalid or does not fit the CSV's header line."""
@@ -64,15 +78,68 @@ class MappedColumn:
     target: str
     unit: str
     factor: float
-    """raw value times factor = run-log value"""
+    """raw value times factor = run-log value (sign, scale and unit included)"""
+    sign: int = 1
 
 
 @dataclass(frozen=True)
 class ColumnMap:
+    """A parsed column map: per printed column its run-log targets, and the robot's
+    sensor facts.
+
+    Attributes
+    ----------
+    columns
+        One entry per (printed column, run-log column) pair.
+    sensors
+        ``[sensors]``: dotted sensor-parameter names and values, e.g.
+        ``(("encoders.rw_counts_per_rev", 1000),)``, in file order.
+    """
+
     columns: tuple[MappedColumn, ...]
     delimiter: str = ","
     comment: str = "#"
     ignore: frozenset[str] = frozenset()
+    sensors: tuple[tuple[str, Any], ...] = ()
+
+    @property
+    def targets(self) -> tuple[str, ...]:
+        """The run-log columns the map fills (``seq`` added when the map has none:
+        :func:`read_csv_log` numbers the rows)."""
+        names = tuple(dict.fromkeys(c.target for c in self.columns))
+        return names if "seq" in names else (*names, "seq")
+
+    @property
+    def sensor_overrides(self) -> dict[str, Any]:
+        """``[sensors]`` as a dict, for :meth:`twin.params.Params.replace`."""
+        return dict(self.sensors)
+
+
+def parse_sensors(table: Any, where: str = "column map") -> tuple[tuple[str, Any], ...]:
+    """Validate a ``[sensors]`` table: dotted names of :data:`SENSOR_SECTIONS` fields,
+    values checked by the parameters' own validation.
+
+    Raises
+    ------
+    CsvMapError
+        Not a table, a name outside those sections, or a value the parameter refuses.
+    """
+    from twin.params import ParameterError, Params
+
+    if not isinstance(table, Mapping):
+        raise CsvMapError(f"{where}: [sensors] must be a table of \"section.name\" = value")
+    items = tuple((str(k), v) for k, v in table.items())
+    base = Params()
+    for name, value in items:
+        section, _, field_name = name.partition(".")
+        if section not in SENSOR_SECTIONS or not field_name:
+            raise CsvMapError(f"{where}: [sensors] {name}: expected a name in "
+                              f"{', '.join(s + '.*' for s in SENSOR_SECTIONS)}")
+        try:
+            base.replace({name: value})
+        except ParameterError as exc:
+            raise CsvMapError(f"{where}: [sensors] {exc}") from None
+    return items
 
 
 def parse_column_map(doc: Mapping[str, Any], where: str = "column map") -> ColumnMap:
@@ -86,28 +153,45 @@ def parse_column_map(doc: Mapping[str, Any], where: str = "column map") -> Colum
     for source, spec in cols.items():
         if not isinstance(spec, Mapping) or "to" not in spec or "unit" not in spec:
             raise CsvMapError(f"{where}: column {source!r} needs 'to' and 'unit'")
-        target, unit = str(spec["to"]), str(spec["unit"])
-        col = _COLUMN.get(target)
-        if col is None:
-            raise CsvMapError(f"{where}: column {source!r}: {target!r} is not a run-log column")
-        accepted = UNITS.get(col.unit, {})
-        if unit not in accepted:
-            raise CsvMapError(
-                f"{where}: column {source!r} -> {target}: unit {unit!r} does not fit "
-                f"{col.unit!r} (use one of {', '.join(accepted)})"
-            )
-        if target in targets:
-            raise CsvMapError(f"{where}: {target} mapped twice ({targets[target]!r}, {source!r})")
-        targets[target] = source
+        unknown = sorted(set(spec) - {"to", "unit", "scale", "sign"})
+        if unknown:
+            raise CsvMapError(f"{where}: column {source!r}: unknown key(s) {', '.join(unknown)} "
+                              "(expected to, unit, scale, sign)")
+        to = spec["to"]
+        names = [str(t) for t in to] if isinstance(to, list) else [str(to)]
+        if not names:
+            raise CsvMapError(f"{where}: column {source!r}: 'to' is an empty list")
+        unit = str(spec["unit"])
         scale = spec.get("scale", 1.0)
-        if not isinstance(scale, int | float) or not math.isfinite(scale):
+        if isinstance(scale, bool) or not isinstance(scale, int | float) or not math.isfinite(
+                scale):
             raise CsvMapError(f"{where}: column {source!r}: scale must be a finite number")
-        out.append(MappedColumn(source, target, unit, float(scale) * accepted[unit]))
+        sign = spec.get("sign", 1)
+        if isinstance(sign, bool) or sign not in (1, -1):
+            raise CsvMapError(f"{where}: column {source!r}: sign must be 1 or -1, got {sign!r}")
+        for target in names:
+            col = _COLUMN.get(target)
+            if col is None:
+                raise CsvMapError(
+                    f"{where}: column {source!r}: {target!r} is not a run-log column")
+            accepted = UNITS.get(col.unit, {})
+            if unit not in accepted:
+                raise CsvMapError(
+                    f"{where}: column {source!r} -> {target}: unit {unit!r} does not fit "
+                    f"{col.unit!r} (use one of {', '.join(accepted)})"
+                )
+            if target in targets:
+                raise CsvMapError(
+                    f"{where}: {target} mapped twice ({targets[target]!r}, {source!r})")
+            targets[target] = source
+            out.append(MappedColumn(source, target, unit,
+                                    int(sign) * float(scale) * accepted[unit], int(sign)))
     return ColumnMap(
         tuple(out),
         delimiter=str(csv_opts.get("delimiter", ",")),
         comment=str(csv_opts.get("comment", "#")),
         ignore=frozenset(csv_opts.get("ignore", ())),
+        sensors=parse_sensors(doc.get("sensors", {}), where),
     )
 
 
@@ -305,7 +389,8 @@ class CsvRows:
         if self._likeliest is None:
             raise CsvMapError(f"{self.where}: no header line")
         number, fields = self._likeliest
-        missing = [c.source for c in self.cmap.columns if c.source not in fields]
+        missing = list(dict.fromkeys(c.source for c in self.cmap.columns
+                                     if c.source not in fields))
         raise CsvMapError(
             f"{self.where}: no header line with every mapped column; line {number} "
             f"lacks mapped column(s) {', '.join(missing)} (it holds: {', '.join(fields)})"

@@ -28,13 +28,13 @@ def _params(path: str | None) -> Any:
         raise CliError(f"{path}: {exc}") from None
 
 
-def _log(path: str) -> Any:
+def _log(path: str, columns: str | None) -> Any:
     from telemetry.api import open_log
     from telemetry.cli import CliError
     from telemetry.sources import InputError
 
     try:
-        return open_log(path)
+        return open_log(path, columns=columns)
     except InputError as exc:
         raise CliError(str(exc)) from None
 
@@ -49,7 +49,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     except ThresholdError as exc:
         raise CliError(str(exc)) from None
     params = _params(args.params)
-    log = _log(args.log)
+    log = _log(args.log, args.columns)
     try:
         result = replay(log, args.mode, params, thresholds=thresholds,
                         apply_lag=args.apply_lag, max_windows=args.max_windows,
@@ -80,7 +80,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
     from twin.progressbar import progress_bar
 
     params = _params(args.params)
-    log = _log(args.log)
+    log = _log(args.log, args.columns)
     try:
         with progress_bar(None, desc="fit", unit="evaluation",
                           enabled=not args.no_progress) as bar:
@@ -112,6 +112,8 @@ def add_commands(sub: Any) -> None:
     rp.add_argument("log", help="journal, raw stream, run-log CSV or Parquet")
     rp.add_argument("--mode", choices=MODES, required=True)
     rp.add_argument("--out", required=True, help="report directory")
+    rp.add_argument("--columns", help="TOML column map for a printf-CSV log (its [sensors] "
+                    "facts apply to any log)")
     rp.add_argument("--params", help="twin parameter TOML (default: Table I)")
     rp.add_argument("--thresholds", help="TOML [thresholds] overrides (docs/replay.md)")
     rp.add_argument("--controller", default="lqr", help="twin controller (estimator, "
@@ -126,6 +128,7 @@ def add_commands(sub: Any) -> None:
     ft.add_argument("log")
     ft.add_argument("--free", nargs="+", metavar="NAME",
                     help=f"dotted parameter names (default: {' '.join(DEFAULT_FREE)})")
+    ft.add_argument("--columns", help="TOML column map for a printf-CSV log")
     ft.add_argument("--params", help="nominal parameter TOML (default: Table I)")
     ft.add_argument("--out", default="runs/fit/params.toml", help="fitted parameter TOML")
     ft.add_argument("--windows", type=int, default=12, help="plant-replay windows")

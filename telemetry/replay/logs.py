@@ -1,7 +1,9 @@
 """Load a log for replay: run-log rows, firmware header, and host receive times.
 
 Any file ``telemetry decode`` reads works here (journal, raw stream, run-log CSV), plus a
-run-log Parquet file. For a recorder journal each decoded row also gets the host time
+run-log Parquet file; a printf-CSV log with its column map (:mod:`telemetry.csvlog`),
+whose ``[sensors]`` facts the loaded log carries (:attr:`ReplayLog.sensors`). For a
+recorder journal each decoded row also gets the host time
 [s, UNIX] of the journal record that completed its frame, which is what the clock-drift
 fit (:mod:`telemetry.replay.align`) needs; for a journal of text lines (read with a
 column map, :mod:`telemetry.textlog`) the time of the record that completed its line.
@@ -18,13 +20,14 @@ from typing import Any
 import numpy as np
 
 from telemetry import textlog
-from telemetry.csvlog import ColumnMap, CsvMapError
+from telemetry.csvlog import ColumnMap, CsvMapError, load_column_map
 from telemetry.decoder import StreamDecoder
 from telemetry.journal import EVENT, JournalSummary, is_journal, read_journal
 from telemetry.replay.calibration import Calibration, from_header
 from telemetry.sources import InputError, decode_file
 from telemetry.wire import HeaderInfo
 from twin import runlog
+from twin.params import Params
 
 
 @dataclass
@@ -46,6 +49,14 @@ class ReplayLog:
     calibration
         The level calibration the log's estimator used: from the header's parameters
         when it has them (:mod:`telemetry.replay.calibration`), else as given, else None.
+    sensors
+        The logging robot's sensor facts as dotted parameter names (a column map's
+        ``[sensors]``, and the header's encoder resolution), applied to the twin's
+        parameters by :meth:`sensor_params`.
+    logged
+        The run-log columns the source actually carried (a column map's targets), or
+        None when every column of the source's schema may hold data
+        (:func:`telemetry.replay.rebuild.logged_columns` then looks at the values).
     """
 
     rows: np.ndarray
@@ -54,10 +65,38 @@ class ReplayLog:
     decode: dict[str, Any] = field(default_factory=dict)
     path: str = "<memory>"
     calibration: Calibration | None = None
+    sensors: dict[str, Any] = field(default_factory=dict)
+    logged: frozenset[str] | None = None
 
     def __post_init__(self) -> None:
         if self.calibration is None:
             self.calibration = from_header(self.header)
+        if self.header is not None:  # the firmware's own word on its encoders
+            for key, name in (("enc_cpr_rw", "encoders.rw_counts_per_rev"),
+                              ("enc_cpr_whl", "encoders.wheel_counts_per_rev")):
+                if key in self.header.params and name not in self.sensors:
+                    self.sensors[name] = int(self.header.params[key])
+
+    def sensor_params(self, params: Params) -> tuple[Params, list[str]]:
+        """``params`` with this log's sensor facts applied, and one note per fact.
+
+        The facts describe the robot that made the log, so they win over the
+        parameters (Table I defaults or a ``--params`` file); a fact that changes a
+        value is noted with the value it replaced.
+
+        Raises
+        ------
+        ParameterError
+            A fact the parameters refuse (a header value out of range).
+        """
+        if not self.sensors:
+            return params, []
+        flat = params.flat()
+        out = params.replace(self.sensors)
+        facts = ", ".join(
+            f"{k} = {v!r}" + (f" (parameters had {flat[k]!r})" if flat.get(k) != v else "")
+            for k, v in self.sensors.items())
+        return out, [f"sensors: from the log: {facts}"]
 
     @property
     def has_truth(self) -> bool:
@@ -73,18 +112,43 @@ def from_table(rows: np.ndarray, host_s: np.ndarray | None = None,
     return ReplayLog(np.asarray(rows), host_s, calibration=calibration)
 
 
-def load_log(path: str | Path, columns: ColumnMap | None = None) -> ReplayLog:
-    """Read a log file of any supported kind; ``columns`` is the column map of a text log
-    (a printf CSV, or a journal of text lines).
+def load_log(path: str | Path, columns: ColumnMap | str | Path | None = None) -> ReplayLog:
+    """Read a log file of any supported kind.
+
+    Parameters
+    ----------
+    columns
+        The column map (parsed, or a TOML path) of a text log (a printf CSV, or a
+        journal of text lines); its ``[sensors]`` facts are kept on the log for any
+        kind of file.
 
     Raises
     ------
     InputError
-        Missing or unusable file, or one with no decodable sample.
+        Missing or unusable file, or one with no decodable sample; an unusable map.
     """
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such file")
+    cmap = _column_map(columns)
+    log = _load(path, cmap)
+    if cmap is not None:
+        log.sensors.update(cmap.sensor_overrides)
+    if not len(log.rows):
+        raise InputError(f"{path}: no decodable sample rows")
+    return log
+
+
+def _column_map(columns: ColumnMap | str | Path | None) -> ColumnMap | None:
+    if columns is None or isinstance(columns, ColumnMap):
+        return columns
+    try:
+        return load_column_map(columns)
+    except (CsvMapError, OSError) as exc:
+        raise InputError(str(exc)) from None
+
+
+def _load(path: Path, cmap: ColumnMap | None) -> ReplayLog:
     if path.suffix.lower() in (".parquet", ".pq"):
         from telemetry.output import read_parquet
 
@@ -96,29 +160,29 @@ def load_log(path: str | Path, columns: ColumnMap | None = None) -> ReplayLog:
     else:
         with path.open("rb") as fh:
             journal = is_journal(fh.read(16))
-        if journal and columns is not None and textlog.journal_content(path, columns) != "raw":
-            log = _load_text_journal(path, columns)
+        if journal and cmap is not None and textlog.journal_content(path, cmap) != "raw":
+            log = _load_text_journal(path, cmap)
         else:
-            log = _load_journal(path) if journal else _load_other(path, columns)
-    if not len(log.rows):
-        raise InputError(f"{path}: no decodable sample rows")
+            log = _load_journal(path) if journal else _load_other(path, cmap)
     return log
 
 
-def _load_text_journal(path: Path, columns: ColumnMap) -> ReplayLog:
+def _load_text_journal(path: Path, cmap: ColumnMap) -> ReplayLog:
     try:
-        got = textlog.read_text_journal(path, columns)
+        got = textlog.read_text_journal(path, cmap)
     except CsvMapError as exc:
         raise InputError(str(exc)) from None
     stats: dict[str, Any] = {"file": str(path), "kind": "journal", **got.stats.to_json(),
                              "journal": got.journal.to_json()}
-    return ReplayLog(got.rows, got.host_s, None, stats, str(path))
+    return ReplayLog(got.rows, got.host_s, None, stats, str(path),
+                     logged=frozenset(cmap.targets))
 
 
-def _load_other(path: Path, columns: ColumnMap | None) -> ReplayLog:
-    result = decode_file(path, column_map=columns)
+def _load_other(path: Path, cmap: ColumnMap | None) -> ReplayLog:
+    result = decode_file(path, column_map=cmap)
     header = result.headers[-1].info if result.headers else None
-    return ReplayLog(result.rows, None, header, result.to_json(), str(path))
+    logged = frozenset(cmap.targets) if cmap is not None and result.kind == "csv" else None
+    return ReplayLog(result.rows, None, header, result.to_json(), str(path), logged=logged)
 
 
 def _load_journal(path: Path) -> ReplayLog:
