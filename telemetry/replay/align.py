@@ -217,12 +217,27 @@ def estimate_drift(t_us: np.ndarray, host_s: np.ndarray | None,
     return Drift((1.0 / slope - 1.0) * 1e6, slope, float(h0 + res.intercept), len(keep_t))
 
 
-def contiguous_segments(t_us: np.ndarray, dt_us: int) -> list[slice]:
-    """Runs of rows whose time steps equal the control period (±1 %), as slices."""
+MAX_STEP_PERIODS = 1.5
+"""A time step of this many control periods or more ends a segment [-]."""
+
+
+def contiguous_segments(t_us: np.ndarray, dt_us: int, seq: np.ndarray | None = None
+                        ) -> list[slice]:
+    """Runs of consecutive control steps, as slices.
+
+    A segment ends where ``seq`` does not advance by exactly 1 (frames lost), or where
+    the time step is <= 0 (the clock stood or went back) or at least
+    :data:`MAX_STEP_PERIODS` control periods (a step was skipped: a zero-order hold of
+    one period no longer describes the duty). Timestamp jitter and single steps below
+    that (an 11 ms step of a 10 ms loop) do not split a log.
+    """
     t = np.asarray(t_us, dtype=np.int64)
     if len(t) == 0:
         return []
-    good = np.abs(np.diff(t) - dt_us) <= max(1, dt_us // 100)
+    d = np.diff(t)
+    good = (d > 0) & (d < MAX_STEP_PERIODS * dt_us)
+    if seq is not None:
+        good &= np.diff(np.asarray(seq, dtype=np.int64)) == 1
     cuts = np.flatnonzero(~good) + 1
     edges = [0, *cuts.tolist(), len(t)]
     return [slice(a, b) for a, b in itertools.pairwise(edges) if b > a]

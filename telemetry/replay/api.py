@@ -7,7 +7,11 @@
 * ``closed-loop`` (:mod:`telemetry.replay.closedloop`): the twin's own closed loop from
   the log's initial state, compared by envelopes and distributions.
 
-Every mode first aligns the log (:mod:`telemetry.replay.align`): the command-to-motion
+Every mode first applies the log's sensor facts to the parameters
+(:meth:`~telemetry.replay.logs.ReplayLog.sensor_params`), rebuilds the columns the log
+lacks from its raw measurements (:mod:`telemetry.replay.rebuild`), checks the result
+against the log's other signals (:mod:`telemetry.replay.consistency`) and refuses, in
+one line, a log it cannot use (:mod:`telemetry.replay.checks`). Then it aligns the log (:mod:`telemetry.replay.align`): the command-to-motion
 lag and the clock drift are metrics of every replay, and the aligned table's ``t_s`` is
 the drift-corrected time base.
 """
@@ -18,11 +22,15 @@ import math
 
 import numpy as np
 
-from telemetry.replay import align
+from dataclasses import dataclass
+
+from telemetry.replay import align, checks
 from telemetry.replay.logs import ReplayLog
 from telemetry.replay.metrics import Thresholds
+from telemetry.replay.rebuild import Rebuilt, rebuild
 from telemetry.replay.result import MODES, ReplayResult
-from twin.params import Params
+from twin import runlog
+from twin.params import ParameterError, Params
 
 
 class ReplayError(ValueError):
@@ -30,18 +38,79 @@ class ReplayError(ValueError):
 
 
 def encoder_cpr(params: Params, log: ReplayLog) -> int | None:
-    """Reaction wheel encoder counts per revolution: the parameters', else the header's."""
+    """Reaction wheel encoder counts per revolution: the log's sensor fact (its column
+    map's ``[sensors]`` or its header), else the parameters'."""
+    if "encoders.rw_counts_per_rev" in log.sensors:
+        return int(log.sensors["encoders.rw_counts_per_rev"])
     enc = getattr(params, "encoders", None)
-    if enc is not None:
-        return int(enc.rw_counts_per_rev)
-    if log.header is not None and "enc_cpr_rw" in log.header.params:
-        return int(log.header.params["enc_cpr_rw"])
-    return None
+    return int(enc.rw_counts_per_rev) if enc is not None else None
 
 
-def longest_segment(log: ReplayLog, params: Params) -> slice:
-    segs = align.contiguous_segments(log.rows["t_us"], params.timing.control_dt_us)
+def longest_segment(rows: np.ndarray, params: Params) -> slice:
+    """The longest run of consecutive control steps (:func:`align.contiguous_segments`)."""
+    segs = align.contiguous_segments(rows["t_us"], params.timing.control_dt_us, rows["seq"])
     return max(segs, key=lambda s: s.stop - s.start) if segs else slice(0, 0)
+
+
+@dataclass
+class Prepared:
+    """A log made ready for replay or fitting: parameters with its sensor facts, the
+    table with the missing columns rebuilt, and what was done (:func:`prepare`)."""
+
+    params: Params
+    rows: np.ndarray
+    rebuilt: Rebuilt
+    notes: list[str]
+    warnings: list[str]
+
+
+STATE_COLUMNS = {kind: [f"{kind}_{s}" for s in runlog.STATE_NAMES] for kind in ("true", "est")}
+
+
+def prepare(log: ReplayLog, params: Params, mode: str = "plant") -> Prepared:
+    """Sensor facts applied, columns rebuilt, consistency checked, log checked.
+
+    Raises
+    ------
+    ReplayError
+        A sensor fact the parameters refuse, a time base that cannot be replayed, or a
+        column the mode needs that is neither logged nor rebuildable.
+    """
+    from telemetry.replay import consistency
+
+    try:
+        params, notes = log.sensor_params(params)
+    except ParameterError as exc:
+        raise ReplayError(f"the log's sensor facts: {exc}") from None
+    problem = checks.time_problem(log.rows)
+    if problem:
+        raise ReplayError(problem)
+    rb = rebuild(log.rows, params, logged=log.logged, calibration=log.calibration)
+    rows = rb.rows
+    notes = [*notes, rb.columns_note(mode), *rb.notes]
+    if mode == "estimator":
+        need = [f"imu_{a}" for a in ("ax", "ay", "az", "gx", "gy")]
+        lacking = [c for c in need if c not in rb.logged]
+        if lacking:
+            raise ReplayError("estimator mode needs the raw IMU counts; the log lacks "
+                              + ", ".join(lacking))
+        compared = [c for c in STATE_COLUMNS["est"] if c in rb.logged]
+        if not compared:
+            raise ReplayError("estimator mode needs an onboard estimate to compare with "
+                              "(at least one est_* column in the log)")
+        columns = STATE_COLUMNS["est"]
+    elif log.has_truth:
+        columns = [*STATE_COLUMNS["true"], "duty_rw", "duty_wheel"]
+    else:
+        columns = [*STATE_COLUMNS["est"], "duty_rw", "duty_wheel"]
+    if mode == "closed-loop":
+        columns = [c for c in columns if not c.startswith("duty")]
+    problem = checks.non_finite_problem(rows, columns, rb, f"{mode} mode")
+    if problem:
+        raise ReplayError(problem)
+    agreement = consistency.check(rows, params, rb)
+    notes.append(agreement.note())
+    return Prepared(params, rows, rb, notes, agreement.warnings)
 
 
 def replay(log: ReplayLog, mode: str, params: Params | None = None,
@@ -67,10 +136,11 @@ def replay(log: ReplayLog, mode: str, params: Params | None = None,
         raise ReplayError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
     params = params or Params()
     thresholds = thresholds or Thresholds()
-    rows = log.rows
-    if not len(rows):
+    if not len(log.rows):
         raise ReplayError("the log has no rows")
-    seg = longest_segment(log, params)
+    prep = prepare(log, params, mode)
+    params, rows = prep.params, prep.rows
+    seg = longest_segment(rows, params)
     lag = align.estimate_lag(rows[seg], params, encoder_cpr=encoder_cpr(params, log))
     drift = align.estimate_drift(rows["t_us"], log.host_s)
     t_us = rows["t_us"].astype(np.int64)
@@ -78,7 +148,7 @@ def replay(log: ReplayLog, mode: str, params: Params | None = None,
     t_s = (t_us - t_us[0]) * 1e-6 * slope
     metrics = [thresholds.metric("align.lag_ms", lag.lag_ms, "ms"),
                thresholds.metric("align.drift_ppm", drift.ppm, "ppm")]
-    notes: list[str] = []
+    notes: list[str] = [*prep.notes, *(f"WARNING {w}" for w in prep.warnings)]
     if lag.note:
         notes.append(f"lag: {lag.note}")
     else:
@@ -97,25 +167,43 @@ def replay(log: ReplayLog, mode: str, params: Params | None = None,
         delay = lag.lag_us if apply_lag and math.isfinite(lag.lag_us) and lag.lag_us > 0 else 0.0
         if delay:
             notes.append(f"plant: duties delayed by the estimated lag, {delay / 1e3:.2f} ms")
-        m, table, n, pred = plantmode.run(rows, params, thresholds, t_s, delay_us=delay,
-                                          max_windows=max_windows,
-                                          calibration=log.calibration)
+        try:
+            m, table, n, pred = plantmode.run(rows, params, thresholds, t_s, delay_us=delay,
+                                              max_windows=max_windows,
+                                              calibration=log.calibration,
+                                              rebuilt=prep.rebuilt)
+        except plantmode.NoWindows as exc:
+            raise ReplayError(str(exc)) from None
         extra["prediction"] = pred
     elif mode == "estimator":
         from telemetry.replay import parity
 
         try:
-            m, table, n, ex = parity.run(rows, params, thresholds, t_s, controller=controller,
-                                         calibration=log.calibration)
+            m, table, n, ex = parity.run(
+                rows, params, thresholds, t_s, controller=controller,
+                calibration=prep.rebuilt.calibration,
+                compare=[s for s in runlog.STATE_NAMES if f"est_{s}" in prep.rebuilt.logged])
         except parity.ParityUnavailable as exc:
             raise ReplayError(str(exc)) from None
         extra.update(ex)
     else:
         from telemetry.replay import closedloop
 
-        m, table, n, ex = closedloop.run(rows, params, thresholds, t_s, controller=controller)
+        try:
+            m, table, n, ex = closedloop.run(rows, params, thresholds, t_s,
+                                             controller=controller,
+                                             sensed=_has_readings(prep.rebuilt))
+        except closedloop.ClosedLoopUnavailable as exc:
+            raise ReplayError(str(exc)) from None
         extra.update(ex)
     extra["lag"] = lag
+    extra["warnings"] = prep.warnings
     info = {"path": log.path, "rows": len(rows), "seconds": float(t_s[-1]) if len(t_s) else 0.0,
-            "has_truth": log.has_truth, "decode": log.decode}
+            "has_truth": log.has_truth, "decode": log.decode,
+            "columns": prep.rebuilt.columns_json(mode), "sensors": dict(log.sensors)}
     return ReplayResult(mode, metrics + m, lag, drift, table, notes + n, extra, info)
+
+
+def _has_readings(rb: Rebuilt) -> bool:
+    """Whether the log has the raw IMU readings a sensed twin loop is compared on."""
+    return {"imu_gx", "imu_gy", "imu_ax", "imu_ay", "imu_az"} <= rb.logged

@@ -3,8 +3,9 @@
 Two closed loops started alike drift apart sample by sample (noise, an unstable plant),
 so they are compared by envelopes and distributions (docs/paper-check.md): the twin runs
 its controller from the log's initial state (true if logged, else the onboard estimate)
-for the log's duration, with the sensed loop when the log has readings (its own seeded
-sensor noise) and the true-state loop otherwise. Disturbances a field log does not
+for the log's duration, with the sensed loop when the log has raw IMU readings (its own
+seeded sensor noise) and the true-state loop otherwise (a twin-made true-state table);
+the notes say which and why. A log whose initial state is not finite is refused. Disturbances a field log does not
 record cannot be replayed; a log made from a scenario should be compared with the same
 scenario in the twin.
 
@@ -68,11 +69,18 @@ def statistics(t_s: np.ndarray, x: np.ndarray, dt: float) -> dict[str, float]:
     return out
 
 
-def _twin_run(rows: np.ndarray, params: Params, controller: str, seconds: float
-              ) -> tuple[np.ndarray, str]:
-    x_ref, _ = reference_states(rows, params)
-    x0 = np.nan_to_num(x_ref[0])
-    sensed = bool(np.all(np.isfinite(runlog.states(rows[:1], "est"))))
+class ClosedLoopUnavailable(ValueError):
+    """The log cannot start a closed-loop comparison; the message is one line."""
+
+
+def _twin_run(rows: np.ndarray, params: Params, controller: str, seconds: float,
+              sensed: bool) -> tuple[np.ndarray, str]:
+    x_ref, kind = reference_states(rows, params)
+    x0 = x_ref[0]
+    if not np.all(np.isfinite(x0)):
+        bad = [s for s, v in zip(runlog.STATE_NAMES, x0, strict=True) if not math.isfinite(v)]
+        raise ClosedLoopUnavailable(f"closed-loop mode: the logged initial {kind} state is "
+                                    f"non-finite in {', '.join(bad)}")
     if sensed:
         from twin.loop import simulate
         from twin.scenario import Initial, Scenario
@@ -94,12 +102,23 @@ def _twin_run(rows: np.ndarray, params: Params, controller: str, seconds: float
 
 
 def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarray, *,
-        controller: str = "lqr") -> tuple[list[Metric], dict[str, np.ndarray], list[str],
-                                          dict[str, Any]]:
-    """Closed-loop mode: metrics, aligned table, notes, extras."""
+        controller: str = "lqr", sensed: bool | None = None
+        ) -> tuple[list[Metric], dict[str, np.ndarray], list[str], dict[str, Any]]:
+    """Closed-loop mode: metrics, aligned table, notes, extras.
+
+    ``sensed``: run the twin's sensed loop (the log has raw IMU readings) or its
+    true-state loop; default: sensed when the first row has a finite onboard estimate.
+
+    Raises
+    ------
+    ClosedLoopUnavailable
+        The initial state is not finite.
+    """
     dt = params.timing.control_dt
     seconds = len(rows) * dt
-    twin_rows, loop_kind = _twin_run(rows, params, controller, seconds)
+    if sensed is None:
+        sensed = bool(np.all(np.isfinite(runlog.states(rows[:1], "est"))))
+    twin_rows, loop_kind = _twin_run(rows, params, controller, seconds, sensed)
     x_log, kind = reference_states(rows, params)
     # compare like with like: the twin's run seen through the same reconstruction
     seen = twin_rows.copy()
@@ -123,9 +142,11 @@ def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarra
         metrics.append(thresholds.metric(f"closed_loop.{name}.rel_diff", rel, "-"))
     fell = len(twin_rows) < len(rows)
     metrics.append(thresholds.metric("closed_loop.twin_fell", float(fell), "-"))
-    notes = [f"closed loop: twin ({loop_kind} loop, controller {controller}) from the "
-             f"logged initial {kind} state for {seconds:.2f} s; compared on the {kind} "
-             "state by statistics, not sample by sample"]
+    why = ("the log has raw IMU readings" if sensed else
+           "the log has no raw IMU readings to compare a sensed loop with")
+    notes = [f"closed loop: twin ({loop_kind} loop, because {why}; controller "
+             f"{controller}) from the logged initial {kind} state for {seconds:.2f} s; "
+             f"compared on the {kind} state by statistics, not sample by sample"]
     n = len(rows)
     table: dict[str, np.ndarray] = {"t_s": t_s, "t_us": rows["t_us"].astype(np.int64),
                                     "seq": rows["seq"].astype(np.int64)}

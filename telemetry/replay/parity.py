@@ -21,12 +21,17 @@ The level calibration (:mod:`telemetry.replay.calibration`: from the log's heade
 the twin's own for a twin-made table) is applied first, as the onboard estimator did.
 
 Mismatch is reported per channel as max and RMS |twin - log| and the first row where
-it exceeds the channel's threshold.
+it exceeds the channel's threshold. Only the channels the log carried are compared (a
+firmware that logs its angles but no rates: the rates are rebuilt from the gyro to seed
+the filter, :mod:`telemetry.replay.rebuild`, and not compared). A twin value that is
+non-finite where the log's is finite makes the channel's max and RMS infinite: a filter
+that blew up never passes.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -67,8 +72,11 @@ def replay_estimator(rows: np.ndarray, params: Params, controller: str = "lqr",
         raise ParityUnavailable("empty log")
     x_log = runlog.states(rows, "est")
     if not np.all(np.isfinite(x_log[0])):
-        raise ParityUnavailable("the log has no onboard estimate (est_* are NaN): "
-                                "estimator replay needs a sensed log")
+        bad = [f"est_{s}" for s, v in zip(runlog.STATE_NAMES, x_log[0], strict=True)
+               if not math.isfinite(v)]
+        raise ParityUnavailable(f"the onboard estimate at row 0 is non-finite in "
+                                f"{', '.join(bad)} (neither logged nor rebuilt): "
+                                "estimator replay needs it to seed the filter")
     if init == "auto":
         init = "reset" if params.estimator.warmup_s == 0 else "log"
     est = Estimator(params)
@@ -94,28 +102,41 @@ def replay_estimator(rows: np.ndarray, params: Params, controller: str = "lqr",
 
 
 def parity_metrics(x_twin: np.ndarray, u_twin: np.ndarray, rows: np.ndarray,
-                   thresholds: Thresholds) -> tuple[list[Metric], list[str]]:
-    """max_abs, rms and first_divergence (row index, -1 none) per channel."""
+                   thresholds: Thresholds, compare: Sequence[str] | None = None
+                   ) -> tuple[list[Metric], list[str]]:
+    """max_abs, rms and first_divergence (row index, -1 none) per channel.
+
+    ``compare``: the state names whose logged estimate is compared (default all); the
+    duties are compared when logged (any finite value).
+    """
     out: list[Metric] = []
     notes: list[str] = []
     x_log = runlog.states(rows, "est")
     u_log = np.column_stack([rows[n] for n in runlog.INPUT_NAMES])
+    compare = runlog.STATE_NAMES if compare is None else tuple(compare)
     chans = [(f"estimator.{s}", x_twin[:, j], x_log[:, j], UNITS[s])
-             for j, s in enumerate(runlog.STATE_NAMES)]
+             for j, s in enumerate(runlog.STATE_NAMES) if s in compare]
     chans += [(f"controller.{s}", u_twin[:, j], u_log[:, j], "-")
-              for j, s in enumerate(runlog.INPUT_NAMES)]
+              for j, s in enumerate(runlog.INPUT_NAMES) if np.isfinite(u_log[:, j]).any()]
     for name, a, b, unit in chans:
+        logged = np.isfinite(b)
+        blown = logged & ~np.isfinite(a)
         d = np.abs(a - b)
         ok = np.isfinite(d)
-        mx = float(np.max(d[ok])) if ok.any() else math.nan
-        rms = float(np.sqrt(np.mean(d[ok] ** 2))) if ok.any() else math.nan
+        if blown.any():
+            mx = rms = math.inf
+            notes.append(f"{name}: the twin's value is non-finite in {int(blown.sum())} "
+                         f"rows, first at row {int(np.flatnonzero(blown)[0])}")
+        else:
+            mx = float(np.max(d[ok])) if ok.any() else math.nan
+            rms = float(np.sqrt(np.mean(d[ok] ** 2))) if ok.any() else math.nan
         m = thresholds.metric(f"{name}.max_abs", mx, unit)
         out.append(m)
         out.append(thresholds.metric(f"{name}.rms", rms, unit))
         tol = m.threshold
         first = -1
         if tol is not None:
-            over = np.flatnonzero(~(d <= tol))
+            over = np.flatnonzero(logged & ~(d <= tol))
             first = int(over[0]) if len(over) else -1
             if first >= 0:
                 notes.append(f"{name}: first beyond {tol:g} {unit} at row {first} "
@@ -139,11 +160,16 @@ def calibration_note(calibration: Calibration | None, params: Params) -> str:
 
 
 def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarray, *,
-        controller: str = "lqr", calibration: Calibration | None = None
+        controller: str = "lqr", calibration: Calibration | None = None,
+        compare: Sequence[str] | None = None
         ) -> tuple[list[Metric], dict[str, np.ndarray], list[str], dict[str, Any]]:
-    """Estimator mode: metrics, aligned table, notes, extras."""
+    """Estimator mode: metrics, aligned table, notes, extras (``compare``:
+    :func:`parity_metrics`)."""
     x, u, init = replay_estimator(rows, params, controller, calibration=calibration)
-    metrics, notes = parity_metrics(x, u, rows, thresholds)
+    metrics, notes = parity_metrics(x, u, rows, thresholds, compare)
+    if compare is not None and set(compare) != set(runlog.STATE_NAMES):
+        skipped = [s for s in runlog.STATE_NAMES if s not in compare]
+        notes.append("estimator: not compared (not in the log): " + ", ".join(skipped))
     prec = "float32" if params.estimator.float32 else "float64"
     notes.insert(0, f"estimator: {prec}, controller {controller}, "
                  + ("started from reset at row 0" if init == "reset" else

@@ -140,7 +140,7 @@ def window_starts(rows: np.ndarray, params: Params, steps: int, stride: int
         rows["duty_wheel"])
     starts: list[int] = []
     skipped = {"gap": 0, "non_finite": 0}
-    for seg in contiguous_segments(rows["t_us"], params.timing.control_dt_us):
+    for seg in contiguous_segments(rows["t_us"], params.timing.control_dt_us, rows["seq"]):
         n = seg.stop - seg.start
         if n <= steps:
             skipped["gap"] += 1

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from telemetry.replay import plant, sensorcmp
+from telemetry.replay import checks, plant, sensorcmp
 from telemetry.replay.calibration import Calibration
+from telemetry.replay.rebuild import Rebuilt
 from telemetry.replay.metrics import Metric, Thresholds, error_stats
 from twin import runlog
 from twin.params import Params
@@ -13,6 +14,10 @@ from twin.params import Params
 UNITS = {"rw_speed": "rad/s", "roll": "rad", "roll_rate": "rad/s",
          "wheel_speed": "rad/s", "pitch": "rad", "pitch_rate": "rad/s"}
 STAT_UNITS = {"rmse": None, "max": None, "bias": None, "fit_pct": "%"}
+
+
+class NoWindows(ValueError):
+    """Not one prediction window could be formed; the message says why."""
 
 
 def plant_metrics(pred: plant.PlantPrediction, thresholds: Thresholds,
@@ -84,14 +89,29 @@ def aligned_table(rows: np.ndarray, pred: plant.PlantPrediction, t_s: np.ndarray
 
 def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarray, *,
         delay_us: float = 0.0, max_windows: int | None = None, stride: int | None = None,
-        calibration: Calibration | None = None
+        calibration: Calibration | None = None, rebuilt: Rebuilt | None = None
         ) -> tuple[list[Metric], dict[str, np.ndarray], list[str], plant.PlantPrediction]:
     """Plant replay of a whole log: metrics, aligned table, notes, the raw prediction.
 
     ``calibration``: the log's level calibration, removed from the logged gyro counts in
-    the sensor comparison (:mod:`telemetry.replay.sensorcmp`)."""
+    the sensor comparison (:mod:`telemetry.replay.sensorcmp`). ``rebuilt``: what
+    :func:`telemetry.replay.rebuild.rebuild` did to ``rows`` (for the reason when no
+    window can be formed).
+
+    Raises
+    ------
+    NoWindows
+        Not one window: the message names the short segments or the non-finite column.
+    """
     pred = plant.predict(rows, params, delay_us=delay_us, max_windows=max_windows,
                          stride=stride)
+    if not len(pred.starts):
+        from telemetry.replay.rebuild import logged_columns
+
+        rb = rebuilt if rebuilt is not None else Rebuilt(rows, logged_columns(rows))
+        x_ref, _ = plant.reference_states(rows, params)
+        raise NoWindows(checks.no_window_problem(rows, params, x_ref,
+                                                 pred.predicted.shape[1] - 1, rb))
     notes = [f"plant: {len(pred.starts)} windows of {max(plant.HORIZONS_MS)} ms, restarted "
              f"from the logged {pred.reference_kind} state; "
              f"{pred.simulated_s / pred.wall_s if pred.wall_s else float('inf'):.1f}x real "

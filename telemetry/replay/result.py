@@ -62,7 +62,8 @@ class ReplayResult:
         raise KeyError(name)
 
     def to_json(self) -> dict[str, Any]:
-        """The ``--json`` contract: mode, passed, lag_ms, metrics, and more."""
+        """The ``--json`` contract: mode, passed, lag_ms, metrics, notes, ``columns``
+        (``{"used": [...], "rebuilt": [...]}``), consistency ``warnings``, and more."""
         lag_ms = self.lag.lag_ms
         return {
             "mode": self.mode,
@@ -72,5 +73,7 @@ class ReplayResult:
             "failed": [m.name for m in self.failed],
             "metrics": [m.to_json() for m in self.metrics],
             "notes": self.notes,
+            "columns": self.log_info.get("columns", {"used": [], "rebuilt": []}),
+            "warnings": list(self.extra.get("warnings", [])),
             "log": self.log_info,
         }
