@@ -11,18 +11,18 @@ Every mode first applies the log's sensor facts to the parameters
 (:meth:`~telemetry.replay.logs.ReplayLog.sensor_params`), rebuilds the columns the log
 lacks from its raw measurements (:mod:`telemetry.replay.rebuild`), checks the result
 against the log's other signals (:mod:`telemetry.replay.consistency`) and refuses, in
-one line, a log it cannot use (:mod:`telemetry.replay.checks`). Then it aligns the log (:mod:`telemetry.replay.align`): the command-to-motion
-lag and the clock drift are metrics of every replay, and the aligned table's ``t_s`` is
-the drift-corrected time base.
+one line, a log it cannot use (:mod:`telemetry.replay.checks`). Then it aligns the log
+(:mod:`telemetry.replay.align`): the command-to-motion lag and the clock drift are
+metrics of every replay, and the aligned table's ``t_s`` is the drift-corrected time
+base.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
-
-from dataclasses import dataclass
 
 from telemetry.replay import align, checks
 from telemetry.replay.logs import ReplayLog

@@ -5,9 +5,9 @@ so they are compared by envelopes and distributions (docs/paper-check.md): the t
 its controller from the log's initial state (true if logged, else the onboard estimate)
 for the log's duration, with the sensed loop when the log has raw IMU readings (its own
 seeded sensor noise) and the true-state loop otherwise (a twin-made true-state table);
-the notes say which and why. A log whose initial state is not finite is refused. Disturbances a field log does not
-record cannot be replayed; a log made from a scenario should be compared with the same
-scenario in the twin.
+the notes say which and why. A log whose initial state is not finite is refused.
+Disturbances a field log does not record cannot be replayed; a log made from a scenario
+should be compared with the same scenario in the twin.
 
 Statistics, each on the log and on the twin, and their relative difference
 ``|twin - log| / max(|log|, floor)``:

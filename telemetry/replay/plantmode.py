@@ -6,8 +6,8 @@ import numpy as np
 
 from telemetry.replay import checks, plant, sensorcmp
 from telemetry.replay.calibration import Calibration
-from telemetry.replay.rebuild import Rebuilt
 from telemetry.replay.metrics import Metric, Thresholds, error_stats
+from telemetry.replay.rebuild import Rebuilt
 from twin import runlog
 from twin.params import Params
 

@@ -70,9 +70,8 @@ def logged_columns(rows: np.ndarray, known: Collection[str] | None = None) -> fr
     out = {"t_us", "seq"}
     for c in runlog.COLUMNS:
         v = rows[c.name]
-        if c.dtype.startswith("f") and np.isfinite(v).any():
-            out.add(c.name)
-        elif c.dtype.startswith("i") and len(v) and np.any(v != 0):
+        floats = c.dtype.startswith("f")
+        if (floats and np.isfinite(v).any()) or (not floats and np.any(v != 0)):
             out.add(c.name)
     return frozenset(out)
 

@@ -46,14 +46,14 @@ def firmware_lines(rows: np.ndarray) -> list[str]:
     """The run as the firmware's printf CSV lines (a header line first)."""
     lines = [",".join(HEADER)]
     for r in rows:
-        duty = [int(round(float(r[k]) * PWM_FULL)) for k in ("duty_rw", "duty_wheel")]
+        duty = [round(float(r[k]) * PWM_FULL) for k in ("duty_rw", "duty_wheel")]
         lines.append(",".join([
             str(int(r["t_us"]) // 1000),
             f"{np.degrees(r['est_roll']):.4f}", f"{np.degrees(r['est_pitch']):.4f}",
             str(int(r["imu_gx"])), str(-int(r["imu_gy"])),  # y gyro mounted flipped
             str(int(r["imu_ax"])), str(int(r["imu_ay"])), str(int(r["imu_az"])),
             str(int(r["enc_rw"])), str(int(r["enc_wheel"])),
-            str(duty[0]), str(duty[1]), str(int(round(float(r["battery_v"]) * 1000))),
+            str(duty[0]), str(duty[1]), str(round(float(r["battery_v"]) * 1000)),
         ]))
     return lines
 
