@@ -225,11 +225,13 @@ def contiguous_segments(t_us: np.ndarray, dt_us: int, seq: np.ndarray | None = N
                         ) -> list[slice]:
     """Runs of consecutive control steps, as slices.
 
-    A segment ends where ``seq`` does not advance by exactly 1 (frames lost), or where
-    the time step is <= 0 (the clock stood or went back) or at least
-    :data:`MAX_STEP_PERIODS` control periods (a step was skipped: a zero-order hold of
-    one period no longer describes the duty). Timestamp jitter and single steps below
-    that (an 11 ms step of a 10 ms loop) do not split a log.
+    A segment ends where the time step is <= 0 (the clock stood or went back) or at
+    least :data:`MAX_STEP_PERIODS` control periods (a lost row, or a step the loop
+    skipped: either way a zero-order hold of one period no longer describes the duty),
+    or where ``seq`` does not advance (a firmware restart or a repeated row).
+    Timestamp jitter and single steps below that (an 11 ms step of a 10 ms loop) do not
+    split a log, nor does a seq step above 1 at a regular time step: a firmware whose
+    seq counts every frame, headers included, steps it by 2 after each header.
     """
     t = np.asarray(t_us, dtype=np.int64)
     if len(t) == 0:
@@ -237,7 +239,7 @@ def contiguous_segments(t_us: np.ndarray, dt_us: int, seq: np.ndarray | None = N
     d = np.diff(t)
     good = (d > 0) & (d < MAX_STEP_PERIODS * dt_us)
     if seq is not None:
-        good &= np.diff(np.asarray(seq, dtype=np.int64)) == 1
+        good &= np.diff(np.asarray(seq, dtype=np.int64)) > 0
     cuts = np.flatnonzero(~good) + 1
     edges = [0, *cuts.tolist(), len(t)]
     return [slice(a, b) for a, b in itertools.pairwise(edges) if b > a]

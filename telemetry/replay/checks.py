@@ -57,8 +57,8 @@ def no_window_problem(rows: np.ndarray, params: Params, state: np.ndarray, steps
     window_ms = steps * dt_us / 1000
     if longest <= steps:
         return (f"no usable window: the longest contiguous segment has {longest} rows, "
-                f"a {window_ms:g} ms window needs {steps + 1} (segments split where seq "
-                "jumps or the time step is <= 0 or >= 1.5 control periods)")
+                f"a {window_ms:g} ms window needs {steps + 1} (segments split where the time "
+                "step is <= 0 or >= 1.5 control periods, or seq does not advance)")
     names = [*(f"reference {s}" for s in runlog.STATE_NAMES), "duty_rw", "duty_wheel"]
     values = np.column_stack([state, rows["duty_rw"], rows["duty_wheel"]])
     bad = ~np.isfinite(values)

@@ -83,8 +83,9 @@ def test_calibration_travels_in_the_header(tmp_path):
 
 
 def test_true_state_log_has_no_estimate():
+    # a true-state log has neither raw readings nor an estimate: refused, naming them
     rows = simulate(Params(), seconds=0.2, sensors="truth").rows
-    with pytest.raises(ReplayError, match="no onboard estimate"):
+    with pytest.raises(ReplayError, match="needs the raw IMU counts; the log lacks imu_ax"):
         replay(from_table(rows), "estimator", Params())
 
 
