@@ -78,6 +78,10 @@ class FitResult:
     wall_s: float
     message: str
     notes: list[str] = field(default_factory=list)
+    columns: dict[str, list[str]] = field(default_factory=dict)
+    """``{"used": [...], "rebuilt": [...]}``: the log's columns the fit read and rebuilt."""
+    warnings: list[str] = field(default_factory=list)
+    """Consistency warnings (:mod:`telemetry.replay.consistency`)."""
 
     def to_json(self) -> dict[str, Any]:
         """``{"params": {NAME: {"value", "stderr", "nominal"}}, ...}``."""
@@ -90,6 +94,8 @@ class FitResult:
             "wall_s": self.wall_s,
             "message": self.message,
             "notes": self.notes,
+            "columns": self.columns,
+            "warnings": self.warnings,
         }
 
     def to_toml(self) -> str:
@@ -141,16 +147,26 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
     Raises
     ------
     FitError
-        Unknown or non-numeric parameter, or too few usable windows.
+        Unknown or non-numeric parameter, too few usable windows (the message says
+        why), or a log the plant replay cannot use.
+
+    The log is prepared as for the plant replay
+    (:func:`telemetry.replay.api.prepare`): its sensor facts applied to ``params``,
+    missing columns rebuilt from its raw measurements, its signals checked against each
+    other; the notes say which columns were used and which rebuilt.
     """
     # Heavy imports here, so that ``telemetry --help`` and ``ports`` start fast.
     from scipy.optimize import least_squares
 
-    from telemetry.replay import plant
-    from telemetry.replay.api import ReplayError
+    from telemetry.replay import checks, plant
+    from telemetry.replay.api import ReplayError, prepare
     from twin.simulation import Simulation
 
-    base = params or Params()
+    try:
+        prep = prepare(log, params or Params(), "plant")
+    except ReplayError as exc:
+        raise FitError(str(exc)) from None
+    base = prep.params
     flat = base.flat()
     free = list(dict.fromkeys(free))
     if not free:
@@ -166,15 +182,17 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
             raise FitError(f"{name}: not a non-zero real parameter, cannot be fitted")
     nominal = np.array([flat[n] for n in free], dtype=float)
     steps = max(1, round(horizon_ms * 1000 / base.timing.control_dt_us))
-    starts, _ = plant.window_starts(log.rows, base, steps, steps)
+    rows = prep.rows
+    starts, _ = plant.window_starts(rows, base, steps, steps)
+    x_ref, kind = plant.reference_states(rows, base)
+    if not len(starts):
+        raise FitError(checks.no_window_problem(rows, base, x_ref, steps, prep.rebuilt))
     if len(starts) < 3:
         raise FitError(f"only {len(starts)} usable windows of {horizon_ms} ms (need 3)")
     if len(starts) > windows:
         starts = starts[np.unique(np.linspace(0, len(starts) - 1, windows).round().astype(int))]
-    x_ref, kind = plant.reference_states(log.rows, base)
     scale = np.nanstd(x_ref, axis=0)
     scale[~(scale > 0)] = 1.0
-    rows = log.rows
     sims: dict[tuple[Any, ...], Simulation] = {}
     evaluations = 0
 
@@ -228,7 +246,8 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
     estimates = [Estimate(n, float(v), float(s), float(nom), float(si))
                  for n, v, s, nom, si in zip(free, theta * nominal, se, nominal, se_iid,
                                              strict=True)]
-    notes = [f"{n_w} windows of {horizon_ms} ms, scored on the logged {kind} state"]
+    notes = [*prep.notes, *(f"WARNING {w}" for w in prep.warnings),
+             f"{n_w} windows of {horizon_ms} ms, scored on the logged {kind} state"]
     if "robot.rw_inertia" in free and "robot.body_rw_pitch_inertia" not in free:
         notes.append("robot.body_rw_pitch_inertia follows robot.rw_inertia by half its "
                      "change (body link's own moment fixed)")
@@ -239,7 +258,8 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
         notes.append("at a bound (estimate not trustworthy): " + ", ".join(at_bound))
     fitted = apply(base, free, theta * nominal)
     return FitResult(estimates, fitted, 0.5 * float(r0 @ r0), float(res.cost), n_w,
-                     evaluations, wall, str(res.message), notes)
+                     evaluations, wall, str(res.message), notes,
+                     prep.rebuilt.columns_json("plant"), prep.warnings)
 
 
 make_callable(__name__)  # telemetry.fit(...) is telemetry.api.fit (telemetry/frontdoor.py)

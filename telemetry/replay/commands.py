@@ -97,6 +97,8 @@ def cmd_fit(args: argparse.Namespace) -> int:
     else:
         for e in result.estimates:
             print(f"{e.name} = {e.value:.6g} +- {e.stderr:.2g}  (nominal {e.nominal:.6g})")
+        for note in result.notes:
+            print(f"  {note}", file=sys.stderr)
         print(f"fit: cost {result.cost_nominal:.4g} -> {result.cost:.4g}, "
               f"{result.evaluations} evaluations, {result.wall_s:.1f} s; wrote {out}",
               file=sys.stderr)

@@ -215,7 +215,9 @@ def rebuild(rows: np.ndarray, params: Params, *, logged: Collection[str] | None 
             level = np.zeros(2)
             if set(_ACCEL) <= have and {"est_roll", "est_pitch"} <= have:
                 ang = np.column_stack([rows["est_roll"], rows["est_pitch"]]).astype(float)
-                level = np.nanmean(_accel_tilt(rows, params) - ang, axis=0)
+                diff = _accel_tilt(rows, params) - ang
+                ok = np.all(np.isfinite(diff), axis=1)
+                level = diff[ok].mean(axis=0) if ok.any() else level
             result.calibration = Calibration(level, offset, "estimated")
     if {"est_roll", "est_pitch"} - have and gyro_ok and set(_ACCEL) <= have:
         angles = _estimator_angles(rows, params, result.calibration)
@@ -238,21 +240,22 @@ def rebuild(rows: np.ndarray, params: Params, *, logged: Collection[str] | None 
     missing = [c for c in need if c not in result.rebuilt]
     if missing:
         result.notes.append("cannot rebuild " + ", ".join(missing) + " (no "
-                            + _sources(missing) + " in the log)")
+                            + _sources(missing, have) + " in the log)")
     return result
 
 
-def _sources(missing: list[str]) -> str:
-    parts = []
+def _sources(missing: list[str], have: frozenset[str]) -> str:
+    """The raw columns the missing ones would be rebuilt from and the log lacks."""
+    needed: list[str] = []
     if any(c.endswith("_rate") for c in missing):
-        parts.append("imu_gx/imu_gy")
+        needed += list(_GYRO)
     if "est_roll" in missing or "est_pitch" in missing:
-        parts.append("onboard angle or imu_ax/ay/az with imu_gx/gy")
+        needed += [*_ACCEL, *_GYRO]
     if "est_rw_speed" in missing:
-        parts.append("enc_rw")
+        needed.append("enc_rw")
     if "est_wheel_speed" in missing:
-        parts.append("enc_wheel")
-    return ", ".join(parts)
+        needed.append("enc_wheel")
+    return ", ".join(c for c in dict.fromkeys(needed) if c not in have)
 
 
 def _estimator_angles(rows: np.ndarray, params: Params, calibration: Calibration | None
