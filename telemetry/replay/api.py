@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from telemetry.replay import align, checks
+from telemetry.replay.consistency import Consistency
 from telemetry.replay.logs import ReplayLog
 from telemetry.replay.metrics import Thresholds
 from telemetry.replay.rebuild import Rebuilt, rebuild
@@ -61,7 +62,12 @@ class Prepared:
     rows: np.ndarray
     rebuilt: Rebuilt
     notes: list[str]
-    warnings: list[str]
+    consistency: Consistency
+
+    @property
+    def warnings(self) -> list[str]:
+        """The consistency check's warnings (wrong sign, scale or resolution)."""
+        return self.consistency.warnings
 
 
 STATE_COLUMNS = {kind: [f"{kind}_{s}" for s in runlog.STATE_NAMES] for kind in ("true", "est")}
@@ -110,7 +116,7 @@ def prepare(log: ReplayLog, params: Params, mode: str = "plant") -> Prepared:
         raise ReplayError(problem)
     agreement = consistency.check(rows, params, rb)
     notes.append(agreement.note())
-    return Prepared(params, rows, rb, notes, agreement.warnings)
+    return Prepared(params, rows, rb, notes, agreement)
 
 
 def replay(log: ReplayLog, mode: str, params: Params | None = None,

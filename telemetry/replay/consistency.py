@@ -16,19 +16,24 @@ other, each pair by the scale ratio ``k`` that least squares fits between them
   law of eq. 15 with the eq. 1 low-pass, ``J_r (θ̈r + φ̈) = G u_f − D θ̇r``
   (``G = K_t V / R``, ``D = K_t K_e / R + B_v``; :mod:`telemetry.replay.align`). With the
   encoder speed ``v`` at the assumed resolution and ``θ̇r = k v``:
-  ``k (J_r v̇ + D v) = G u_f − J_r φ̈``. The encoder is the only signal here whose scale
-  the log cannot check from another measurement, so this uses the nominal model; a
-  robot that differs from it moves ``k`` by about its relative error in J_r.
+  ``k (J_r v̇ + D v) = G u_f − J_r φ̈``. No other measurement fixes the encoder's scale,
+  so this uses the nominal model; a robot that differs from it moves ``k`` (below).
 * **accelerometer sign**: upright, ``imu_az`` reads +1 g; the accelerometer tilt
   against the logged angle has a positive slope.
 
 Bound :data:`RATIO_BOUND`: ``|k − 1|`` above it warns. The mistakes this is for are
 large: a sign (k ≈ −1), the next gyro full scale (k = 2 or 1/2), an encoder counted
-×1/×2/×4 or through another gearbox (1320 vs 1000 counts per turn: k = 1.32). Gyro
-scale tolerance (3 %) and a robot whose reaction wheel is 20 % heavier than the model
-(k ≈ 0.85, the threshold calibration's "changed robot") stay inside it. A warning names
-the likely cause: ``k < 0``: the sign; ``k`` near a factor: the resolution or scale,
-with the value that would make ``k = 1``.
+×1/×2/×4 or through another gearbox (1320 assumed for a 1000-count encoder: k = 1.30
+measured). What a correct log gives stays well inside it: on the twin's own sensed logs
+(4 s, seeds 1 and 2, ``tests/telemetry/test_replay_firmware.py`` has the firmware-CSV
+case) gyro/angle ratios 1.07–1.09 (the estimate's accelerometer corrections, the ±3 %
+gyro scale tolerance), ``enc_rw/motor`` 0.995 for the nominal robot, 1.00 with a 20 %
+heavier reaction wheel (the inertia term hardly weighs: back-EMF damping dominates the
+fit) and 1.09 with that wheel and 60 % more motor friction (``D`` up 9.5 %), the largest
+changed robot the threshold calibration must detect. An encoder resolution wrong by less
+than about 20 % is therefore not caught here. A warning names the likely cause:
+``k < 0``: the sign; otherwise the resolution or scale, with the value that makes
+``k = 1``.
 """
 
 from __future__ import annotations
