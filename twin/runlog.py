@@ -18,6 +18,11 @@ pitch          ψ       pitch angle about the wheel axle y [rad]
 pitch_rate     ψ̇       pitch rate [rad/s]
 =============  ======  ==========================================================
 
+Axes and signs (body x forward, y along the axle, z up; roll about x, pitch about y;
+gyro and accelerometer in the body axes, ``imu_az`` = +1 g upright; encoders relative to
+the body; positive duty, positive joint torque) are tabulated in
+docs/telemetry-format.md, section 9.1.
+
 Columns a source cannot know are NaN (the robot has no true state; the twin has no
 loop-overrun counter unless it models one); integer columns the source lacks are 0.
 """

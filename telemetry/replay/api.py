@@ -176,7 +176,7 @@ def replay(log: ReplayLog, mode: str, params: Params | None = None,
         try:
             m, table, n, pred = plantmode.run(rows, params, thresholds, t_s, delay_us=delay,
                                               max_windows=max_windows,
-                                              calibration=log.calibration,
+                                              calibration=prep.rebuilt.calibration,
                                               rebuilt=prep.rebuilt)
         except plantmode.NoWindows as exc:
             raise ReplayError(str(exc)) from None

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import warnings
 from typing import Any
 
 EXIT_THRESHOLD = 4
@@ -51,9 +52,11 @@ def cmd_replay(args: argparse.Namespace) -> int:
     params = _params(args.params)
     log = _log(args.log, args.columns)
     try:
-        result = replay(log, args.mode, params, thresholds=thresholds,
-                        apply_lag=args.apply_lag, max_windows=args.max_windows,
-                        controller=args.controller)
+        with warnings.catch_warnings():  # non-finite values are reported as metrics
+            warnings.simplefilter("ignore", RuntimeWarning)
+            result = replay(log, args.mode, params, thresholds=thresholds,
+                            apply_lag=args.apply_lag, max_windows=args.max_windows,
+                            controller=args.controller)
     except ReplayError as exc:
         raise CliError(str(exc)) from None
     result.write_report(args.out)
@@ -83,7 +86,8 @@ def cmd_fit(args: argparse.Namespace) -> int:
     log = _log(args.log, args.columns)
     try:
         with progress_bar(None, desc="fit", unit="evaluation",
-                          enabled=not args.no_progress) as bar:
+                          enabled=not args.no_progress) as bar, warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # non-finite values are reported
             result = fit(log, args.free, params, windows=args.windows,
                          horizon_ms=args.horizon_ms,
                          on_evaluation=None if bar.disable else lambda n: bar.update(1))

@@ -140,7 +140,8 @@ def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarra
         readings = (logged, twin)
         notes.append("sensors: twin gyro (body rates x nominal scale) and encoder "
                      "increments vs the logged raw readings; gyro "
-                     + ("corrected by the log's zero-rate offsets" if calibration is not None
+                     + (f"corrected by the zero-rate offsets ({calibration.source})"
+                           if calibration is not None
                         else "uncorrected (no calibration known: offsets show as bias)"))
     return metrics, aligned_table(rows, pred, t_s, params, readings), notes, pred
 

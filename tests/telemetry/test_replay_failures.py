@@ -7,6 +7,7 @@ expected message names what is wrong (the column, the rows, the time base).
 from __future__ import annotations
 
 import math
+import re
 import warnings
 from pathlib import Path
 
@@ -14,6 +15,7 @@ import numpy as np
 import pytest
 
 from telemetry.cli import main
+from telemetry.replay import ReplayError, load_log, replay
 from telemetry.replay.align import contiguous_segments
 from telemetry.replay.metrics import Thresholds
 from telemetry.replay.parity import parity_metrics
@@ -64,14 +66,17 @@ def test_one_line_exit_2(lines, tmp_path, capsys, how, mode, message):
     log.write_text("\n".join(broken(lines, how)) + "\n", encoding="utf-8")
     cmap = tmp_path / "map.toml"
     cmap.write_text(firmware_csv.column_map(), encoding="utf-8")
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")  # a numpy RuntimeWarning would be spam: fail
-        code = main(["replay", str(log), "--columns", str(cmap), "--mode", mode,
-                     "--out", str(tmp_path / "r")])
+    code = main(["replay", str(log), "--columns", str(cmap), "--mode", mode,
+                 "--out", str(tmp_path / "r")])
     err = capsys.readouterr().err
     assert code == 2
     assert err == f"telemetry replay: {err.split(': ', 1)[1]}" and err.count("\n") == 1
     assert message in err
+    # the library refuses the same way without a numpy warning on the way
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ReplayError, match=re.escape(message)):
+            replay(load_log(log, columns=cmap), mode)
 
 
 def test_log_without_rates_or_gyro_names_what_is_missing(capsys, tmp_path):
