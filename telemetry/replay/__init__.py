@@ -17,6 +17,8 @@ from telemetry.frontdoor import make_callable
 _EXPORTS = {
     "ReplayError": "telemetry.replay.api",
     "replay": "telemetry.replay.api",
+    "prepare": "telemetry.replay.api",
+    "Prepared": "telemetry.replay.api",
     "ReplayLog": "telemetry.replay.logs",
     "from_table": "telemetry.replay.logs",
     "load_log": "telemetry.replay.logs",

@@ -28,7 +28,7 @@ from telemetry.replay import align, checks
 from telemetry.replay.consistency import Consistency
 from telemetry.replay.logs import ReplayLog
 from telemetry.replay.metrics import Thresholds
-from telemetry.replay.rebuild import Rebuilt, rebuild
+from telemetry.replay.rebuild import Rebuilt, logged_columns, rebuild
 from telemetry.replay.result import MODES, ReplayResult
 from twin import runlog
 from twin.params import ParameterError, Params
@@ -91,7 +91,10 @@ def prepare(log: ReplayLog, params: Params, mode: str = "plant") -> Prepared:
     problem = checks.time_problem(log.rows)
     if problem:
         raise ReplayError(problem)
-    rb = rebuild(log.rows, params, logged=log.logged, calibration=log.calibration)
+    if mode == "estimator" or not log.has_truth:
+        rb = rebuild(log.rows, params, logged=log.logged, calibration=log.calibration)
+    else:  # restarted from and scored on the logged true state: nothing to rebuild
+        rb = Rebuilt(log.rows, logged_columns(log.rows, log.logged), calibration=log.calibration)
     rows = rb.rows
     notes = [*notes, rb.columns_note(mode), *rb.notes]
     if mode == "estimator":

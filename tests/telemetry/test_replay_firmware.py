@@ -209,3 +209,22 @@ def test_angles_rebuilt_by_the_twin_estimator_when_not_logged(run):
     # of such runs is 0.3 deg RMS; the missing level calibration adds its offset)
     err = np.abs(rb.rows["est_roll"][100:] - run["est_roll"][100:])
     assert np.max(err) < math.radians(1.0)
+
+
+def test_one_late_timestamp_does_not_split_the_log(logs, tmp_path):
+    from telemetry.replay import plant
+
+    log_path, map_path = logs["right"]
+    lines = log_path.read_text().splitlines()
+    cells = lines[200].split(",")
+    cells[0] = str(int(cells[0]) + 1)  # an 11 ms step, then a 9 ms one; seq consecutive
+    lines[200] = ",".join(cells)
+    late = tmp_path / "late.csv"
+    late.write_text("\n".join(lines) + "\n")
+    counts = []
+    for path in (log_path, late):
+        prep = prepare(load_log(path, columns=map_path), Params())
+        starts, skipped = plant.window_starts(prep.rows, prep.params, 20, 20)
+        counts.append((len(starts), skipped["gap"]))
+    # expected: the same windows as the clean log (400 rows: starts 0, 20, ..., 360)
+    assert counts[0] == counts[1] == (19, 0)
