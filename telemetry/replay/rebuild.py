@@ -221,6 +221,9 @@ def rebuild(rows: np.ndarray, params: Params, *, logged: Collection[str] | None 
             result.calibration = Calibration(level, offset, "estimated")
     if {"est_roll", "est_pitch"} - have and gyro_ok and set(_ACCEL) <= have:
         angles = _estimator_angles(rows, params, result.calibration)
+        if calibration is None:
+            result.notes.append("angles rebuilt without the robot's level calibration: "
+                                "they carry its accelerometer's level offset")
         for j, name in enumerate(("roll", "pitch")):
             if est[name] not in have:
                 out[est[name]] = angles[:, j]
