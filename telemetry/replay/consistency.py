@@ -23,17 +23,19 @@ other, each pair by the scale ratio ``k`` that least squares fits between them
 
 Bound :data:`RATIO_BOUND`: ``|k − 1|`` above it warns. The mistakes this is for are
 large: a sign (k ≈ −1), the next gyro full scale (k = 2 or 1/2), an encoder counted
-×1/×2/×4 or through another gearbox (1320 assumed for a 1000-count encoder: k = 1.30
-measured). What a correct log gives stays well inside it: on the twin's own sensed logs
-(4 s, seeds 1 and 2, ``tests/telemetry/test_replay_firmware.py`` has the firmware-CSV
-case) gyro/angle ratios 1.07–1.09 (the estimate's accelerometer corrections, the ±3 %
-gyro scale tolerance), ``enc_rw/motor`` 0.995 for the nominal robot, 1.00 with a 20 %
-heavier reaction wheel (the inertia term hardly weighs: back-EMF damping dominates the
-fit) and 1.09 with that wheel and 60 % more motor friction (``D`` up 9.5 %), the largest
-changed robot the threshold calibration must detect. An encoder resolution wrong by less
-than about 20 % is therefore not caught here. A warning names the likely cause:
-``k < 0``: the sign; otherwise the resolution or scale, with the value that makes
-``k = 1``.
+×1/×2/×4 or through another gearbox (1320 assumed for a 1000-count encoder: k = 1.31
+measured). What a correct log gives stays well inside it (each ratio is printed in the
+replay's ``consistency:`` line): the firmware CSV of ``tests/telemetry/
+test_replay_firmware.py`` gyro/angle 1.09 and 1.06, encoder 0.99; the shipped example
+journal (``telemetry replay examples/logs/perturbed-rw-inertia.journal --mode plant``,
+a 15 % heavier wheel with backlash and a 2 °/s gyro bias spread) 1.11, 1.07 and 1.00. The
+gyro ratios exceed 1 by the estimate's accelerometer corrections and the ±3 % gyro scale
+tolerance. The encoder ratio follows the motor's damping, which dominates the fit: a
+20 % heavier wheel with 60 % more friction (``D`` up 9.5 %, the largest changed robot the
+threshold calibration must detect) raises it by that factor, to about 1.09 (same test
+file). An encoder resolution wrong by less than about 20 % is therefore not caught
+here. A warning names the likely cause: ``k < 0``: the sign; otherwise the resolution
+or scale, with the value that makes ``k = 1``.
 """
 
 from __future__ import annotations

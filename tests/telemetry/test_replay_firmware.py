@@ -228,3 +228,31 @@ def test_one_late_timestamp_does_not_split_the_log(logs, tmp_path):
         counts.append((len(starts), skipped["gap"]))
     # expected: the same windows as the clean log (400 rows: starts 0, 20, ..., 360)
     assert counts[0] == counts[1] == (19, 0)
+
+
+def test_encoder_ratio_follows_the_motor_damping_of_a_changed_robot():
+    """A robot that differs from the model moves the encoder ratio, but within the bound.
+
+    Expected: the motor-law fit is dominated by the damping term D = K_t K_e / R + B_v
+    (back-EMF), so 60 % more viscous friction (B_v 0.1 -> 0.16 N m s/rad, D +9.5 %)
+    raises k by about D's ratio, 1.095, and a 20 % heavier wheel hardly at all;
+    tolerance 0.03 for the inertia term's share. Both stay inside the warning bound
+    (the changed robot is the largest the threshold calibration must detect).
+    """
+    from telemetry.replay.consistency import RATIO_BOUND
+    from twin.loop import simulate
+
+    base = Params()
+    jr, jb = base.robot.rw_inertia, base.robot.body_rw_pitch_inertia
+    changed = base.replace({"robot.rw_inertia": 1.2 * jr,
+                            "robot.body_rw_pitch_inertia": jb + 0.1 * jr,
+                            "motor_rw.viscous_friction": 0.16})
+    ratios = []
+    for robot in (base, changed):
+        rows = own_schema(simulate(robot, seconds=4.0, seed=1).rows)
+        prep = prepare(from_table(rows), base)
+        assert prep.warnings == []
+        ratios.append(prep.consistency.ratios["enc_rw/motor"])
+    damping_ratio = changed.motor_rw.damping / base.motor_rw.damping
+    assert ratios[1] / ratios[0] == pytest.approx(damping_ratio, abs=0.03)
+    assert all(abs(k - 1.0) <= RATIO_BOUND for k in ratios)
