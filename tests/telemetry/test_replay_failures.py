@@ -112,3 +112,12 @@ def test_estimator_parity_never_passes_a_non_finite_twin_estimate():
     roll = next(m for m in metrics if m.name == "estimator.roll.max_abs")
     assert roll.value == math.inf and not roll.passed
     assert any("non-finite in 1 rows, first at row 3" in n for n in notes)
+
+
+@pytest.mark.parametrize("name", ["plant.roll.h50ms.fit_pct", "closed_loop.rms_roll.rel_diff",
+                                  "closed_loop.twin_fell", "estimator.roll.max_abs",
+                                  "align.lag_ms"])
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
+def test_a_non_finite_gated_metric_never_passes(name, value):
+    m = Thresholds().metric(name, value)
+    assert m.threshold is not None and not m.passed
