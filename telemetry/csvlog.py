@@ -27,6 +27,7 @@ rounded. ``sign`` is +1 or -1 (an axis mounted or wired the other way round); ``
 one run-log column or a list of them (each gets the same value). ``[sensors]`` holds
 dotted names of the :mod:`twin.sensor_params` sections :data:`SENSOR_SECTIONS`, checked
 by the parameters' own validation; replay and fit apply them to the twin's parameters.
+A map of ``[sensors]`` alone gives those facts to a binary log.
 The header line is the first line that holds every mapped column; lines before it (a
 firmware's boot banner) are skipped and counted. ``key=value`` lines (``t=10 roll=-4.5``)
 are read by key, without a header line. Map mistakes (unknown run-log column, a
@@ -146,7 +147,9 @@ def parse_column_map(doc: Mapping[str, Any], where: str = "column map") -> Colum
     """A :class:`ColumnMap` from a parsed TOML document."""
     csv_opts = doc.get("csv", {})
     cols = doc.get("columns")
-    if not isinstance(cols, Mapping) or not cols:
+    if cols is None and "sensors" in doc:
+        cols = {}  # sensor facts only, for a binary log (a CSV then has nothing mapped)
+    elif not isinstance(cols, Mapping) or not cols:
         raise CsvMapError(f"{where}: needs a [columns] table")
     out: list[MappedColumn] = []
     targets: dict[str, str] = {}

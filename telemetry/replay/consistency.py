@@ -21,7 +21,9 @@ other, each pair by the scale ratio ``k`` that least squares fits between them
 * **accelerometer sign**: upright, ``imu_az`` reads +1 g; the accelerometer tilt
   against the logged angle has a positive slope.
 
-Bound :data:`RATIO_BOUND`: ``|k − 1|`` above it warns. The mistakes this is for are
+Bound :data:`RATIO_BOUND`: a ratio off 1 by more than that factor either way (outside
+0.8–1.25) warns; a factor, because a wrong resolution or scale is one (1000 counts
+assumed for a 1320-count encoder gives 0.76, the reverse 1.31). The mistakes this is for are
 large: a sign (k ≈ −1), the next gyro full scale (k = 2 or 1/2), an encoder counted
 ×1/×2/×4 or through another gearbox (1320 assumed for a 1000-count encoder: k = 1.31
 measured). What a correct log gives stays well inside it (each ratio is printed in the
@@ -49,8 +51,9 @@ from telemetry.replay.align import twin_applied_duty
 from telemetry.replay.rebuild import Rebuilt, gyro_body_rates
 from twin.params import Params
 
-RATIO_BOUND = 0.25
-"""Largest accepted ``|k − 1|`` of a fitted scale ratio (module docstring)."""
+RATIO_BOUND = 1.25
+"""Largest accepted factor between a fitted scale ratio and 1, either way: ``k`` in
+[1 / 1.25, 1.25] agrees (module docstring)."""
 ANGLE_SPAN_S = 0.1
 """Interval of the angle-change vs integrated-gyro comparison [s]."""
 MIN_ROWS = 50
@@ -69,7 +72,8 @@ class Consistency:
         if not self.ratios:
             return "consistency: no pair of signals to check"
         body = ", ".join(f"{k} {v:+.3f}" for k, v in self.ratios.items())
-        return f"consistency: scale ratios {body} (1 = agree; warn beyond ±{RATIO_BOUND:g})"
+        return (f"consistency: scale ratios {body} (1 = agree; warn outside "
+                f"{1 / RATIO_BOUND:g}-{RATIO_BOUND:g})")
 
 
 def scale_ratio(a: np.ndarray, b: np.ndarray) -> float:
@@ -83,7 +87,7 @@ def scale_ratio(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def _agrees(k: float) -> bool:
-    return not math.isfinite(k) or abs(k - 1.0) <= RATIO_BOUND
+    return not math.isfinite(k) or 1.0 / RATIO_BOUND <= k <= RATIO_BOUND
 
 
 def check(rows: np.ndarray, params: Params, rebuilt: Rebuilt) -> Consistency:
@@ -151,7 +155,7 @@ def _encoder_ratio(rows: np.ndarray, params: Params) -> float:
 
 def _gyro_cause(axis: str, angle: str, k: float, params: Params) -> str:
     head = (f"gyro {axis} and est_{angle} disagree: the angle turns {k:+.2f} times the "
-            f"integrated gyro rate (bound 1 ± {RATIO_BOUND:g})")
+            f"integrated gyro rate (agree: {1 / RATIO_BOUND:g}-{RATIO_BOUND:g})")
     if k < 0:
         return f"{head}: likely sign (imu_g{axis} mounted flipped: sign = -1 in the column map)"
     from twin.sensor_params import GYRO_RANGES_DPS
@@ -165,7 +169,7 @@ def _gyro_cause(axis: str, angle: str, k: float, params: Params) -> str:
 def _encoder_cause(k: float, params: Params) -> str:
     cpr = params.encoders.rw_counts_per_rev
     head = (f"enc_rw speed and the reaction wheel's motor law disagree: ratio {k:+.2f} "
-            f"(bound 1 ± {RATIO_BOUND:g})")
+            f"(agree: {1 / RATIO_BOUND:g}-{RATIO_BOUND:g})")
     if k < 0:
         return f"{head}: likely sign (enc_rw counts the other way: sign = -1 in the column map)"
     return (f"{head}: likely resolution (encoders.rw_counts_per_rev = {cpr} assumed; "

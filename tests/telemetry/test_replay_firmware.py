@@ -255,4 +255,20 @@ def test_encoder_ratio_follows_the_motor_damping_of_a_changed_robot():
         ratios.append(prep.consistency.ratios["enc_rw/motor"])
     damping_ratio = changed.motor_rw.damping / base.motor_rw.damping
     assert ratios[1] / ratios[0] == pytest.approx(damping_ratio, abs=0.03)
-    assert all(abs(k - 1.0) <= RATIO_BOUND for k in ratios)
+    assert all(1 / RATIO_BOUND <= k <= RATIO_BOUND for k in ratios)
+
+
+def test_sensor_facts_alone_apply_to_a_binary_log(tmp_path):
+    # the shipped journal's robot counts the twin's 1320 per turn; a map claiming 1000
+    # gives ratio 1000/1320 = 0.76, outside the bound, and the warning finds ~1320
+    journal = Path(__file__).resolve().parents[2] / "examples" / "logs" / \
+        "perturbed-rw-inertia.journal"
+    cmap = tmp_path / "sensors.toml"
+    cmap.write_text('[sensors]\n"encoders.rw_counts_per_rev" = 1000\n', encoding="utf-8")
+    log = load_log(journal, columns=cmap)
+    assert log.sensors["encoders.rw_counts_per_rev"] == 1000
+    prep = prepare(log, Params())
+    assert prep.params.encoders.rw_counts_per_rev == 1000
+    assert len(prep.warnings) == 1 and "likely resolution" in prep.warnings[0]
+    fits = int(prep.warnings[0].split("about ")[1].split()[0])
+    assert abs(fits - 1320) < 70  # 5 %: the ratio's spread on correct logs (0.99-1.00)
