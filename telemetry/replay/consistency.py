@@ -5,7 +5,7 @@ other, each pair by the scale ratio ``k`` that least squares fits between them
 (``k = a·b / a·a`` on mean-removed signals; 1 when they agree):
 
 * **gyro vs angle** (``gyro_x/roll``, ``gyro_y/pitch``): the logged angle estimate's
-  change over :data:`ANGLE_SPAN_S` against the gyro's body rate integrated over the same
+  change over :data:`SPAN_S` against the gyro's body rate integrated over the same
   interval (trapezoid). The estimate integrates the gyro, so they agree to the gyro's
   scale tolerance (±3 %, MPU-6050 product specification 6.1) and the accelerometer
   corrections. Integrated, not differentiated: the body's pitch rate carries vibration
@@ -14,10 +14,14 @@ other, each pair by the scale ratio ``k`` that least squares fits between them
   logged (an angle rebuilt from the gyro would agree by construction).
 * **encoder vs roll dynamics** (``enc_rw/motor``): the reaction wheel obeys the motor
   law of eq. 15 with the eq. 1 low-pass, ``J_r (θ̈r + φ̈) = G u_f − D θ̇r``
-  (``G = K_t V / R``, ``D = K_t K_e / R + B_v``; :mod:`telemetry.replay.align`). With the
-  encoder speed ``v`` at the assumed resolution and ``θ̇r = k v``:
-  ``k (J_r v̇ + D v) = G u_f − J_r φ̈``. No other measurement fixes the encoder's scale,
-  so this uses the nominal model; a robot that differs from it moves ``k`` (below).
+  (``G = K_t V / R``, ``D = K_t K_e / R + B_v``; :mod:`telemetry.replay.align`),
+  integrated over :data:`SPAN_S`. With the encoder angle ``θ`` and speed ``v`` at the
+  assumed resolution and ``θ̇r = k v``: ``k (J_r Δv + D Δθ) = G ∫u_f dt − J_r Δφ̇``.
+  Integrated because the encoder's quantization makes its second difference noisy, and
+  noise in the regressor shrinks ``k`` (on the firmware-style logs with pushes and a
+  1000-count encoder, the per-sample form gave 0.77–0.82, the 0.1 s form 0.96). No other
+  measurement fixes the encoder's scale, so this uses the nominal model; a robot that
+  differs from it moves ``k`` (below).
 * **accelerometer sign**: upright, ``imu_az`` reads +1 g; the accelerometer tilt
   against the logged angle has a positive slope.
 
@@ -28,7 +32,7 @@ large: a sign (k ≈ −1), the next gyro full scale (k = 2 or 1/2), an encoder 
 ×1/×2/×4 or through another gearbox (1320 assumed for a 1000-count encoder: k = 1.31
 measured). What a correct log gives stays well inside it (each ratio is printed in the
 replay's ``consistency:`` line): the firmware CSV of ``tests/telemetry/
-test_replay_firmware.py`` gyro/angle 1.09 and 1.06, encoder 0.99; the shipped example
+test_replay_firmware.py`` gyro/angle 1.09 and 1.06, encoder 0.995; the shipped example
 journal (``telemetry replay examples/logs/perturbed-rw-inertia.journal --mode plant``,
 a 15 % heavier wheel with backlash and a 2 °/s gyro bias spread) 1.11, 1.07 and 1.00. The
 gyro ratios exceed 1 by the estimate's accelerometer corrections and the ±3 % gyro scale
@@ -54,8 +58,8 @@ from twin.params import Params
 RATIO_BOUND = 1.25
 """Largest accepted factor between a fitted scale ratio and 1, either way: ``k`` in
 [1 / 1.25, 1.25] agrees (module docstring)."""
-ANGLE_SPAN_S = 0.1
-"""Interval of the angle-change vs integrated-gyro comparison [s]."""
+SPAN_S = 0.1
+"""Interval over which each pair is compared as changes and integrals [s]."""
 MIN_ROWS = 50
 """Fewest rows a ratio is fitted on (0.5 s at 100 Hz)."""
 
@@ -99,7 +103,7 @@ def check(rows: np.ndarray, params: Params, rebuilt: Rebuilt) -> Consistency:
         return out
     gyro = gyro_body_rates(rows, params) if {"imu_gx", "imu_gy"} <= have else None
     if gyro is not None:
-        span = max(1, round(ANGLE_SPAN_S / dt))
+        span = max(1, round(SPAN_S / dt))
         turned = np.concatenate([np.zeros((1, 2)),
                                  np.cumsum(0.5 * (gyro[1:] + gyro[:-1]) * dt, axis=0)])
         for j, (axis, angle) in enumerate((("x", "roll"), ("y", "pitch"))):
@@ -135,21 +139,28 @@ def check(rows: np.ndarray, params: Params, rebuilt: Rebuilt) -> Consistency:
 
 
 def _encoder_ratio(rows: np.ndarray, params: Params) -> float:
-    """``k`` of ``k (J_r v̇ + D v) = G u_f − J_r φ̈`` (module docstring)."""
+    """``k`` of the motor law integrated over :data:`SPAN_S` (module docstring)."""
     dt = params.timing.control_dt
+    span = max(1, round(SPAN_S / dt))
     m = params.motor_rw
     jr = params.robot.rw_inertia
     gain = m.torque_constant * m.supply_voltage / m.resistance
     cpr = params.encoders.rw_counts_per_rev
-    v = np.gradient(rows["enc_rw"].astype(np.int64).astype(float) * (2 * math.pi / cpr), dt)
+    angle = rows["enc_rw"].astype(np.int64).astype(float) * (2 * math.pi / cpr)
+    speed = np.gradient(angle, dt)
     duty = rows["duty_rw"].astype(float)
     if not np.isfinite(duty).all():
         return math.nan
     n_sub = params.timing.substeps
     u_f = twin_applied_duty(duty, params).reshape(len(rows), n_sub).mean(axis=1)
-    roll_acc = np.gradient(rows["est_roll_rate"].astype(float), dt)
-    a = jr * np.gradient(v, dt) + m.damping * v
-    b = gain * u_f - jr * roll_acc
+    drive = np.concatenate([[0.0], np.cumsum(0.5 * (u_f[1:] + u_f[:-1]) * dt)])  # ∫u_f dt
+    roll_rate = rows["est_roll_rate"].astype(float)
+
+    def change(x: np.ndarray) -> np.ndarray:
+        return x[span:] - x[:-span]
+
+    a = jr * change(speed) + m.damping * change(angle)
+    b = gain * change(drive) - jr * change(roll_rate)
     return scale_ratio(a, b)
 
 
