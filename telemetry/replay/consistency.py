@@ -52,7 +52,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from telemetry.replay.align import twin_applied_duty
-from telemetry.replay.rebuild import Rebuilt, gyro_body_rates
+from telemetry.replay.rebuild import Rebuilt, accel_tilt, gyro_body_rates
 from twin.params import Params
 
 RATIO_BOUND = 1.25
@@ -124,9 +124,7 @@ def check(rows: np.ndarray, params: Params, rebuilt: Rebuilt) -> Consistency:
         if np.mean(rows["imu_az"]) < 0:
             out.warnings.append("imu_az reads -1 g on average, an upright robot +1 g: "
                                 "likely sign (sign = -1 on the accelerometer z column)")
-        from telemetry.replay.rebuild import _accel_tilt
-
-        tilt = _accel_tilt(rows, params)
+        tilt = accel_tilt(rows, params)
         for j, (axis, angle) in enumerate((("y", "roll"), ("x", "pitch"))):
             if f"est_{angle}" not in have:
                 continue

@@ -174,7 +174,7 @@ def _gyro_offset(rows: np.ndarray, params: Params, rates: np.ndarray,
                                       "no still segment, no logged angle)")
 
 
-def _accel_tilt(rows: np.ndarray, params: Params) -> np.ndarray:
+def accel_tilt(rows: np.ndarray, params: Params) -> np.ndarray:
     """(n, 2) roll, pitch [rad] of the accelerometer counts (specific-force tilt)."""
     from twin.kinematics import tilt_from_specific_force
 
@@ -215,7 +215,7 @@ def rebuild(rows: np.ndarray, params: Params, *, logged: Collection[str] | None 
             level = np.zeros(2)
             if set(_ACCEL) <= have and {"est_roll", "est_pitch"} <= have:
                 ang = np.column_stack([rows["est_roll"], rows["est_pitch"]]).astype(float)
-                diff = _accel_tilt(rows, params) - ang
+                diff = accel_tilt(rows, params) - ang
                 ok = np.all(np.isfinite(diff), axis=1)
                 level = diff[ok].mean(axis=0) if ok.any() else level
             result.calibration = Calibration(level, offset, "estimated")
