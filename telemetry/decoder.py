@@ -32,6 +32,16 @@ itself is kept: it passed its CRC, so it is what the firmware sent):
 
 The 32-bit seq and t_us are unwrapped into int64: a forward step modulo 2**32 smaller than
 2**31 is a step forward (across a wrap if need be), anything else is a step backwards.
+
+Firmware in the loop (``twin hil`` journals, docs/hil.md): the stream then holds the
+twin's header and sensor frames and the firmware's command frames, told apart by message
+type. Commands keep their own counter, so they take no part in the continuity checks
+above; each command fills the duties (and the estimate, where it reports one) of the
+sample row it answers (``answers`` = that row's seq), so a decoded run looks like a field
+log. Once a header with :data:`telemetry.wire.HIL_PROTOCOL_KEY` has been seen,
+:meth:`StreamDecoder.take_rows` holds the newest row back until the next sample or the end
+of the input, so its command can still reach it; a command whose row was already taken or
+never seen is counted in ``commands_unmatched``.
 """
 
 from __future__ import annotations
@@ -107,6 +117,10 @@ class DecodeStats:
     last_t_us: int | None = None
     first_seq: int | None = None
     """seq of the first accepted frame: above 0, frames were sent before the log began."""
+    commands_unmatched: int = 0
+    """Command frames (firmware in the loop) whose sample row was not found. Command
+    frames are counted in ``frames_by_type["command"]``, not in ``frames`` (the sample
+    stream's frames, whose rate ``rate_hz`` is)."""
 
     @property
     def duration_s(self) -> float:
@@ -136,6 +150,7 @@ class DecodeStats:
             "rejected_frames": self.rejected,
             "bytes_skipped": self.bytes_skipped,
             "frames_by_type": dict(self.frames_by_type),
+            "commands_unmatched": self.commands_unmatched,
             "rejects": {k: asdict(v) for k, v in self.rejects.items()},
             "events": {k: asdict(v) for k, v in self.events.items()},
         }
@@ -189,6 +204,8 @@ class StreamDecoder:
         self._seq_u = 0
         self._prev_t: int | None = None
         self._t_u = 0
+        self._hold_last = False  # a firmware-in-the-loop stream (module docstring)
+        self._finished = False
 
     # -- input -------------------------------------------------------------------------
     def feed(self, data: bytes) -> None:
@@ -238,6 +255,7 @@ class StreamDecoder:
             self._tail_pos += len(tail)
             self._process([tail], pos, last=True)
         self.break_stream()
+        self._finished = True
 
     def take_rows(self) -> np.ndarray:
         """The sample rows decoded since the last call, in stream order."""
@@ -245,6 +263,9 @@ class StreamDecoder:
             return runlog.empty(0)
         rows = self._rows[0] if len(self._rows) == 1 else np.concatenate(self._rows)
         self._rows = []
+        if self._hold_last and not self._finished and len(rows):
+            self._rows = [rows[-1:].copy()]
+            return rows[:-1]
         return rows
 
     # -- internals ---------------------------------------------------------------------
@@ -261,6 +282,7 @@ class StreamDecoder:
         offsets: list[int] = []
         samples: dict[int, tuple[list[bytes], list[int]]] = {}
         header_idx: list[tuple[int, bytes]] = []
+        commands: list[tuple[int, bytes]] = []
         layouts = _LAYOUTS
         sample_keys = _SAMPLE_KEYS
         crc = zlib.crc32
@@ -296,6 +318,10 @@ class StreamDecoder:
                 pos += n + 1
                 continue
             self._in_bad = False
+            if body[0] == wire.MSG_COMMAND:
+                commands.append((pos, body))
+                pos += n + 1
+                continue
             ver = sample_keys.get(key)
             if ver is not None:
                 bucket = samples.get(ver)
@@ -310,6 +336,35 @@ class StreamDecoder:
             pos += n + 1
         if heads:
             self._accept(heads, offsets, samples, header_idx)
+        if commands:
+            self._apply_commands(commands)
+
+    def _apply_commands(self, commands: list[tuple[int, bytes]]) -> None:
+        """Fill each command's duties and estimate into the row it answers."""
+        st = self.stats
+        for _, body in commands:
+            try:
+                cmd = wire.parse_command(body)
+            except ValueError:
+                st.commands_unmatched += 1
+                continue
+            st.frames_by_type["command"] = st.frames_by_type.get("command", 0) + 1
+            if not self._fill(cmd):
+                st.commands_unmatched += 1
+
+    def _fill(self, cmd: wire.Command) -> bool:
+        """Write ``cmd`` into the newest row with its ``answers`` seq; False if none."""
+        for rows in reversed(self._rows):
+            hit = np.flatnonzero(rows["seq"] % wire.U32 == cmd.answers)
+            if len(hit):
+                i = hit[-1]
+                for name, duty in zip(runlog.INPUT_NAMES, cmd.duties, strict=True):
+                    rows[name][i] = duty
+                for s, value in zip(runlog.STATE_NAMES, cmd.est, strict=True):
+                    if np.isfinite(value):
+                        rows[f"est_{s}"][i] = value
+                return True
+        return False
 
     def _accept(
         self,
@@ -331,6 +386,8 @@ class StreamDecoder:
                 self._rows.append(sample_rows(recs, seq_u[ix], t_u[ix]))
         for i, body in header_idx:
             _, _, info = wire.parse_header(body)
+            if wire.HIL_PROTOCOL_KEY in info.params:
+                self._hold_last = True
             st.frames_by_type["header"] = st.frames_by_type.get("header", 0) + 1
             self.headers.append(HeaderRecord(offsets[i], int(seq_u[i]), int(t_u[i]), info))
 

@@ -242,3 +242,97 @@ def encode_samples(rows: np.ndarray, seq: np.ndarray) -> list[bytes]:
 def encode_sample(row: np.void | np.ndarray, seq: int) -> bytes:
     """The wire bytes of one sample frame for one run-log row."""
     return encode_samples(np.atleast_1d(np.asarray(row)), np.array([seq]))[0]
+
+
+# --- firmware in the loop: the command message (firmware -> twin) ----------------------
+
+MSG_COMMAND = 0x03
+"""The firmware's answer to one sensor frame in the loop (``twin hil``)."""
+MSG_NAMES[MSG_COMMAND] = "command"
+
+COMMAND_V1 = struct.Struct("<BBHII I I hh H H 6f")
+"""Command message v1 before its CRC: common header (seq = the firmware's own frame
+counter, t_us = the sim time of the answered frame), ``answers`` (uint32, seq of the
+sensor frame answered), ``status`` (uint32, :data:`STATUS_BITS`), ``pwm`` (int16 x 2:
+reaction wheel, travel wheel, in the firmware's units), ``pwm_max`` (uint16 > 0, the
+full scale: duty = pwm / pwm_max), reserved (uint16, 0), ``est`` (float32 x 6, the
+firmware's estimate in STATE_NAMES order, NaN where it has none)."""
+
+STATUS_ARMED = 0x1
+"""The duties are meant to drive the motors (clear: motors off)."""
+STATUS_CALIBRATING = 0x2
+"""Still in its boot phase (level calibration or hold)."""
+STATUS_FAULT = 0x4
+"""The firmware detected a fault of its own and wants the motors off."""
+STATUS_BITS: dict[str, int] = {"armed": STATUS_ARMED, "calibrating": STATUS_CALIBRATING,
+                               "fault": STATUS_FAULT}
+
+HIL_PROTOCOL_KEY = "hil_proto"
+"""Header parameter the twin sets when it talks to a firmware in the loop (value: the
+protocol version, 1); a decoder seeing it pairs commands with the frames they answer."""
+
+LAYOUTS[(MSG_COMMAND, 1)] = Layout(MSG_COMMAND, 1, COMMAND_V1.size + 4)
+
+
+@dataclass(frozen=True)
+class Command:
+    """One decoded command message (docs/telemetry-format.md, section 2.3).
+
+    Attributes
+    ----------
+    seq, t_us
+        The firmware's frame counter and the sim time [us] it answers for.
+    answers
+        ``seq`` of the sensor frame this command answers.
+    status
+        Bit field, :data:`STATUS_BITS`.
+    pwm
+        Duties in the firmware's integer units (reaction wheel, travel wheel).
+    pwm_max
+        Full scale of ``pwm``; 0 is invalid (:func:`parse_command` rejects it).
+    est
+        The firmware's estimate, (6,) in ``STATE_NAMES`` order, NaN where not reported.
+    """
+
+    seq: int
+    t_us: int
+    answers: int
+    status: int
+    pwm: tuple[int, int]
+    pwm_max: int
+    est: tuple[float, ...] = (float("nan"),) * 6
+
+    @property
+    def duties(self) -> tuple[float, float]:
+        """Duties in [-1, 1] (pwm / pwm_max; a pwm beyond full scale is clipped)."""
+        return tuple(max(-1.0, min(1.0, p / self.pwm_max)) for p in self.pwm)  # type: ignore[return-value]
+
+    @property
+    def armed(self) -> bool:
+        return bool(self.status & STATUS_ARMED)
+
+
+def command_body(cmd: Command) -> bytes:
+    """The body (without CRC) of a command message v1."""
+    return COMMAND_V1.pack(MSG_COMMAND, 1, 0, cmd.seq % U32, cmd.t_us % U32,
+                           cmd.answers % U32, cmd.status % U32, *cmd.pwm, cmd.pwm_max, 0,
+                           *cmd.est)
+
+
+def encode_command(cmd: Command) -> bytes:
+    """The wire bytes of a command message v1 (framed, delimiter included)."""
+    return frame(command_body(cmd))
+
+
+def parse_command(body: bytes) -> Command:
+    """A checked command body (CRC included, length checked) as a :class:`Command`.
+
+    Raises
+    ------
+    ValueError
+        ``pwm_max`` is 0 (the duties would be undefined).
+    """
+    f = COMMAND_V1.unpack_from(body)
+    if f[9] == 0:
+        raise ValueError("command with pwm_max 0")
+    return Command(f[3], f[4], f[5], f[6], (f[7], f[8]), f[9], tuple(f[11:17]))

@@ -36,6 +36,7 @@ import dataclasses
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -50,6 +51,23 @@ from twin.simulation import POOL, Simulation, body_point_velocity
 
 Controller = Callable[[np.ndarray], np.ndarray]
 SENSOR_MODES: tuple[str, ...] = ("gy86", "ideal", "truth")
+PHASES: tuple[str, ...] = ("calibrate", "hold", "run")
+"""What the robot is doing when a reading is taken: on the level jig before the run
+(:meth:`ClosedLoop._calibrate`), held still at its initial pose (the warm-up), running."""
+
+
+@runtime_checkable
+class ReadingObserver(Protocol):
+    """A controller that also sees every raw reading, e.g. a firmware in the loop.
+
+    The loop calls :meth:`observe` for each reading it takes (calibration and hold
+    readings at start-up included), before it calls the controller with its own
+    estimate for a ``"run"`` reading; such a controller may ignore that estimate and
+    answer from the readings.
+    """
+
+    def observe(self, phase: str, reading: Reading, battery_v: float) -> None:
+        """One reading: ``phase`` in :data:`PHASES`, supply voltage [V]."""
 
 _TRUE = runlog.column_span([f"true_{s}" for s in runlog.STATE_NAMES])
 _EST = runlog.column_span([f"est_{s}" for s in runlog.STATE_NAMES])
@@ -75,7 +93,8 @@ class ClosedLoop:
     params
         All parameters; ``params.timing`` fixes the physics and control rates.
     controller
-        ``"lqr"`` (default), ``"pid"``, ``"survey-lqr"`` or a callable (6,) -> (2,) duties.
+        ``"lqr"`` (default), ``"pid"``, ``"survey-lqr"`` or a callable (6,) -> (2,) duties;
+        a callable that is also a :class:`ReadingObserver` sees every raw reading.
     sensors
         ``"gy86"`` (default), ``"ideal"`` or ``"truth"``.
     seed
@@ -101,6 +120,11 @@ class ClosedLoop:
         self.sensor_mode = sensors
         self.controller = (make_controller(controller, p) if isinstance(controller, str)
                            else controller)
+        self._observer = (self.controller if isinstance(self.controller, ReadingObserver)
+                          else None)
+        if self._observer is not None and sensors == "truth":
+            raise ValueError("a controller that reads the sensors needs sensors 'gy86' "
+                             "or 'ideal', not 'truth'")
         self.act = ActuatorChain(p)
         self.sim = sim if sim is not None else POOL.acquire(p)
         self._owns_sim = sim is None
@@ -154,7 +178,11 @@ class ClosedLoop:
         if n == 0:
             return
         level = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
-        readings = [reading.imu for reading in self._still_readings(level, n)]
+        readings = []
+        for reading in self._still_readings(level, n):
+            if self._observer is not None:
+                self._observer.observe("calibrate", reading, self.act.voltage)
+            readings.append(reading.imu)
         self.estimator.calibrate(np.asarray(readings))
 
     def _warm_up(self) -> None:
@@ -168,6 +196,8 @@ class ClosedLoop:
         n = round(self.params.estimator.warmup_s / self.params.timing.control_dt)
         rotation = self.sim.body_motion().rotation
         for reading in self._still_readings(rotation, n):
+            if self._observer is not None:
+                self._observer.observe("hold", reading, self.act.voltage)
             self.estimator.update(reading.imu, reading.enc_rw, reading.enc_wheel)
 
     def _point_velocity(self) -> tuple[float, float, float]:
@@ -201,6 +231,8 @@ class ClosedLoop:
             reading = self.sensors.read(body.rotation, body.omega, accel,
                                         act.motor_angle(0, joints.rw_angle),
                                         act.motor_angle(1, joints.wheel_angle))
+            if self._observer is not None:
+                self._observer.observe("run", reading, act.voltage)
             x_ctrl = self.estimator.update(reading.imu, reading.enc_rw, reading.enc_wheel)
             row[_EST] = x_ctrl.tolist()
             row[_IMU] = [int(c) for c in reading.imu.tolist()]
