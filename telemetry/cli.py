@@ -274,6 +274,9 @@ def parser() -> argparse.ArgumentParser:
     from telemetry.replay.commands import add_commands  # replay, fit
 
     add_commands(sub)
+    from telemetry.hil.commands import add_commands as add_hil
+
+    add_hil(sub)
     return ap
 
 

@@ -308,6 +308,12 @@ class Estimator:
         """(level roll, level pitch, gyro x, gyro y) as Python floats, for :meth:`update`."""
 
     @property
+    def body_si_per_count(self) -> np.ndarray:
+        """(6, 6) counts -> body-frame SI: (ax, ay, az, gx, gy, gz) [LSB] to
+        (fx, fy, fz [m/s²], wx, wy, wz [rad/s]), in the estimator's precision (a copy)."""
+        return self._body_si_per_count.copy()
+
+    @property
     def level_offset(self) -> np.ndarray:
         """Accelerometer (roll, pitch) read when upright, from :meth:`calibrate` [rad]."""
         return self._level_offset
