@@ -349,7 +349,7 @@ class StreamDecoder:
                 st.commands_unmatched += 1
                 continue
             st.frames_by_type["command"] = st.frames_by_type.get("command", 0) + 1
-            if not self._fill(cmd):
+            if self.keep_rows and not self._fill(cmd):
                 st.commands_unmatched += 1
 
     def _fill(self, cmd: wire.Command) -> bool:
