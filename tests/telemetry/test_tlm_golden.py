@@ -78,10 +78,62 @@ def test_docs_c_encoder_builds_the_vector(tmp_path: Path) -> None:
     assert bytes.fromhex(out) == doc_vector()
 
 
+DOC_COMMAND = wire.Command(1, 1_000_000, 1, wire.STATUS_ARMED, (750, -1500), 3000,
+                           (12.5, -0.0872665, 0.25, 3.0, 0.0872665, -0.125))
+"""The command of docs/telemetry-format.md section 7 (the inputs of command_main.c)."""
+
+
+def test_docs_command_vector_is_the_committed_golden_file() -> None:
+    assert bytes.fromhex(_block("command-vector")) == bytes.fromhex(
+        (DATA / "vector_command_v1.hex").read_text())
+
+
+def test_python_encodes_the_docs_command_vector() -> None:
+    assert wire.encode_command(DOC_COMMAND) == bytes.fromhex(_block("command-vector"))
+
+
+def test_decoder_fills_the_answered_row_from_the_command() -> None:
+    # the command answers sample 1: its duties 750/3000 and -1500/3000 and its estimate
+    # replace that row's; sample 2 keeps its own
+    stream = doc_vector() + bytes.fromhex(_block("command-vector"))
+    rows, dec = decode_bytes(stream)
+    assert dec.stats.frames_by_type["command"] == 1 and dec.stats.commands_unmatched == 0
+    assert dec.stats.events["seq_reset"].count == 0  # commands keep out of the seq checks
+    assert rows["duty_rw"].tolist() == [0.25, 0.25]
+    assert rows["duty_wheel"].tolist() == [-0.5, -0.5]
+    assert rows["est_roll"][0] == np.float32(-0.0872665)
+
+
+@pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler")
+def test_docs_c_decodes_the_vector_and_builds_the_command(tmp_path: Path) -> None:
+    (tmp_path / "tlm_encoder.c").write_text(_block("c-encoder"))
+    shutil.copy(DATA / "command_main.c", tmp_path / "command_main.c")
+    exe = tmp_path / "command"
+    subprocess.run(["cc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2",
+                    "-o", str(exe), "command_main.c"], cwd=tmp_path, check=True)
+    out = subprocess.run([str(exe)], input=_block("test-vector"), check=True,
+                         capture_output=True, text=True).stdout.splitlines()
+    # what the Python decoder reads from the same bytes (test_decode_docs_vector)
+    assert out[0] == ("header 0 1000000 10000 fw-1.0 -0.5 -20 -2.5 0 0 0 0 0 0 -0.25 -30 -3 "
+                      "acc_lsb_g=16384 gyro_lsb_dps=131")
+    assert out[1] == "sample 1 1000000 -512 256 16384 -131 262 0 1440 -720 11.75"
+    assert out[2] == "sample 2 1010000 0 256 16384 -131 262 0 -1 -720 11.75"
+    assert bytes.fromhex(" ".join(out[3:])) == bytes.fromhex(_block("command-vector"))
+
+
+def test_firmware_example_carries_the_docs_c_code() -> None:
+    # the reference firmware includes examples/firmware/tlm.c: the same code as the docs
+    assert (ROOT / "examples" / "firmware" / "tlm.c").read_text() == _block("c-encoder")
+
+
 def test_every_released_layout_has_a_golden_decode() -> None:
-    # versioning rule: every released (type, version) stays decodable; v1 is in the vector
-    _, dec = decode_bytes(doc_vector())
+    # versioning rule: every released (type, version) stays decodable; v1 is in the
+    # vector, the command in the command vector
+    stream = doc_vector() + bytes.fromhex(_block("command-vector"))
+    _, dec = decode_bytes(stream)
     seen = {(wire.MSG_HEADER, 1)} if dec.headers else set()
     if dec.stats.frames_by_type.get("sample"):
         seen.add((wire.MSG_SAMPLE, 1))
+    if dec.stats.frames_by_type.get("command"):
+        seen.add((wire.MSG_COMMAND, 1))
     assert seen == set(wire.LAYOUTS)
