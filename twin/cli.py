@@ -1,8 +1,15 @@
-"""``twin`` command line: simulate, model, urdf, study, check; each parses and calls the library.
+"""``twin`` command line: simulate, model, urdf, study, check, hil; each parses and calls the
+library.
 
 Exit codes: 0 success (and, for ``simulate``, balanced); 1 the robot fell; 2 bad input
 (arguments, parameter or scenario files); 3 the simulation failed (non-finite state);
-4 (``check``) an expectation failed (:mod:`twin.check.cli`).
+4 (``check``) an expectation failed (:mod:`twin.check.cli`); 5 (``hil``) the firmware in
+the loop failed.
+
+``twin hil`` is the ``telemetry`` package's ``hil`` command: firmware in the loop speaks
+the telemetry wire format and writes its journal, and ``twin`` never imports
+``telemetry``. So ``twin hil ARGS`` replaces this process by ``python -m telemetry hil
+ARGS`` (the same arguments, output and exit code; docs/hil.md).
 """
 
 from __future__ import annotations
@@ -135,6 +142,26 @@ def cmd_study(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_hil(args: argparse.Namespace) -> int:
+    """Hand over to ``telemetry hil`` (module docstring)."""
+    return exec_hil(args.rest)
+
+
+def exec_hil(rest: Sequence[str]) -> int:
+    """Replace this process by ``python -m telemetry hil REST``: exec, so nothing of the
+    telemetry package is imported here. Returns only if the exec fails."""
+    import os
+
+    argv = [sys.executable, "-m", "telemetry", "hil", *rest]
+    sys.stdout.flush()
+    sys.stderr.flush()
+    try:
+        os.execv(sys.executable, argv)
+    except OSError as exc:  # pragma: no cover - the interpreter itself is missing
+        print(f"twin hil: cannot run {sys.executable}: {exc}", file=sys.stderr)
+    return EXIT_INPUT
+
+
 def _positive_seconds(text: str) -> float:
     """An argparse type: a finite duration > 0 [s]."""
     try:
@@ -214,11 +241,20 @@ def build_parser() -> argparse.ArgumentParser:
     from twin.check.cli import add_parser as add_check_parser
 
     add_check_parser(sub, common)
+
+    hil = sub.add_parser("hil", add_help=False,
+                         help="firmware in the loop: `telemetry hil` (docs/hil.md; "
+                              "twin hil --help shows its options)")
+    hil.add_argument("rest", nargs=argparse.REMAINDER)
+    hil.set_defaults(func=cmd_hil)
     return parser
 
 
 def run(argv: Sequence[str] | None = None) -> int:
     """Parse ``argv`` and run the command; errors become one line on stderr and an exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["hil"]:  # every option belongs to telemetry hil, --help included
+        return exec_hil(argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
