@@ -39,6 +39,9 @@ from twin.params import Params
 from twin.sensing import Reading
 
 MODES: tuple[str, ...] = ("lockstep", "realtime")
+READY_TIMEOUT_S = 10.0
+"""Shortest wait for a program's ready byte [s, wall]: its start-up (an interpreter
+loading its libraries on a busy machine) can take seconds; ``timeout_s`` is used if longer."""
 _HALF = 1 << 31
 
 
@@ -153,10 +156,11 @@ class FirmwareInLoop:
         """Boot: in lockstep wait for the firmware's ready byte (0x00), then send the
         header. A board in real time is assumed running already: the header goes out
         at once."""
-        if self.mode == "lockstep" and not self.link.wait_ready(self.timeout_s):
+        wait = max(self.timeout_s, READY_TIMEOUT_S)
+        if self.mode == "lockstep" and not self.link.wait_ready(wait):
             reason = self.link.link.exit_reason()
             raise FirmwareFault(f"firmware {reason} before it was ready" if reason else
-                                f"firmware never ready: no 0x00 within {self.timeout_s:g} s")
+                                f"firmware never ready: no 0x00 within {wait:g} s")
         self.link.send(header_frame(self.params))
         self._t0 = wall()
 

@@ -8,19 +8,55 @@ with SIGSEGV; ``stall`` stops answering (keeps running); ``late`` sleeps 0.3 s b
 further answer; ``wrong`` answers the frame after the current one; ``garbage`` sends
 bytes that are no frame; ``twice`` answers every further frame twice (the second is an
 answer to an earlier frame by the time it is read).
+
+Written from docs/telemetry-format.md alone, with the standard library only (it starts in
+milliseconds, and checks the docs as a third party's firmware would).
 """
 
 from __future__ import annotations
 
 import os
 import signal
+import struct
 import sys
 import time
 import tty
+import zlib
 
-from telemetry import wire
-from telemetry.framing import unframe
-from telemetry.hil.protocol import command_frame
+MSG_SAMPLE, MSG_COMMAND, STATUS_ARMED = 0x02, 0x03, 0x1
+COMMAND = struct.Struct("<BBHII I I hh H H 6f")
+
+
+def cobs_encode(data: bytes) -> bytes:
+    out, block = bytearray(), bytearray()
+    for b in data:
+        if b == 0:
+            out += bytes([len(block) + 1]) + block
+            block = bytearray()
+        else:
+            block.append(b)
+            if len(block) == 254:
+                out += b"\xff" + block
+                block = bytearray()
+    return bytes(out + bytes([len(block) + 1]) + block)
+
+
+def cobs_decode(data: bytes) -> bytes:
+    out, i = bytearray(), 0
+    while i < len(data):
+        code = data[i]
+        out += data[i + 1:i + code]
+        i += code
+        if code < 0xFF and i < len(data):
+            out.append(0)
+    return bytes(out)
+
+
+def command_frame(answers: int, status: int, pwm: tuple[int, int], pwm_max: int,
+                  seq: int, t_us: int) -> bytes:
+    body = COMMAND.pack(MSG_COMMAND, 1, 0, seq, t_us, answers, status, *pwm, pwm_max, 0,
+                        *([float("nan")] * 6))
+    return cobs_encode(body + struct.pack("<I", zlib.crc32(body))) + b"\x00"
 
 
 def main() -> None:
@@ -40,8 +76,8 @@ def main() -> None:
         for piece in pieces:
             if not piece:
                 continue
-            body = unframe(piece)
-            if body[0] != wire.MSG_SAMPLE:
+            body = cobs_decode(piece)
+            if body[0] != MSG_SAMPLE:
                 continue
             seq = int.from_bytes(body[4:8], "little")
             t_us = int.from_bytes(body[8:12], "little")
@@ -61,11 +97,11 @@ def main() -> None:
                     os.write(fd, b"\x01\x02hello\x00")
                     continue
             own_seq += 1
-            out = command_frame(answers, wire.STATUS_ARMED, (0, 0), 1000, own_seq, t_us)
+            out = command_frame(answers, STATUS_ARMED, (0, 0), 1000, own_seq, t_us)
             os.write(fd, out)
             if behaviour == "twice" and answered >= n:
                 own_seq += 1
-                os.write(fd, command_frame(answers, wire.STATUS_ARMED, (0, 0), 1000,
+                os.write(fd, command_frame(answers, STATUS_ARMED, (0, 0), 1000,
                                            own_seq, t_us))
             answered += 1
 
