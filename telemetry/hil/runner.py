@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -44,7 +45,7 @@ class HilResult:
 def run_hil(link: Link, journal_path: str | Path, params: Params | None = None, *,
             seconds: float = 10.0, seed: int = 0, scenario: Scenario | None = None,
             mode: str = "lockstep", timeout_s: float = 10.0, hold_periods: int = 5,
-            on_row: callable | None = None) -> HilResult:
+            on_row: Callable[[tuple[float | int, ...]], None] | None = None) -> HilResult:
     """Run the twin's closed loop with the firmware behind ``link`` as its controller.
 
     The twin's GY-86 sensor model reads the robot (``seed`` seeds it), the firmware
@@ -54,7 +55,8 @@ def run_hil(link: Link, journal_path: str | Path, params: Params | None = None, 
     with a ``close`` event naming any fault, however the run ends. ``link`` is closed.
 
     A :class:`~telemetry.hil.firmware.FirmwareFault` ends the run early and is
-    reported in :attr:`HilResult.fault`; the rows made before it are kept.
+    reported in :attr:`HilResult.fault`; the rows made before it are kept. ``on_row``
+    gets each run row's values as they are made (:meth:`twin.loop.ClosedLoop.step_values`).
     """
     params = params or Params()
     scenario = scenario if scenario is not None else paper_scenario()

@@ -2,6 +2,9 @@
 
     python misbehaving_firmware.py BEHAVIOUR N PORT
 
+PORT is a terminal's path, or ``fd:N`` for an inherited descriptor (the master side of a
+pseudo-terminal whose slave the twin opens as a serial port: a board in real time).
+
 Every behaviour answers the first N sensor frames correctly (motors off, status armed)
 and then: ``good`` keeps doing so; ``crash`` exits with status 3; ``segv`` kills itself
 with SIGSEGV; ``stall`` stops answering (keeps running); ``late`` sleeps 0.3 s before each
@@ -61,8 +64,11 @@ def command_frame(answers: int, status: int, pwm: tuple[int, int], pwm_max: int,
 
 def main() -> None:
     behaviour, n, port = sys.argv[1], int(sys.argv[2]), sys.argv[3]
-    fd = os.open(port, os.O_RDWR | os.O_NOCTTY)
-    tty.setraw(fd)
+    if port.startswith("fd:"):
+        fd = int(port[3:])
+    else:
+        fd = os.open(port, os.O_RDWR | os.O_NOCTTY)
+        tty.setraw(fd)
     os.write(fd, b"\x00")  # ready (docs/hil.md: boot)
     buf = b""
     answered = 0
