@@ -239,6 +239,26 @@ def encode_samples(rows: np.ndarray, seq: np.ndarray) -> list[bytes]:
     return [frame(raw[i * size : i * size + n]) for i in range(len(recs))]
 
 
+SAMPLE_V1 = struct.Struct("<BBHII 6h 2i 2f 6f f I I")
+"""Sample message v1 before its CRC, as a ``struct`` (the layout of
+:data:`SAMPLE_V1_DTYPE`), for encoding one frame without building a record."""
+
+
+def encode_sample_fields(seq: int, t_us: int, imu: tuple[int, ...], enc: tuple[int, int],
+                         duty: tuple[float, float], est: tuple[float, ...],
+                         battery_v: float, loop_overruns: int = 0, tx_drops: int = 0) -> bytes:
+    """The wire bytes of one sample frame from its fields (the bytes
+    :func:`encode_sample` makes of a row with these values, at a fraction of the cost).
+
+    ``seq``, ``t_us`` and the counters wrap to 32 bits, the encoder counts to int32, the
+    IMU counts are clipped to int16, as :func:`sample_array` does.
+    """
+    imu16 = [min(32767, max(-32768, int(c))) for c in imu]
+    enc32 = [((int(c) + (1 << 31)) % U32) - (1 << 31) for c in enc]
+    return frame(SAMPLE_V1.pack(MSG_SAMPLE, 1, 0, seq % U32, t_us % U32, *imu16, *enc32,
+                                *duty, *est, battery_v, loop_overruns % U32, tx_drops % U32))
+
+
 def encode_sample(row: np.void | np.ndarray, seq: int) -> bytes:
     """The wire bytes of one sample frame for one run-log row."""
     return encode_samples(np.atleast_1d(np.asarray(row)), np.array([seq]))[0]

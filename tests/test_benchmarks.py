@@ -32,3 +32,21 @@ def test_bench_closed_loop_runs_and_its_replays_reproduce_the_run():
     assert quoted <= set(result)
     assert all(isinstance(result[k], float) for k in quoted)
     assert result["seconds"] == 0.3
+
+
+def test_bench_hil_runs_the_firmware_and_simulate():
+    # the script raises if the firmware run faulted or fell; timings are not asserted
+    import shutil
+
+    import pytest
+
+    if shutil.which("cc") is None:
+        pytest.skip("no C compiler")
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "bench_hil.py"),
+         "--seconds", "0.3", "--repeat", "1", "--json"],
+        capture_output=True, text=True, timeout=300, check=True, cwd=ROOT,
+    )
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    assert result["frames"] == 330  # 300 start-up frames + 30 run frames, all answered
+    assert result["hil_rt_factor"] > 0 and result["simulate_rt_factor"] > 0

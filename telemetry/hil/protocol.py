@@ -13,7 +13,6 @@ import math
 
 from telemetry import wire
 from telemetry.framing import unframe
-from twin import runlog
 from twin.encoders import SpeedEstimator
 from twin.estimator import Estimator, axis_noise
 from twin.lqr import lqr_gain
@@ -25,6 +24,7 @@ FIRMWARE_ID = "unicycle-twin"
 """The ``firmware`` field of the twin's header: who built it."""
 
 _NAN6 = (math.nan,) * 6
+_NAN2 = (math.nan,) * 2
 
 
 class ProtocolError(ValueError):
@@ -87,18 +87,9 @@ def header_frame(params: Params) -> bytes:
 def sensor_frame(seq: int, t_us: int, reading: Reading, battery_v: float) -> bytes:
     """One sensor frame: a sample message with the readings (duty and estimate NaN,
     counters 0: those are the firmware's to report)."""
-    row = runlog.empty(1)[0]
-    row["t_us"] = t_us
-    for axis, count in zip(runlog.IMU_AXES, reading.imu.tolist(), strict=True):
-        row[f"imu_{axis}"] = count
-    row["enc_rw"], row["enc_wheel"] = reading.enc_rw, reading.enc_wheel
-    for name in runlog.INPUT_NAMES:
-        row[name] = math.nan
-    for s in runlog.STATE_NAMES:
-        row[f"est_{s}"] = math.nan
-    row["battery_v"] = battery_v
-    row["loop_overruns"] = row["tx_drops"] = 0
-    return wire.encode_sample(row, seq)
+    return wire.encode_sample_fields(seq, t_us, reading.imu.tolist(),
+                                     (reading.enc_rw, reading.enc_wheel), _NAN2, _NAN6,
+                                     battery_v)
 
 
 def parse_command_frame(piece: bytes) -> wire.Command:

@@ -10,7 +10,7 @@ import os
 import subprocess
 import sys
 import tty
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -23,8 +23,9 @@ from .test_hil_faults import SHORT_BOOT
 
 
 @pytest.fixture
-def board() -> Iterator[callable]:
+def board() -> Iterator[Callable[[str, int], str]]:
     procs: list[subprocess.Popen] = []
+    slaves: list[int] = []
 
     def start(behaviour: str, n: int) -> str:
         master, slave = os.openpty()
@@ -34,14 +35,15 @@ def board() -> Iterator[callable]:
         procs.append(proc)
         os.close(master)
         assert os.read(slave, 1) == b"\x00"  # the board is up (its ready byte)
-        path = os.ttyname(slave)
-        os.close(slave)
-        return path
+        slaves.append(slave)  # kept open: a pty master reads EIO while no slave is open
+        return os.ttyname(slave)
 
     yield start
     for proc in procs:
         proc.kill()
         proc.wait()
+    for fd in slaves:
+        os.close(fd)
 
 
 def _run(path: str, tmp: Path, seconds: float, hold: int) -> HilResult:
@@ -49,7 +51,7 @@ def _run(path: str, tmp: Path, seconds: float, hold: int) -> HilResult:
                    mode="realtime", hold_periods=hold)
 
 
-def test_realtime_run_paces_and_measures_latency(board: callable, tmp_path: Path) -> None:
+def test_realtime_run_paces_and_measures_latency(board: Callable[[str, int], str], tmp_path: Path) -> None:
     r = _run(board("good", 0), tmp_path, seconds=0.5, hold=100)
     # hold 100 periods: on a busy machine a deadline may be missed now and then; the
     # run must still account for every frame
@@ -64,7 +66,7 @@ def test_realtime_run_paces_and_measures_latency(board: callable, tmp_path: Path
     assert r.wall_seconds >= 0.55
 
 
-def test_realtime_fail_safe_after_held_periods(board: callable, tmp_path: Path) -> None:
+def test_realtime_fail_safe_after_held_periods(board: Callable[[str, int], str], tmp_path: Path) -> None:
     r = _run(board("stall", 12), tmp_path, seconds=1.0, hold=5)
     # frames 13..17 missing and held, frame 18 one miss too many: motors off, run ends
     assert r.fault is not None
