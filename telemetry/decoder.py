@@ -38,7 +38,8 @@ twin's header and sensor frames and the firmware's command frames, told apart by
 type. Commands keep their own counter, so they take no part in the continuity checks
 above; each command fills the duties (and the estimate, where it reports one) of the
 sample row it answers (``answers`` = that row's seq), so a decoded run looks like a field
-log. Once a header with :data:`telemetry.wire.HIL_PROTOCOL_KEY` has been seen,
+log; a row answered with the *calibrating* status (the boot phase) is left out and counted
+in ``boot_frames``. Once a header with :data:`telemetry.wire.HIL_PROTOCOL_KEY` has been seen,
 :meth:`StreamDecoder.take_rows` holds the newest row back until the next sample or the end
 of the input, so its command can still reach it; a command whose row was already taken or
 never seen is counted in ``commands_unmatched``.
@@ -117,6 +118,9 @@ class DecodeStats:
     last_t_us: int | None = None
     first_seq: int | None = None
     """seq of the first accepted frame: above 0, frames were sent before the log began."""
+    boot_frames: int = 0
+    """Sample rows answered by a command with the calibrating status: the firmware's boot
+    phase (level jig, hold), left out of the rows like a field log leaves them out."""
     commands_unmatched: int = 0
     """Command frames (firmware in the loop) whose sample row was not found. Command
     frames are counted in ``frames_by_type["command"]``, not in ``frames`` (the sample
@@ -151,6 +155,7 @@ class DecodeStats:
             "bytes_skipped": self.bytes_skipped,
             "frames_by_type": dict(self.frames_by_type),
             "commands_unmatched": self.commands_unmatched,
+            "boot_frames": self.boot_frames,
             "rejects": {k: asdict(v) for k, v in self.rejects.items()},
             "events": {k: asdict(v) for k, v in self.events.items()},
         }
@@ -196,6 +201,7 @@ class StreamDecoder:
         self.headers: list[HeaderRecord] = []
         self.keep_rows = keep_rows
         self._rows: list[np.ndarray] = []
+        self._keep: list[np.ndarray] = []  # per row of self._rows: not a boot-phase row
         self._tail = b""
         self._tail_pos = 0  # stream offset of self._tail[0]
         self._discarding = False
@@ -262,11 +268,12 @@ class StreamDecoder:
         if not self._rows:
             return runlog.empty(0)
         rows = self._rows[0] if len(self._rows) == 1 else np.concatenate(self._rows)
-        self._rows = []
+        keep = self._keep[0] if len(self._keep) == 1 else np.concatenate(self._keep)
+        self._rows, self._keep = [], []
         if self._hold_last and not self._finished and len(rows):
-            self._rows = [rows[-1:].copy()]
-            return rows[:-1]
-        return rows
+            self._rows, self._keep = [rows[-1:].copy()], [keep[-1:].copy()]
+            rows, keep = rows[:-1], keep[:-1]
+        return rows if keep.all() else rows[keep]
 
     # -- internals ---------------------------------------------------------------------
     def _reject(self, reason: str, offset: int, nbytes: int) -> None:
@@ -353,11 +360,16 @@ class StreamDecoder:
                 st.commands_unmatched += 1
 
     def _fill(self, cmd: wire.Command) -> bool:
-        """Write ``cmd`` into the newest row with its ``answers`` seq; False if none."""
-        for rows in reversed(self._rows):
+        """Write ``cmd`` into the newest row with its ``answers`` seq (or, for a boot-phase
+        command, leave that row out); False if there is no such row."""
+        for rows, keep in zip(reversed(self._rows), reversed(self._keep), strict=True):
             hit = np.flatnonzero(rows["seq"] % wire.U32 == cmd.answers)
             if len(hit):
                 i = hit[-1]
+                if cmd.status & wire.STATUS_CALIBRATING:
+                    keep[i] = False
+                    self.stats.boot_frames += 1
+                    return True
                 for name, duty in zip(runlog.INPUT_NAMES, cmd.duties, strict=True):
                     rows[name][i] = duty
                 for s, value in zip(runlog.STATE_NAMES, cmd.est, strict=True):
@@ -384,6 +396,7 @@ class StreamDecoder:
                 recs = np.frombuffer(b"".join(bodies), dtype=wire.SAMPLE_DTYPES[ver])
                 ix = np.asarray(idx)
                 self._rows.append(sample_rows(recs, seq_u[ix], t_u[ix]))
+                self._keep.append(np.ones(len(recs), dtype=bool))
         for i, body in header_idx:
             _, _, info = wire.parse_header(body)
             if wire.HIL_PROTOCOL_KEY in info.params:

@@ -90,13 +90,18 @@ def test_lockstep_is_deterministic_and_journals_both_ways(firmware: Path, tmp_pa
     assert to_csv_text(ra.rows) == to_csv_text(rb.rows)
     da, db = decode_file(a / "hil.tlmj"), decode_file(b / "hil.tlmj")
     assert da.rows.tobytes() == db.rows.tobytes()  # NaN-safe: the same bytes both ways
-    # the journal decodes like a field log: every frame, each row with its command
+    # the journal decodes like a field log: every frame, each row with its command, the
+    # 300 boot-phase rows (answered "calibrating") left out
     assert da.stats.frames_by_type == {"header": 1, "sample": 400, "command": 400}
     assert da.stats.commands_unmatched == 0 and da.stats.rejected == 0
-    run = da.rows[-100:]  # the run frames follow the 300 boot frames
+    assert da.stats.boot_frames == 300 and len(da.rows) == 100
+    run = da.rows
     assert np.array_equal(run["duty_rw"],
                           [c.duties[0] for c in ra.firmware.run_commands])
     assert np.array_equal(run["imu_ax"], ra.rows["imu_ax"])
+    est = np.column_stack([run[f"est_{s}"] for s in STATE_NAMES])
+    assert np.array_equal(est, np.array([c.est for c in ra.firmware.run_commands],
+                                        dtype=np.float32))  # the firmware's estimate
     assert da.headers[0].info.firmware == "unicycle-twin"
 
 
