@@ -11,6 +11,12 @@ factor = simulated run seconds per wall second, best of the repeats; both walls 
 the start-up (level calibration and hold: 300 frames the firmware answers too) and,
 for the firmware, starting its process. ``hil_over_simulate`` is the ratio of the two
 factors (the cost of the serial round trips and the firmware's process).
+
+It also prints how closely the firmware agrees with the Python controller in that run
+(the figures docs/hil.md quotes): the largest difference between the firmware's estimate
+and the twin's float32 estimator on the same readings, for angles and rates and for wheel
+speeds, and in how many frames the firmware's PWM differs from the Python duty rounded to
+the same grid (and by how many counts at most).
 """
 
 from __future__ import annotations
@@ -21,18 +27,36 @@ import json
 import re
 import shlex
 import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+import numpy as np
 
-from telemetry.hil.link import ExecLink  # noqa: E402
-from telemetry.hil.runner import run_hil  # noqa: E402
-from twin.loop import paper_scenario, simulate  # noqa: E402
-from twin.params import Params  # noqa: E402
+from telemetry.hil.link import ExecLink
+from telemetry.hil.runner import HilResult, run_hil
+from twin.loop import paper_scenario, simulate
+from twin.params import Params
+from twin.runlog import STATE_NAMES
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def agreement(result: HilResult) -> dict[str, float]:
+    """How closely the firmware agrees with the twin's float32 estimator and DLQR."""
+    fw = result.firmware
+    pwm_max = fw.run_commands[0].pwm_max
+    pwm = np.array([c.pwm for c in fw.run_commands], dtype=float)
+    off = np.abs(pwm - np.rint(np.array(fw.shadow_duties) * pwm_max))
+    est_fw = np.array([c.est for c in fw.run_commands])
+    est_py = np.column_stack([result.rows[f"est_{s}"] for s in STATE_NAMES])
+    diff = np.abs(est_fw - est_py).max(axis=0)
+    speeds = [STATE_NAMES.index(n) for n in ("rw_speed", "wheel_speed")]
+    others = [i for i in range(6) if i not in speeds]
+    return {"est_angles_rates_max_abs": float(diff[others].max()),
+            "est_speeds_max_abs": float(diff[speeds].max()),
+            "pwm_frames_off": int((off.max(axis=1) > 0).sum()), "pwm_frames": len(off),
+            "pwm_max_counts_off": float(off.max())}
 
 
 def build_firmware(folder: Path) -> Path:
@@ -69,6 +93,7 @@ def main() -> None:
             if r.fault is not None or r.fell:
                 raise SystemExit(f"bench_hil: the firmware run failed: {r.fault or 'fell'}")
             hil_rt.append(r.seconds / wall)
+            agree = agreement(r)
             frames = r.stats.frames
             q = simulate(p, seconds=args.seconds, seed=0, scenario=scenario)
             sim_rt.append(q.rt_factor)
@@ -76,7 +101,8 @@ def main() -> None:
     out = {"seconds": args.seconds, "repeat": args.repeat, "frames": frames,
            "hil_rt_factor": max(hil_rt), "simulate_rt_factor": max(sim_rt),
            "hil_over_simulate": max(hil_rt) / max(sim_rt),
-           "hil_latency_ms_p50": latency["p50"], "hil_latency_ms_p99": latency["p99"]}
+           "hil_latency_ms_p50": latency["p50"], "hil_latency_ms_p99": latency["p99"],
+           **agree}
     if args.json:
         print(json.dumps(out))
         return
@@ -85,6 +111,10 @@ def main() -> None:
           f"p99 {out['hil_latency_ms_p99']:.3f} ms)")
     print(f"twin simulate, Python DLQR:   {out['simulate_rt_factor']:.1f}x real time")
     print(f"ratio: {out['hil_over_simulate']:.2f}")
+    print(f"agreement: estimates within {out['est_angles_rates_max_abs']:.1e} rad (rad/s) "
+          f"for angles and rates, {out['est_speeds_max_abs']:.1e} rad/s for wheel speeds; "
+          f"PWM off in {out['pwm_frames_off']} of {out['pwm_frames']} frames, by at most "
+          f"{out['pwm_max_counts_off']:.0f} count(s)")
     print(json.dumps(out))
 
 
