@@ -122,7 +122,20 @@ class FirmwareInLoop:
 
     # --- the loop's interfaces ------------------------------------------------------
     def observe(self, phase: str, reading: Reading, battery_v: float) -> None:
-        """Send one reading as a sensor frame and take the command that answers it."""
+        """Send one reading as a sensor frame and take the command that answers it.
+
+        Raises
+        ------
+        FirmwareFault
+            The firmware failed (module docstring), or the link itself did (a board
+            unplugged: "link lost").
+        """
+        try:
+            self._observe(phase, reading, battery_v)
+        except OSError as exc:
+            raise FirmwareFault(f"link lost at frame {self.seq}: {exc}") from None
+
+    def _observe(self, phase: str, reading: Reading, battery_v: float) -> None:
         if self.seq == 0:
             self._start()
         self.seq += 1

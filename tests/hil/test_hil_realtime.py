@@ -21,9 +21,12 @@ from telemetry.hil.runner import HilResult, run_hil
 from .conftest import MISBEHAVING
 from .test_hil_faults import SHORT_BOOT
 
+Board = Callable[[str, int], str]
+"""Starts a fake board: (behaviour, N) -> the serial port to open."""
+
 
 @pytest.fixture
-def board() -> Iterator[Callable[[str, int], str]]:
+def board() -> Iterator[Board]:
     procs: list[subprocess.Popen] = []
     slaves: list[int] = []
 
@@ -51,7 +54,7 @@ def _run(path: str, tmp: Path, seconds: float, hold: int) -> HilResult:
                    mode="realtime", hold_periods=hold)
 
 
-def test_realtime_run_paces_and_measures_latency(board: Callable[[str, int], str], tmp_path: Path) -> None:
+def test_realtime_run_paces_and_measures_latency(board: Board, tmp_path: Path) -> None:
     r = _run(board("good", 0), tmp_path, seconds=0.5, hold=100)
     # hold 100 periods: on a busy machine a deadline may be missed now and then; the
     # run must still account for every frame
@@ -66,7 +69,7 @@ def test_realtime_run_paces_and_measures_latency(board: Callable[[str, int], str
     assert r.wall_seconds >= 0.55
 
 
-def test_realtime_fail_safe_after_held_periods(board: Callable[[str, int], str], tmp_path: Path) -> None:
+def test_realtime_fail_safe_after_held_periods(board: Board, tmp_path: Path) -> None:
     r = _run(board("stall", 12), tmp_path, seconds=1.0, hold=5)
     # frames 13..17 missing and held, frame 18 one miss too many: motors off, run ends
     assert r.fault is not None
