@@ -34,12 +34,15 @@ The 32-bit seq and t_us are unwrapped into int64: a forward step modulo 2**32 sm
 2**31 is a step forward (across a wrap if need be), anything else is a step backwards.
 
 Firmware in the loop (``twin hil`` journals, docs/hil.md): the stream then holds the
-twin's header and sensor frames and the firmware's command frames, told apart by message
-type. Commands keep their own counter, so they take no part in the continuity checks
-above; each command fills the duties (and the estimate, where it reports one) of the
-sample row it answers (``answers`` = that row's seq), so a decoded run looks like a field
-log; a row answered with the *calibrating* status (the boot phase) is left out and counted
-in ``boot_frames``. Once a header with :data:`telemetry.wire.HIL_PROTOCOL_KEY` has been seen,
+twin's header and sensor frames and the firmware's frames, told apart by message type:
+its commands, and the headers it may send with its own configuration (told from the
+twin's header by the absence of :data:`telemetry.wire.HIL_PROTOCOL_KEY`). The firmware's
+frames keep their own counter, so they take no part in the continuity checks above. Its
+headers are kept with the others (the last header, e.g. its level calibration, is the
+one a replay uses). Each command fills the duties (and the estimate, where it reports
+one) of the sample row it answers (``answers`` = that row's seq), so a decoded run looks
+like a field log; a row answered with the *calibrating* status (the boot phase) is left
+out and counted in ``boot_frames``. Once a header with the protocol key has been seen,
 :meth:`StreamDecoder.take_rows` holds the newest row back until the next sample or the end
 of the input, so its command can still reach it; a command whose row was already taken or
 never seen is counted in ``commands_unmatched``.
@@ -289,7 +292,7 @@ class StreamDecoder:
         offsets: list[int] = []
         samples: dict[int, tuple[list[bytes], list[int]]] = {}
         header_idx: list[tuple[int, bytes]] = []
-        commands: list[tuple[int, bytes]] = []
+        side: list[tuple[int, bytes]] = []  # firmware in the loop: its commands and headers
         layouts = _LAYOUTS
         sample_keys = _SAMPLE_KEYS
         crc = zlib.crc32
@@ -325,8 +328,9 @@ class StreamDecoder:
                 pos += n + 1
                 continue
             self._in_bad = False
-            if body[0] == wire.MSG_COMMAND:
-                commands.append((pos, body))
+            if body[0] == wire.MSG_COMMAND or (
+                    body[0] == wire.MSG_HEADER and self._from_firmware(body)):
+                side.append((pos, body))
                 pos += n + 1
                 continue
             ver = sample_keys.get(key)
@@ -343,13 +347,27 @@ class StreamDecoder:
             pos += n + 1
         if heads:
             self._accept(heads, offsets, samples, header_idx)
-        if commands:
-            self._apply_commands(commands)
+        if side:
+            self._apply_side(side)
 
-    def _apply_commands(self, commands: list[tuple[int, bytes]]) -> None:
-        """Fill each command's duties and estimate into the row it answers."""
+    def _from_firmware(self, body: bytes) -> bool:
+        """Whether a header is a firmware-in-the-loop firmware's own (module docstring):
+        after the twin's header (which carries the protocol key), one without the key."""
+        if wire.HIL_PROTOCOL_KEY in wire.parse_header(body)[2].params:
+            self._hold_last = True
+            return False
+        return self._hold_last
+
+    def _apply_side(self, frames: list[tuple[int, bytes]]) -> None:
+        """Fill each command's duties and estimate into the row it answers; keep the
+        firmware's headers (their seq and t_us as sent: they have their own counter)."""
         st = self.stats
-        for _, body in commands:
+        for pos, body in frames:
+            if body[0] == wire.MSG_HEADER:
+                seq, t_us, info = wire.parse_header(body)
+                st.frames_by_type["header"] = st.frames_by_type.get("header", 0) + 1
+                self.headers.append(HeaderRecord(pos, seq, t_us, info))
+                continue
             try:
                 cmd = wire.parse_command(body)
             except ValueError:

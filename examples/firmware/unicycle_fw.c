@@ -17,7 +17,9 @@
  *
  * Protocol: after opening the port it sends 0x00 (ready), then answers every sensor
  * frame with exactly one command frame echoing the frame's seq. Its clock is the t_us of
- * the frames (sim time). */
+ * the frames (sim time). When its level calibration is done it also sends a header with
+ * its configuration and the calibration (keys cal_roll, cal_pitch, cal_gyro_x,
+ * cal_gyro_y), as on the robot, so the journal replays with it. */
 #define _DEFAULT_SOURCE /* cfmakeraw */
 #include <fcntl.h>
 #include <math.h>
@@ -40,6 +42,7 @@ typedef struct {
     int configured;
     float k[12], acc_m[9], gyr_m[9];
     float q_angle, q_bias, r, p0_bias, ts, keep, rad_per_count[2];
+    uint32_t control_dt_us;
     long cal_n, hold_n, frames;
     double cal_sum[4];        /* roll, pitch [rad]; gyro x, y [rad/s] */
     float level[2], gyro_off[2];
@@ -82,6 +85,7 @@ static int configure(firmware_t *fw, const tlm_header_t *h)
     fw->cal_n = lrintf(tlm_header_param(h, "cal_n", 0.0f));
     fw->hold_n = lrintf(tlm_header_param(h, "hold_n", 0.0f));
     fw->ts = (float)(h->control_dt_us * 1e-6);
+    fw->control_dt_us = h->control_dt_us;
     float check = fw->q_angle + fw->q_bias + fw->r + fw->p0_bias + fw->keep
                   + fw->rad_per_count[0] + fw->rad_per_count[1];
     for (int i = 0; i < 9; i++) check += fw->acc_m[i] + fw->gyr_m[i];
@@ -196,6 +200,17 @@ static int write_all(int fd, const uint8_t *p, size_t n)
     return 0;
 }
 
+/* The firmware's own header: its gains and its level calibration. */
+static int send_calibration(int fd, const firmware_t *fw, uint32_t t_us, uint32_t *seq)
+{
+    static const char *const keys[4] = {"cal_roll", "cal_pitch", "cal_gyro_x", "cal_gyro_y"};
+    const float values[4] = {fw->level[0], fw->level[1], fw->gyro_off[0], fw->gyro_off[1]};
+    uint8_t out[TLM_HEADER_FRAME_MAX];
+    size_t n = tlm_header_frame(++*seq, t_us, fw->control_dt_us, "unicycle_fw", fw->k, 4,
+                                keys, values, out);
+    return write_all(fd, out, n);
+}
+
 static int answer(int fd, firmware_t *fw, const tlm_sample_t *s, uint32_t *seq)
 {
     tlm_command_t c = {.seq = ++*seq, .t_us = s->t_us, .answers = s->seq,
@@ -216,7 +231,10 @@ static int answer(int fd, firmware_t *fw, const tlm_sample_t *s, uint32_t *seq)
     if (fw->configured)
         for (int i = 0; i < 6; i++) c.est[i] = x[i];
     uint8_t out[TLM_COMMAND_FRAME_MAX];
-    return write_all(fd, out, tlm_command_frame(&c, out));
+    if (write_all(fd, out, tlm_command_frame(&c, out)) < 0) return -1;
+    if (fw->configured && fw->cal_n > 0 && fw->frames == fw->cal_n) /* calibration done */
+        return send_calibration(fd, fw, s->t_us, seq);
+    return 0;
 }
 
 int main(int argc, char **argv)

@@ -31,7 +31,7 @@ from telemetry.hil.protocol import (
     ProtocolError,
     boot_frames,
     header_frame,
-    parse_command_frame,
+    parse_firmware_frame,
     sensor_frame,
 )
 from twin.lqr import StateFeedback, lqr_gain
@@ -109,6 +109,8 @@ class FirmwareInLoop:
         self.dt_us = params.timing.control_dt_us
         self.stats = HilStats(mode)
         self.shadow = StateFeedback(lqr_gain(params))
+        self.headers: list[wire.HeaderInfo] = []
+        """Headers the firmware sent (its own configuration, e.g. its level calibration)."""
         self.run_commands: list[wire.Command] = []
         """The commands of the run phase, one per run frame, in order."""
         self.shadow_duties: list[np.ndarray] = []
@@ -195,9 +197,8 @@ class FirmwareInLoop:
             if remaining <= 0:
                 return None
             pieces = self.link.receive(min(remaining, 0.05))
-            now = wall()
             if pieces:
-                self._queue.extend((p, now) for p in pieces)
+                self._queue.extend((p, self.link.arrived) for p in pieces)
                 break
             reason = self.link.link.exit_reason()
             if reason is not None:
@@ -205,12 +206,16 @@ class FirmwareInLoop:
         return self._queue.pop(0)
 
     def _classify(self, piece: bytes, seq: int) -> wire.Command | None:
-        """The command if it answers ``seq``; None (counted late) if an earlier frame."""
+        """The command if it answers ``seq``; None for a command for an earlier frame
+        (counted late) or a header of the firmware's (kept in :attr:`headers`)."""
         try:
-            cmd = parse_command_frame(piece)
+            cmd = parse_firmware_frame(piece)
         except ProtocolError as exc:
             raise FirmwareFault(f"firmware sent a malformed command after frame {seq}: "
                                 f"{exc}") from None
+        if isinstance(cmd, wire.HeaderInfo):
+            self.headers.append(cmd)
+            return None
         if cmd.answers == seq % wire.U32:
             return cmd
         behind = (seq - cmd.answers) % wire.U32
@@ -244,6 +249,9 @@ class FirmwareInLoop:
                 break
             cmd = self._classify(got[0], seq)
             if cmd is not None:
+                if got[1] > until:  # read in time, arrived too late: as if read later
+                    self.stats.late += 1
+                    break
                 self._misses = 0
                 return self._accept(cmd, sent, got[1])
         self.stats.missing += 1

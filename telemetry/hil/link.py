@@ -157,8 +157,8 @@ class JournalledLink:
     """A link whose bytes both ways go into a journal (module docstring).
 
     :meth:`receive` returns the complete frames (delimited pieces, delimiter removed,
-    empty idle pieces dropped) read within a timeout, with the wall time [s,
-    ``time.perf_counter``] they arrived.
+    empty idle pieces dropped) read within a timeout; :attr:`arrived` is the wall time
+    [s, :func:`wall`] of the read that completed them, taken before they are journalled.
     """
 
     def __init__(self, link: Link, journal: JournalWriter) -> None:
@@ -167,6 +167,7 @@ class JournalledLink:
         self._tail = b""
         self.bytes_sent = 0
         self.bytes_received = 0
+        self.arrived = 0.0
 
     def send(self, data: bytes) -> None:
         self.journal.data(data)
@@ -177,6 +178,7 @@ class JournalledLink:
         chunk = self.link.read(timeout)
         if not chunk:
             return []
+        self.arrived = wall()
         self.bytes_received += len(chunk)
         buf = self._tail + chunk
         end = buf.rfind(0) + 1

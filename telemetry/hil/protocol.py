@@ -92,6 +92,27 @@ def sensor_frame(seq: int, t_us: int, reading: Reading, battery_v: float) -> byt
                                      battery_v)
 
 
+def parse_firmware_frame(piece: bytes) -> wire.Command | wire.HeaderInfo:
+    """A command, or a header with the firmware's own configuration, from one delimited
+    piece of the firmware's bytes (delimiter removed).
+
+    Raises
+    ------
+    ProtocolError
+        Not valid COBS, a CRC mismatch, neither a command message v1 nor a valid header,
+        a wrong length or a zero ``pwm_max``.
+    """
+    try:
+        body = unframe(piece)
+    except ValueError as exc:
+        raise ProtocolError(f"not a frame ({exc})") from None
+    if body[:2] == bytes([wire.MSG_HEADER, 1]):
+        if not wire.body_size_ok(wire.MSG_HEADER, 1, body + b"\0\0\0\0"):
+            raise ProtocolError(f"header with {len(body)} bytes: not a valid header v1")
+        return wire.parse_header(body)[2]
+    return _command(body)
+
+
 def parse_command_frame(piece: bytes) -> wire.Command:
     """A command from one delimited piece of the firmware's bytes (delimiter removed).
 
@@ -105,6 +126,10 @@ def parse_command_frame(piece: bytes) -> wire.Command:
         body = unframe(piece)
     except ValueError as exc:
         raise ProtocolError(f"not a frame ({exc})") from None
+    return _command(body)
+
+
+def _command(body: bytes) -> wire.Command:
     if len(body) < 2 or body[0] != wire.MSG_COMMAND:
         kind = wire.MSG_NAMES.get(body[0], f"type 0x{body[0]:02x}") if body else "empty"
         raise ProtocolError(f"expected a command message, got {kind}")

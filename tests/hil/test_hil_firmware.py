@@ -92,7 +92,8 @@ def test_lockstep_is_deterministic_and_journals_both_ways(firmware: Path, tmp_pa
     assert da.rows.tobytes() == db.rows.tobytes()  # NaN-safe: the same bytes both ways
     # the journal decodes like a field log: every frame, each row with its command, the
     # 300 boot-phase rows (answered "calibrating") left out
-    assert da.stats.frames_by_type == {"header": 1, "sample": 400, "command": 400}
+    # headers: the twin's configuration, and the firmware's own after its calibration
+    assert da.stats.frames_by_type == {"header": 2, "sample": 400, "command": 400}
     assert da.stats.commands_unmatched == 0 and da.stats.rejected == 0
     assert da.stats.boot_frames == 300 and len(da.rows) == 100
     run = da.rows
@@ -103,6 +104,18 @@ def test_lockstep_is_deterministic_and_journals_both_ways(firmware: Path, tmp_pa
     assert np.array_equal(est, np.array([c.est for c in ra.firmware.run_commands],
                                         dtype=np.float32))  # the firmware's estimate
     assert da.headers[0].info.firmware == "unicycle-twin"
+    assert da.headers[-1].info.firmware == "unicycle_fw"
+    assert set(da.headers[-1].info.params) == {"cal_roll", "cal_pitch", "cal_gyro_x",
+                                               "cal_gyro_y"}
+    assert len(ra.firmware.headers) == 1
+    # ... so it replays like a field log: the twin's estimator and DLQR, with the
+    # firmware's calibration from that header, reproduce the firmware's estimate and
+    # duties within the replay's own thresholds (docs/replay.md)
+    out = subprocess.run([sys.executable, "-m", "telemetry", "replay", str(a / "hil.tlmj"),
+                          "--mode", "estimator", "--out", str(tmp_path / "replay")],
+                         capture_output=True, text=True, check=False, cwd=ROOT)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "calibration (header)" in out.stdout + out.stderr
 
 
 def test_twin_hil_cli_runs_the_firmware(firmware: Path, tmp_path: Path) -> None:
