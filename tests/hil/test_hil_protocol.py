@@ -73,3 +73,38 @@ def test_header_carries_the_controller_and_the_boot_phase() -> None:
 def test_bad_commands_are_named(piece: bytes, reason: str) -> None:
     with pytest.raises(ProtocolError, match=reason):
         parse_command_frame(piece)
+
+
+def test_decoder_pairs_commands_and_keeps_the_firmwares_header() -> None:
+    # a hand-built firmware-in-the-loop stream: the twin's header, two sensor frames
+    # (one on the jig, one running), the firmware's answers and its own header
+    from telemetry.decoder import StreamDecoder
+    from telemetry.hil.protocol import command_frame, header_frame, sensor_frame
+    from twin.sensing import Reading
+
+    p = Params()
+    reading = Reading(np.array([1, 2, 16384, 4, 5, 6]), 10, -20)
+    fw_header = wire.encode_header(
+        wire.HeaderInfo(10000, "fw", np.zeros((2, 6)),
+                        {"cal_roll": 0.01, "cal_pitch": 0.02, "cal_gyro_x": 0.0,
+                         "cal_gyro_y": 0.0}), seq=2, t_us=0)
+    est = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5)
+    chunks = [header_frame(p), sensor_frame(1, 0, reading, 12.0),
+              command_frame(1, wire.STATUS_CALIBRATING, (0, 0), 100, seq=1, t_us=0),
+              fw_header, sensor_frame(2, 10000, reading, 12.0),
+              command_frame(2, wire.STATUS_ARMED, (50, -25), 100, seq=3, t_us=10000, est=est)]
+    dec = StreamDecoder()
+    rows = []
+    for chunk in chunks:  # one feed per frame, as a journal's records arrive
+        dec.feed(chunk)
+        rows.append(dec.take_rows())
+    dec.finish()
+    rows.append(dec.take_rows())
+    table = np.concatenate(rows)
+    assert table["seq"].tolist() == [2]  # the jig frame is the boot phase: left out
+    assert table["duty_rw"].tolist() == [0.5] and table["duty_wheel"].tolist() == [-0.25]
+    assert table["est_roll"][0] == np.float32(0.1)
+    st = dec.stats
+    assert st.boot_frames == 1 and st.commands_unmatched == 0
+    assert st.events["seq_reset"].count == 0 and st.events["seq_gap"].count == 0
+    assert [h.info.firmware for h in dec.headers] == ["unicycle-twin", "fw"]
