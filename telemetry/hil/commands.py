@@ -40,6 +40,8 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--seed", type=int, default=0, help="run seed (sensor model)")
     ap.add_argument("--out", default="runs/hil", help="output folder (default runs/hil)")
     ap.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    ap.add_argument("--no-progress", action="store_true",
+                    help="no progress bar on stderr (there is none unless it is a terminal)")
     ap.add_argument("--timeout", type=float, default=10.0,
                     help="lockstep: longest wait for one command, wall time [s]")
     ap.add_argument("--hold", type=int, default=5,
@@ -59,12 +61,13 @@ def cmd_hil(args: argparse.Namespace) -> int:
     from twin.loop import paper_scenario
     from twin.metrics import estimator_rms_deg, format_summary, summarize
     from twin.params import ParameterError, load_params
+    from twin.progressbar import progress_bar
     from twin.runlog import write_csv
     from twin.scenario import load_scenario
     from twin.simulation import SimulationError
 
-    if not args.seconds > 0:
-        return _fail(f"--seconds must be positive, got {args.seconds}", EXIT_INPUT)
+    if not 0 < args.seconds < float("inf"):
+        return _fail(f"--seconds must be a positive number, got {args.seconds}", EXIT_INPUT)
     try:
         params = load_params(args.params)
         scenario = load_scenario(args.scenario) if args.scenario else paper_scenario()
@@ -82,10 +85,14 @@ def cmd_hil(args: argparse.Namespace) -> int:
             mode = "realtime"
     except LinkError as exc:
         return _fail(str(exc), EXIT_INPUT)
+    steps = round(seconds * 1e6 / params.timing.control_dt_us)
     try:
-        result = run_hil(link, out / "hil.tlmj", params, seconds=seconds, seed=args.seed,
-                         scenario=scenario, mode=mode, timeout_s=args.timeout,
-                         hold_periods=args.hold)
+        with progress_bar(steps, desc=f"hil {mode}", unit="step",
+                          enabled=not args.no_progress) as bar:
+            result = run_hil(link, out / "hil.tlmj", params, seconds=seconds,
+                             seed=args.seed, scenario=scenario, mode=mode,
+                             timeout_s=args.timeout, hold_periods=args.hold,
+                             on_row=None if bar.disable else lambda _: bar.update(1))
     except SimulationError as exc:
         return _fail(f"simulation failed: {exc}", EXIT_SIM)
     summary = _summary(result, summarize, estimator_rms_deg, args, scenario.name)

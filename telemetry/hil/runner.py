@@ -61,8 +61,12 @@ def run_hil(link: Link, journal_path: str | Path, params: Params | None = None, 
     params = params or Params()
     scenario = scenario if scenario is not None else paper_scenario()
     journal_path = Path(journal_path)
-    journal_path.unlink(missing_ok=True)
-    journal = JournalWriter(journal_path)
+    try:
+        journal_path.unlink(missing_ok=True)
+        journal = JournalWriter(journal_path)
+    except OSError:
+        link.close()
+        raise
     jlink = JournalledLink(link, journal)
     journal.event("open", port=getattr(link, "path", ""), mode=mode, hil=True)
     fw = FirmwareInLoop(jlink, params, mode=mode, timeout_s=timeout_s,
