@@ -12,6 +12,7 @@ import pytest
 
 from telemetry.hil.link import ExecLink
 from telemetry.hil.runner import HilResult, run_hil
+from telemetry.journal import DATA, JournalSummary, read_journal
 from telemetry.sources import decode_file
 from twin.loop import paper_scenario
 from twin.metrics import summarize
@@ -82,14 +83,22 @@ def test_c_firmware_balances_the_diagonal_push(firmware: Path, tmp_path: Path) -
     _balanced(_run(firmware, tmp_path, seconds=scenario.duration, seed=0, scenario=scenario))
 
 
+def _journal_bytes(path: Path) -> bytes:
+    """Every byte a journal holds, both directions in order (host times left out)."""
+    with path.open("rb") as fh:
+        return b"".join(r.payload for r in read_journal(fh, JournalSummary())
+                        if r.kind == DATA)
+
+
 def test_lockstep_is_deterministic_and_journals_both_ways(firmware: Path, tmp_path: Path) -> None:
     a, b = tmp_path / "a", tmp_path / "b"
     a.mkdir(), b.mkdir()
     ra = _run(firmware, a, seconds=1.0, seed=3)
     rb = _run(firmware, b, seconds=1.0, seed=3)
     assert to_csv_text(ra.rows) == to_csv_text(rb.rows)
+    assert _journal_bytes(a / "hil.tlmj") == _journal_bytes(b / "hil.tlmj")
     da, db = decode_file(a / "hil.tlmj"), decode_file(b / "hil.tlmj")
-    assert da.rows.tobytes() == db.rows.tobytes()  # NaN-safe: the same bytes both ways
+    assert da.rows.tobytes() == db.rows.tobytes()
     # the journal decodes like a field log: every frame, each row with its command, the
     # 300 boot-phase rows (answered "calibrating") left out
     # headers: the twin's configuration, and the firmware's own after its calibration
