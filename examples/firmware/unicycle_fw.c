@@ -213,7 +213,7 @@ static int send_calibration(int fd, const firmware_t *fw, uint32_t t_us, uint32_
 
 static int answer(int fd, firmware_t *fw, const tlm_sample_t *s, uint32_t *seq)
 {
-    tlm_command_t c = {.seq = ++*seq, .t_us = s->t_us, .answers = s->seq,
+    tlm_command_t c = {.t_us = s->t_us, .answers = s->seq,
                        .status = TLM_STATUS_CALIBRATING, .pwm_max = PWM_MAX};
     float x[6];
     if (!fw->configured) {
@@ -228,13 +228,15 @@ static int answer(int fd, firmware_t *fw, const tlm_sample_t *s, uint32_t *seq)
             c.pwm[r] = (int16_t)lrintf(u * PWM_MAX);
         }
     }
-    if (fw->configured)
+    if (fw->configured) {
         for (int i = 0; i < 6; i++) c.est[i] = x[i];
+        /* calibration done: the header first, the answer last (docs/hil.md, rule 2) */
+        if (fw->cal_n > 0 && fw->frames == fw->cal_n && send_calibration(fd, fw, s->t_us, seq) < 0)
+            return -1;
+    }
+    c.seq = ++*seq;
     uint8_t out[TLM_COMMAND_FRAME_MAX];
-    if (write_all(fd, out, tlm_command_frame(&c, out)) < 0) return -1;
-    if (fw->configured && fw->cal_n > 0 && fw->frames == fw->cal_n) /* calibration done */
-        return send_calibration(fd, fw, s->t_us, seq);
-    return 0;
+    return write_all(fd, out, tlm_command_frame(&c, out));
 }
 
 int main(int argc, char **argv)

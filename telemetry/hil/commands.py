@@ -59,7 +59,7 @@ def cmd_hil(args: argparse.Namespace) -> int:
     from telemetry.hil.link import ExecLink, LinkError, SerialLink
     from telemetry.hil.runner import run_hil
     from twin.loop import paper_scenario
-    from twin.metrics import estimator_rms_deg, format_summary, summarize
+    from twin.metrics import format_summary, summarize
     from twin.params import ParameterError, load_params
     from twin.progressbar import progress_bar
     from twin.runlog import write_csv
@@ -95,7 +95,7 @@ def cmd_hil(args: argparse.Namespace) -> int:
                              on_row=None if bar.disable else lambda _: bar.update(1))
     except SimulationError as exc:
         return _fail(f"simulation failed: {exc}", EXIT_SIM)
-    summary = _summary(result, summarize, estimator_rms_deg, args, scenario.name)
+    summary = _summary(result, summarize, args, scenario)
     log_path = out / "run.csv"
     write_csv(result.rows, log_path)
     summary["log"] = str(log_path)
@@ -113,18 +113,13 @@ def cmd_hil(args: argparse.Namespace) -> int:
     return EXIT_FELL if result.fell else EXIT_OK
 
 
-def _summary(result: Any, summarize: Any, estimator_rms_deg: Any, args: argparse.Namespace,
-             scenario: str) -> dict[str, Any]:
-    """``twin simulate``'s summary plus the ``hil`` statistics and the fault, if any."""
-    if len(result.rows):
-        summary = summarize(result.rows, fell=result.fell, seconds=result.seconds,
-                            rt_factor=result.rt_factor)
-        rms = estimator_rms_deg(result.rows)
-    else:
-        summary = {"fell": False, "seconds": 0.0, "rt_factor": None}
-        rms = None
+def _summary(result: Any, summarize: Any, args: argparse.Namespace,
+             scenario: Any) -> dict[str, Any]:
+    """``twin simulate``'s summary plus the ``hil`` statistics, the fault and the journal."""
+    summary = summarize(result.rows, fell=result.fell, seconds=result.seconds,
+                        rt_factor=result.rt_factor, params=result.params,
+                        disturbances=scenario.disturbance_starts)
     summary.update({"controller": "firmware", "seed": args.seed, "sensors": "gy86",
-                    "scenario": scenario, "estimator_rms_deg": rms,
-                    "hil": result.stats.to_json(), "fault": result.fault,
-                    "journal": str(result.journal)})
+                    "scenario": scenario.name, "hil": result.stats.to_json(),
+                    "fault": result.fault, "journal": str(result.journal)})
     return summary

@@ -35,6 +35,7 @@ class HilResult:
     fault: str | None
     firmware: FirmwareInLoop
     journal: Path
+    params: Params
 
     @property
     def rt_factor(self) -> float:
@@ -95,4 +96,4 @@ def run_hil(link: Link, journal_path: str | Path, params: Params | None = None, 
         jlink.close(frames=fw.stats.frames, commands=fw.stats.commands, fault=fault)
     rows = np.array(values, dtype=runlog.DTYPE) if values else runlog.empty(0)
     return HilResult(rows, fell, len(rows) * params.timing.control_dt, wall, fw.stats,
-                     fault, fw, journal_path)
+                     fault, fw, journal_path, params)

@@ -107,7 +107,7 @@ def test_cli_exit_code_and_one_line(tmp_path: Path) -> None:
         f"hil: firmware exited with status 3 before answering frame {N + 1}"]
     summary = json.loads(out.stdout)
     assert summary["fault"].startswith("firmware exited") and summary["hil"]["commands"] == N
-    assert np.isfinite(summary["max_abs_deg"]["roll"])
+    assert np.isfinite(summary["peak_roll_deg"])  # twin simulate's figures of the rows made
 
 
 def test_program_that_cannot_start_is_bad_input(tmp_path: Path) -> None:

@@ -40,13 +40,12 @@ def tilt_run(firmware: Path, tmp_path_factory: pytest.TempPathFactory) -> HilRes
 def _balanced(result: HilResult) -> None:
     assert result.fault is None and not result.fell
     s = summarize(result.rows, fell=result.fell, seconds=result.seconds,
-                  rt_factor=result.rt_factor)
+                  rt_factor=result.rt_factor, params=result.params)
     # balanced = inside the 2 % band of the metric (twin.metrics.settling_time) before the
     # end, and upright at the end to a tenth of a degree (the sensors' residual bias
     # budget, tests/test_loop_sensors.py, is larger than what remains here)
-    assert s["settling_time_s"]["roll"] is not None
-    assert s["settling_time_s"]["pitch"] is not None
-    assert s["final_abs_deg"]["roll"] < 0.1 and s["final_abs_deg"]["pitch"] < 0.1
+    assert s["settling_roll_s"] is not None and s["settling_pitch_s"] is not None
+    assert s["final_roll_deg"] < 0.1 and s["final_pitch_deg"] < 0.1
 
 
 def test_c_firmware_balances_the_paper_tilt(tilt_run: HilResult) -> None:
