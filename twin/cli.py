@@ -18,6 +18,7 @@ from typing import Any
 from twin.params import ParameterError, Params, load_params
 from twin.progressbar import progress_bar
 from twin.simulation import DisplayError, SimulationError
+from twin.video import VideoError
 
 EXIT_OK, EXIT_FELL, EXIT_INPUT, EXIT_SIM = 0, 1, 2, 3
 CONTROLLERS = ("lqr", "pid", "survey-lqr")
@@ -58,6 +59,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from twin.scenario import load_scenario
 
     params = _params(args)
+    if args.video:
+        from twin.video import check_video_path
+
+        check_video_path(args.video)  # a wrong name fails before the run, not after it
     if args.scenario:
         scenario = load_scenario(args.scenario)
     else:
@@ -75,13 +80,18 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     summary["log"] = str(run.to_csv(out / "run.csv"))
     if not args.no_plot:
         summary["plot"] = str(run.plot(out / "run.png"))
+    if args.video:
+        from twin.video import write_video
+
+        summary["video"] = str(write_video(run.table, args.video, run.params))
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     if args.json:
         print(json.dumps(summary))
     else:
         print(format_summary(summary))
         plot = f" and {summary['plot']}" if "plot" in summary else ""
-        print(f"  wrote {summary['log']}{plot}")
+        video = f" and {summary['video']}" if "video" in summary else ""
+        print(f"  wrote {summary['log']}{plot}{video}")
     return EXIT_FELL if run.fell else EXIT_OK
 
 
@@ -178,6 +188,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--no-plot", action="store_true", help="skip the PNG")
     sim.add_argument("--no-progress", action="store_true",
                      help="no progress bar on stderr (there is none unless it is a terminal)")
+    sim.add_argument("--video", metavar="FILE",
+                     help="also render the run headless to FILE (.gif, or .mp4 with the "
+                     "'video' extra): the robot from a following camera beside its tilt")
     sim.add_argument("--gui", action="store_true",
                      help="watch in PyBullet's window, in real time (needs a display)")
     sim.set_defaults(func=cmd_simulate)
@@ -226,7 +239,7 @@ def run(argv: Sequence[str] | None = None) -> int:
     except SimulationError as exc:
         print(f"twin: simulation failed: {exc}", file=sys.stderr)
         return EXIT_SIM
-    except (ParameterError, DisplayError, OSError) as exc:
+    except (ParameterError, DisplayError, OSError, VideoError) as exc:
         print(f"twin: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
 
