@@ -52,9 +52,9 @@ from collections.abc import Callable
 import numpy as np
 import pybullet
 
+from twin.controllers import DESIGNS
 from twin.estimator import gain_schedule
 from twin.loop import ClosedLoop, paper_scenario, simulate
-from twin.lqr import _designed_gain as lqr_designs
 from twin.motor import DriveTorques
 from twin.params import Params
 from twin.simulation import POOL, Simulation
@@ -192,7 +192,7 @@ def simulate_rt_factor(params: Params, seconds: float, sensors: str, warm: bool)
     if not warm:
         POOL.close()
         gain_schedule.cache_clear()
-        lqr_designs.cache_clear()
+        DESIGNS.clear()
     start = time.perf_counter()
     result = simulate(params, seconds=seconds, sensors=sensors)
     return result.seconds / (time.perf_counter() - start)

@@ -41,9 +41,9 @@ import pybullet
 from filterpy.kalman import predict_steadystate, update_steadystate
 from pybullet_utils import bullet_client
 
+from twin.controllers import DESIGNS
 from twin.estimator import Estimator, TiltFilters, axis_noise, gain_schedule
 from twin.loop import ClosedLoop
-from twin.lqr import _designed_gain as lqr_designs
 from twin.params import Params
 from twin.quiet import c_output_silenced
 from twin.scenario import load_scenario
@@ -90,7 +90,7 @@ def build_ms(params: Params) -> dict[str, float]:
     def first_loop() -> ClosedLoop:
         POOL.close()
         gain_schedule.cache_clear()
-        lqr_designs.cache_clear()
+        DESIGNS.clear()
         return ClosedLoop(params)
 
     first = best_ms(first_loop)

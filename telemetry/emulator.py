@@ -381,7 +381,7 @@ def header_from_twin(params: Any = None, calibration: Any = None) -> wire.Header
     sensor scales and (when given) its level calibration.
 
     ``params`` is a ``twin.params.Params`` (default: the paper's). The gain is the one the
-    twin's controller uses (``twin.lqr.lqr_gain``). Parameters: ``acc_lsb_g`` [counts/g],
+    twin's controller uses (``twin.controllers.lqr_gain``). Parameters: ``acc_lsb_g`` [counts/g],
     ``gyro_lsb_dps`` [counts/(deg/s)], ``enc_cpr_rw``, ``enc_cpr_whl`` [counts/rev].
     ``calibration``, a ``(level_offset, gyro_offset)`` pair (what
     :meth:`twin.estimator.Estimator.calibration` returns), adds the level calibration
@@ -390,7 +390,7 @@ def header_from_twin(params: Any = None, calibration: Any = None) -> wire.Header
     import math
 
     from telemetry import synthetic
-    from twin.lqr import lqr_gain
+    from twin.controllers import lqr_gain
     from twin.params import Params
 
     p = params if params is not None else Params()

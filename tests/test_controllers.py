@@ -75,3 +75,42 @@ def test_state_feedback_clips():
     k = np.zeros((2, 6))
     k[0, 1] = -100.0
     assert StateFeedback(k)(np.array([0, 0.5, 0, 0, 0, 0.0])) == pytest.approx([1.0, 0.0])
+
+
+def test_a_run_is_the_same_bytes_with_or_without_the_design_cache():
+    # The DLQR gain kept between runs (twin.controllers.DESIGNS) must not change a run:
+    # a run designing afresh, one designing into an empty cache and one reading the
+    # kept gain log the same bytes.
+    from twin import runlog
+    from twin.controllers import DESIGNS, DesignCache, make_controller
+    from twin.loop import simulate
+    from twin.params import Params
+
+    params = Params()
+    DESIGNS.clear()
+    assert len(DESIGNS) == 0
+    first = simulate(params, seconds=1.0, sensors="truth")
+    assert len(DESIGNS) == 1
+    kept = simulate(params, seconds=1.0, sensors="truth")
+    fresh = simulate(params, seconds=1.0, sensors="truth",
+                     controller=make_controller("lqr", params, designs=None))
+    own = simulate(params, seconds=1.0, sensors="truth",
+                   controller=make_controller("lqr", params, designs=DesignCache()))
+    logs = {runlog.to_csv_text(r.rows) for r in (first, kept, fresh, own)}
+    assert len(logs) == 1
+
+
+def test_design_cache_hands_out_copies_and_forgets_the_oldest():
+    from twin.controllers import DesignCache, lqr_gain_of
+    from twin.params import Params
+
+    cache = DesignCache(maxsize=2)
+    a, b, c = (Params().replace({"lqr.max_angle_deg": d}) for d in (10.0, 15.0, 20.0))
+    gain = cache.lqr_gain(a)
+    gain[:] = 0.0  # a caller's copy: the kept gain is untouched
+    assert np.array_equal(cache.lqr_gain(a), lqr_gain_of(a))
+    cache.lqr_gain(b)
+    cache.lqr_gain(c)
+    assert len(cache) == 2  # a, the least recently used, was dropped
+    cache.clear()
+    assert len(cache) == 0

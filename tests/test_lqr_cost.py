@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from twin.model import derived_model, design_lqr, paper_model
+from twin.controllers import design_lqr
+from twin.model import derived_model, paper_model
 from twin.params import Params
 from twin.runlog import STATE_NAMES
 
@@ -41,6 +42,7 @@ def test_closed_loop_cost_equals_the_riccati_value(model):
     design = design_lqr(model, Params())
     phi, gamma = design.discrete.Phi, design.discrete.Gamma
     p = scipy.linalg.solve_discrete_are(phi, gamma, design.Q, design.R)
+    assert np.array_equal(design.P, p)  # the design's own P is this one
     x0 = _paper_initial_state()
     # 3000 steps (30 s): the slowest closed-loop pole has |λ| < 0.99 for both models, so
     # the tail left out is below 0.99^6000 ≈ 6e-27 of the cost.

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from twin.controllers import bryson_weights, design_lqr
 from twin.model import (
     PAPER_GAMMA_PITCH,
     PAPER_GAMMA_ROLL,
@@ -13,13 +14,23 @@ from twin.model import (
     PITCH,
     ROLL,
     UnicycleDynamics,
-    bryson_weights,
     closed_form_model,
     derived_model,
-    design_lqr,
     paper_model,
 )
 from twin.params import Params
+from twin.runlog import STATE_NAMES
+
+
+def block(m, rows, cols):
+    """The entries of ``m`` for two axes' states (an Axis for states, an int for an input)."""
+    r = rows.indices
+    c = cols if isinstance(cols, int) else cols.indices
+    return m[np.ix_(r, c)] if not isinstance(cols, int) else m[r, c]
+
+
+def entry(m, row: str, col: str) -> float:
+    return m[STATE_NAMES.index(row), STATE_NAMES.index(col)]
 
 
 @pytest.fixture(scope="module")
@@ -31,12 +42,13 @@ def test_zoh_of_published_model_matches_eqs_26_to_29(paper_design):
     # Printed to four decimals: agreement means |diff| <= half a unit of the last digit.
     phi, gamma = paper_design.discrete.Phi, paper_design.discrete.Gamma
     half_ulp = 0.5e-4 + 1e-12
-    assert np.all(np.abs(phi[ROLL, ROLL] - PAPER_PHI_ROLL) <= half_ulp)
-    assert np.all(np.abs(phi[PITCH, PITCH] - PAPER_PHI_PITCH) <= half_ulp)
-    assert np.all(np.abs(gamma[ROLL, 0] - PAPER_GAMMA_ROLL) <= half_ulp)
-    assert np.all(np.abs(gamma[PITCH, 1] - PAPER_GAMMA_PITCH) <= half_ulp)
+    assert np.all(np.abs(block(phi, ROLL, ROLL) - PAPER_PHI_ROLL) <= half_ulp)
+    assert np.all(np.abs(block(phi, PITCH, PITCH) - PAPER_PHI_PITCH) <= half_ulp)
+    assert np.all(np.abs(block(gamma, ROLL, ROLL.input_index) - PAPER_GAMMA_ROLL) <= half_ulp)
+    assert np.all(np.abs(block(gamma, PITCH, PITCH.input_index) - PAPER_GAMMA_PITCH) <= half_ulp)
     # Decoupled (eqs. 24-25): the off-diagonal blocks are exactly zero.
-    assert np.all(phi[ROLL, PITCH] == 0) and np.all(gamma[ROLL, 1] == 0)
+    assert np.all(block(phi, ROLL, PITCH) == 0)
+    assert np.all(block(gamma, ROLL, PITCH.input_index) == 0)
 
 
 def test_bryson_weights_match_eq_36():
@@ -48,15 +60,16 @@ def test_bryson_weights_match_eq_36():
 
 def test_dlqr_reproduces_printed_pitch_gains(paper_design):
     # docs/paper-check.md: the pitch gains of eq. 38 reproduce to the third decimal.
-    np.testing.assert_allclose(paper_design.K[1, PITCH], PAPER_K_PITCH, atol=5e-4)
+    np.testing.assert_allclose(paper_design.K[PITCH.input_index, PITCH.indices], PAPER_K_PITCH,
+                               atol=5e-4)
     # Decoupled plant, decoupled gain (to Riccati-solver round-off).
-    assert np.all(np.abs(paper_design.K[1, ROLL]) < 1e-10)
-    assert np.all(np.abs(paper_design.K[0, PITCH]) < 1e-10)
+    assert np.all(np.abs(paper_design.K[PITCH.input_index, ROLL.indices]) < 1e-10)
+    assert np.all(np.abs(paper_design.K[ROLL.input_index, PITCH.indices]) < 1e-10)
 
 
 def test_dlqr_does_not_reproduce_printed_roll_gains(paper_design):
     # The docs claim eq. 38's roll gains do not follow from eqs. 20 and 36-37: check it.
-    k_roll = paper_design.K[0, ROLL]
+    k_roll = paper_design.K[ROLL.input_index, ROLL.indices]
     assert np.all(np.abs(k_roll - PAPER_K_ROLL) > 0.05)
     # ... nor from a rescaled R: the ratio K_roll/K_printed is not one common factor.
     ratio = k_roll / PAPER_K_ROLL
@@ -84,17 +97,17 @@ def test_literal_pitch_equations_are_close_to_published():
     p = Params().replace({"robot.rim_radius": 1e-12})
     lit = derived_model(p, "paper")
     pub = paper_model()
-    for i, j in [(3, 3), (3, 4), (3, 5), (5, 3), (5, 4), (5, 5)]:
-        assert lit.A[i, j] == pytest.approx(pub.A[i, j], rel=0.03)
-    for i in (3, 5):
-        assert lit.B[i, 1] == pytest.approx(pub.B[i, 1], rel=0.03)
+    for row in ("wheel_speed", "pitch_rate"):  # the two dynamic rows of the pitch axis
+        for col in PITCH.states:
+            assert entry(lit.A, row, col) == pytest.approx(entry(pub.A, row, col), rel=0.03)
+        assert lit.b(row, "duty_wheel") == pytest.approx(pub.b(row, "duty_wheel"), rel=0.03)
 
 
 def test_literal_roll_equations_differ_by_about_twenty_percent():
     # docs/paper-check.md: roll entries are ~20 % off; the gravity entry most clearly.
     lit = derived_model(Params().replace({"robot.rim_radius": 1e-12}), "paper")
     pub = paper_model()
-    assert 0.15 < lit.A[2, 1] / pub.A[2, 1] - 1 < 0.25
+    assert 0.15 < entry(lit.A, "roll_rate", "roll") / entry(pub.A, "roll_rate", "roll") - 1 < 0.25
 
 
 def test_rim_lowers_roll_gravity_by_g_m_r():
@@ -102,8 +115,9 @@ def test_rim_lowers_roll_gravity_by_g_m_r():
     p0 = Params().replace({"robot.rim_radius": 1e-12})
     p1 = Params().replace({"robot.rim_radius": 0.01})
     # B[φ̇, duty_rw] = -k_r / I_φ gives the roll inertia about the contact.
-    inv_i_phi = -closed_form_model(p0).B[2, 0] / p0.motor_rw.duty_gain
-    drop = (derived_model(p0).A[2, 1] - derived_model(p1).A[2, 1]) / inv_i_phi
+    inv_i_phi = -closed_form_model(p0).b("roll_rate", "duty_rw") / p0.motor_rw.duty_gain
+    drop = (entry(derived_model(p0).A, "roll_rate", "roll")
+            - entry(derived_model(p1).A, "roll_rate", "roll")) / inv_i_phi
     rb = p0.robot
     assert drop == pytest.approx(rb.gravity * rb.total_mass * 0.01, rel=1e-6)
 
@@ -133,13 +147,13 @@ def test_committed_model_comparison_is_what_the_command_writes():
 @pytest.mark.parametrize("model", [paper_model(), derived_model(Params())],
                          ids=["paper", "derived"])
 def test_dlqr_and_zoh_are_python_controls_and_scipys_bit_for_bit(model):
-    # twin.model computes the DLQR with SciPy's DARE and the ZOH with one matrix
+    # twin.controllers computes the DLQR with SciPy's DARE and the ZOH with one matrix
     # exponential, to keep python-control (over a second to import) off the run's path.
     # Both must be what python-control's dlqr and scipy.signal's cont2discrete give.
     import control
     from scipy.signal import cont2discrete
 
-    from twin.model import dlqr_gain, zoh
+    from twin.controllers import dlqr, zoh
 
     ts = Params().timing.control_dt
     phi, gamma = zoh(model.A, model.B, ts)
@@ -147,5 +161,6 @@ def test_dlqr_and_zoh_are_python_controls_and_scipys_bit_for_bit(model):
                                            ts, method="zoh")
     assert np.array_equal(phi, phi_ref) and np.array_equal(gamma, gamma_ref)
     q, r = bryson_weights(Params().lqr)
-    k_ref, _, _ = control.dlqr(phi, gamma, q, r)
-    assert np.array_equal(dlqr_gain(phi, gamma, q, r), np.asarray(k_ref))
+    k_ref, p_ref, _ = control.dlqr(phi, gamma, q, r)
+    k, p = dlqr(phi, gamma, q, r)
+    assert np.array_equal(k, np.asarray(k_ref)) and np.array_equal(p, np.asarray(p_ref))

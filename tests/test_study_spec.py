@@ -155,28 +155,29 @@ def test_shipped_specs_validate():
 
 
 def test_gains_are_settings_and_reproduce_the_twin_controllers():
-    from twin.controllers import SurveyLqr, SurveyPid, survey_lqr_gain
+    from twin.controllers import SurveyLqr, SurveyPid, make_controller, survey_lqr_gain
     from twin.model import derived_model
-    from twin.study.gains import build_controller
+    from twin.study.gains import controller_options
 
     spec = spec_of(study={"controller": "pid"},
                    vary=[{"name": "pid.roll_kp", "values": [20.0, 2000.0]}])
     p = spec.points[1]
     assert p.settings["pid.roll_kp"] == 2000.0 and "pid.roll_kp" not in p.overrides
-    ctrl = build_controller("pid", Params(), {"pid.roll_kp": 2000.0})
+    ctrl = make_controller("pid", Params(), **controller_options({"pid.roll_kp": 2000.0}))
     assert isinstance(ctrl, SurveyPid) and ctrl.roll.g.kp == 2000.0 and ctrl.pitch.g.kp == 300.0
-    # with the default weights the study's LQR is twin.controllers' survey design
-    # (the same DLQR, another code path), to rounding
-    lqr = build_controller("survey-lqr", Params(), {"survey_lqr.q1": 350.0})
+    # with the default weights the study's LQR is the survey design of survey_lqr_gain
+    # (Q = diag(350, 10, 100, 10), R = 1 on each axis), bit for bit
+    lqr = make_controller("survey-lqr", Params(), **controller_options({"survey_lqr.q1": 350.0}))
     assert isinstance(lqr, SurveyLqr)
     # designed on the model lqr.gain_source names: the derived one by default
     m, prm = derived_model(Params()), Params()
-    expected = survey_lqr_gain(m.A[0:3, 0:3], m.B[0:3, 0:1], prm.motor_rw.supply_voltage,
-                               prm.timing.control_dt)
-    assert np.allclose(lqr.k[0], expected.ravel(), rtol=1e-9)
-    expected_p = survey_lqr_gain(m.A[3:6, 3:6], m.B[3:6, 1:2], prm.motor_wheel.supply_voltage,
-                                 prm.timing.control_dt)
-    assert np.allclose(lqr.k[1], expected_p.ravel(), rtol=1e-9)
-    assert build_controller("lqr", Params(), {}) == "lqr"
+    for i, (axis, supply) in enumerate((("roll", prm.motor_rw.supply_voltage),
+                                        ("pitch", prm.motor_wheel.supply_voltage))):
+        expected = survey_lqr_gain(*m.axis(axis), supply, prm.timing.control_dt)
+        assert np.array_equal(lqr.k[i], expected.ravel())
+    # the survey's pitch order (q5..q8 = wheel angle, wheel rate, angle, rate) lands in
+    # the controller's (angle, rate, wheel angle, wheel rate)
+    w = controller_options({"survey_lqr.q5": 1.0, "survey_lqr.q7": 2.0})["weights"]
+    assert w.q_pitch == (2.0, 10.0, 1.0, 10.0)
     with pytest.raises(SpecError, match="R positive definite"):
         spec_of(vary=[{"name": "survey_lqr.r1", "values": [0.0]}])

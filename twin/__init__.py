@@ -17,6 +17,7 @@ name                                   what
 ``paper_model()``, ``derived_model()``  the paper's (eqs. 20–22) and the derived linear
 ``closed_form_model()``                models (:class:`LinearModel`)
 ``design_lqr(model, params)``          ZOH, Bryson weights, DLQR -> :class:`LqrDesign`
+``dlqr``, ``bryson_weights``           the design steps (``twin.controllers``)
 ``make_controller(name, params)``      ``"lqr"``, ``"pid"``, ``"survey-lqr"``
 =====================================  ==============================================
 
@@ -40,12 +41,14 @@ _EXPORTS = {
     "simulate": "twin.api",
     "SimulationResult": "twin.api",
     "LinearModel": "twin.model",
-    "DiscreteModel": "twin.model",
+    "DiscreteModel": "twin.controllers",
     "paper_model": "twin.model",
     "derived_model": "twin.model",
     "closed_form_model": "twin.model",
-    "LqrDesign": "twin.model",
-    "design_lqr": "twin.model",
+    "LqrDesign": "twin.controllers",
+    "design_lqr": "twin.controllers",
+    "dlqr": "twin.controllers",
+    "bryson_weights": "twin.controllers",
     "make_controller": "twin.controllers",
 }
 

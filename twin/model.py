@@ -20,14 +20,13 @@ convex rim's radius of curvature r (``robot.rim_radius``) is carried into the po
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-import scipy.linalg
 
 from twin.motor import motor_torque
-from twin.params import Lqr, Params
+from twin.params import Params
 from twin.runlog import INPUT_NAMES, STATE_NAMES
 
 ForceModel = Literal["consistent", "paper"]
@@ -54,17 +53,51 @@ PAPER_GAMMA_PITCH = np.array([2.7807, -0.0036, -0.6453])
 PAPER_K_ROLL = np.array([-0.2819, -14.5076, -3.1595])
 PAPER_K_PITCH = np.array([-0.3410, -9.3838, -1.6206])
 
-ROLL = slice(0, 3)
-PITCH = slice(3, 6)
+@dataclass(frozen=True)
+class Axis:
+    """One tilt axis of the state (eq. 17) by name: its three states and its input.
+
+    The paper's per-axis order (eqs. 20–22) is ``states`` = (wheel speed, angle, rate).
+    """
+
+    name: str
+    wheel_speed: str
+    angle: str
+    rate: str
+    input: str
+
+    @property
+    def states(self) -> tuple[str, str, str]:
+        """(wheel speed, angle, rate): the paper's per-axis state order."""
+        return (self.wheel_speed, self.angle, self.rate)
+
+    @property
+    def indices(self) -> list[int]:
+        """Positions of :attr:`states` in the 6-state (``twin.runlog.STATE_NAMES``)."""
+        return [STATE_NAMES.index(n) for n in self.states]
+
+    @property
+    def input_index(self) -> int:
+        """Position of :attr:`input` in the inputs (``twin.runlog.INPUT_NAMES``)."""
+        return INPUT_NAMES.index(self.input)
+
+
+ROLL = Axis("roll", "rw_speed", "roll", "roll_rate", "duty_rw")
+"""Roll: the reaction wheel's speed θ̇r, φ, φ̇; driven by the reaction wheel's duty."""
+PITCH = Axis("pitch", "wheel_speed", "pitch", "pitch_rate", "duty_wheel")
+"""Pitch: the travel wheel's speed θ̇w, ψ, ψ̇; driven by the travel wheel's duty."""
+AXES: dict[str, Axis] = {"roll": ROLL, "pitch": PITCH}
+"""The two axes by name: the one definition of which state belongs to which axis."""
 
 
 def block_diag_model(a_roll: np.ndarray, a_pitch: np.ndarray, b_roll: np.ndarray,
                      b_pitch: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Assemble eqs. 18–19: A = diag(A_r, A_w), B = diag(B_r, B_w)."""
-    a = scipy.linalg.block_diag(a_roll, a_pitch)
-    b = np.zeros((6, 2))
-    b[ROLL, 0] = b_roll
-    b[PITCH, 1] = b_pitch
+    """Assemble eqs. 18–19: A = diag(A_r, A_w), B = diag(B_r, B_w), placed by state name."""
+    a = np.zeros((len(STATE_NAMES), len(STATE_NAMES)))
+    b = np.zeros((len(STATE_NAMES), len(INPUT_NAMES)))
+    for axis, a3, b3 in ((ROLL, a_roll, b_roll), (PITCH, a_pitch, b_pitch)):
+        a[np.ix_(axis.indices, axis.indices)] = a3
+        b[axis.indices, axis.input_index] = np.ravel(b3)
     return a, b
 
 
@@ -85,85 +118,21 @@ class LinearModel:
         ev = np.linalg.eigvals(self.A)
         return ev[np.lexsort((ev.imag, ev.real))]
 
-    def discretize(self, ts: float) -> DiscreteModel:
-        """Zero-order-hold discretization at sample time ``ts`` [s] (eqs. 23–29)."""
-        phi, gamma = zoh(self.A, self.B, ts)
-        return DiscreteModel(self.name, phi, gamma, ts)
+    def b(self, state: str, input_name: str) -> float:
+        """B's entry by name: the effect of input ``input_name`` on ``state``'s derivative."""
+        return float(self.B[self.states.index(state), self.inputs.index(input_name)])
 
-
-@dataclass(frozen=True)
-class DiscreteModel:
-    """``x[n+1] = Φ x[n] + Γ u[n]`` at sample time ``ts`` [s]."""
-
-    name: str
-    Phi: np.ndarray
-    Gamma: np.ndarray
-    ts: float
-
-
-def zoh(a: np.ndarray, b: np.ndarray, ts: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact ZOH: ``expm([[A, B], [0, 0]] ts) = [[Φ, Γ], [0, I]]``."""
-    n, m = b.shape
-    aug = np.zeros((n + m, n + m))
-    aug[:n, :n] = a
-    aug[:n, n:] = b
-    e = scipy.linalg.expm(aug * ts)
-    return e[:n, :n], e[:n, n:]
+    def axis(self, axis: str) -> tuple[np.ndarray, np.ndarray]:
+        """One axis's block on its states (wheel speed, angle, rate): A (3, 3), B (3, 1)."""
+        ax = AXES[axis]
+        rows = [self.states.index(n) for n in ax.states]
+        return self.A[np.ix_(rows, rows)], self.B[rows][:, [self.inputs.index(ax.input)]]
 
 
 def paper_model() -> LinearModel:
     """The published A, B of eqs. 20–22."""
     a, b = block_diag_model(PAPER_A_ROLL, PAPER_A_PITCH, PAPER_B_ROLL, PAPER_B_PITCH)
     return LinearModel("paper", a, b, notes="Neves & Angélico, eqs. 20-22")
-
-
-def bryson_weights(lqr: Lqr) -> tuple[np.ndarray, np.ndarray]:
-    """Bryson's rule (eqs. 34–36): Q_ii = 1/x_i,max², R_jj = 1/u_j,max².
-
-    Exact values, not the rounded ones printed in eq. 36: 1/(118 rpm in rad/s)²,
-    1/(15° in rad)², 1/(10 rad/s)².
-    """
-    speed = lqr.max_motor_speed_rpm * 2.0 * np.pi / 60.0
-    angle = np.deg2rad(lqr.max_angle_deg)
-    per_axis = [1.0 / speed**2, 1.0 / angle**2, 1.0 / lqr.max_rate**2]
-    q = np.diag(per_axis * 2)
-    r = np.eye(2) / lqr.max_duty**2
-    return q, r
-
-
-def dlqr(model: DiscreteModel, q: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """Discrete LQR gain K (eqs. 30–33) for ``u = -K x`` of a discretized model."""
-    return dlqr_gain(model.Phi, model.Gamma, q, r)
-
-
-def dlqr_gain(phi: np.ndarray, gamma: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """Discrete LQR gain ``K = (R + Γᵀ P Γ)⁻¹ Γᵀ P Φ``, P from the discrete Riccati equation.
-
-    The computation python-control's ``dlqr`` makes (SciPy's DARE, then this solve):
-    ``tests/test_model.py`` checks the two agree bit for bit. SciPy is called directly
-    because importing python-control takes over a second (it imports SciPy's signal
-    module and matplotlib), longer than a whole 10 s run of the twin.
-    """
-    p = scipy.linalg.solve_discrete_are(phi, gamma, q, r)
-    return np.linalg.solve(r + gamma.T @ p @ gamma, gamma.T @ p @ phi)
-
-
-@dataclass(frozen=True)
-class LqrDesign:
-    """A model, its ZOH discretization and the Bryson DLQR gain."""
-
-    model: LinearModel
-    discrete: DiscreteModel
-    Q: np.ndarray
-    R: np.ndarray
-    K: np.ndarray = field(repr=False)
-
-
-def design_lqr(model: LinearModel, params: Params) -> LqrDesign:
-    """The paper's design chain: ZOH at the control period, Bryson Q and R, DLQR."""
-    disc = model.discretize(params.timing.control_dt)
-    q, r = bryson_weights(params.lqr)
-    return LqrDesign(model, disc, q, r, dlqr(disc, q, r))
 
 
 class UnicycleDynamics:

@@ -12,16 +12,9 @@ from typing import Any
 
 import numpy as np
 
+from twin.controllers import design_lqr, discretize, printed_gain
 from twin.identify import identified_model
-from twin.lqr import printed_gain
-from twin.model import (
-    PITCH,
-    ROLL,
-    LinearModel,
-    derived_model,
-    design_lqr,
-    paper_model,
-)
+from twin.model import AXES, PITCH, ROLL, LinearModel, derived_model, paper_model
 from twin.params import Params
 from twin.runlog import INPUT_NAMES, STATE_NAMES
 
@@ -143,15 +136,15 @@ def comparison_markdown(params: Params | None = None, threshold: float = 0.005) 
     entries = [("A", i, j) for i in range(6) for j in range(6)]
     entries += [("B", i, j) for i in range(6) for j in range(2)]
     for mat, i, j in entries:
-        axis = "roll" if i < 3 else "pitch"
-        block = ROLL if axis == "roll" else PITCH
-        col_block = (j < 3) == (axis == "roll") if mat == "A" else (j == 0) == (axis == "roll")
+        block = ROLL if i in ROLL.indices else PITCH
+        axis = block.name
+        col_block = j in block.indices if mat == "A" else j == block.input_index
         if not col_block:
             continue
         vals = [getattr(m, mat)[i, j] for m in (paper, literal, consistent0, derived)]
         if all(abs(v) < 1e-9 for v in vals):
             continue
-        if mat == "A" and block.start is not None and (i - block.start) == 1:
+        if mat == "A" and STATE_NAMES[i] == block.angle:
             continue  # the kinematic row φ̇ = φ̇, ψ̇ = ψ̇
         p_, lit, c0, der = vals
         causes = []
@@ -173,13 +166,14 @@ def comparison_markdown(params: Params | None = None, threshold: float = 0.005) 
     h = rb.wheel_radius + np.array([0.0, rb.body_com_height, rb.rw_height])
     g_phi = rb.gravity * float(np.sum(masses * h))
     i_table = float(np.sum(masses * h**2) + rb.body_wheel_roll_inertia)
-    i_implied = g_phi / paper.A[2, 1]
+    a_roll_stiffness = paper.A[STATE_NAMES.index(ROLL.rate), STATE_NAMES.index(ROLL.angle)]
+    i_implied = g_phi / a_roll_stiffness
     lines += [
         "",
         "## Implied roll inertia",
         "",
         f"The roll gravity stiffness from Table I is g Σ m_i h_i = {g_phi:.4f} N m/rad. "
-        f"The paper's A_r[φ̇, φ] = {paper.A[2, 1]:.4f} 1/s² implies a roll inertia about the "
+        f"The paper's A_r[φ̇, φ] = {a_roll_stiffness:.4f} 1/s² implies a roll inertia about the "
         f"contact of {i_implied:.4f} kg m², where Table I gives "
         f"Σ m_i h_i² + J_bw = {i_table:.4f} kg m² ({100 * (i_implied / i_table - 1):+.1f} %).",
         "",
@@ -189,8 +183,8 @@ def comparison_markdown(params: Params | None = None, threshold: float = 0.005) 
         "|---|---|---|",
     ]
     for m in (paper, literal, derived):
-        ev_r = np.sort(np.linalg.eigvals(m.A[ROLL, ROLL]).real)
-        ev_p = np.sort(np.linalg.eigvals(m.A[PITCH, PITCH]).real)
+        ev_r = np.sort(np.linalg.eigvals(m.axis("roll")[0]).real)
+        ev_p = np.sort(np.linalg.eigvals(m.axis("pitch")[0]).real)
         lines.append(
             f"| {m.name if m is not literal else 'literal'} | "
             f"{', '.join(f'{v:.2f}' for v in ev_r)} | {', '.join(f'{v:.2f}' for v in ev_p)} |"
@@ -214,12 +208,12 @@ def comparison_markdown(params: Params | None = None, threshold: float = 0.005) 
         "|---|---|---|---|",
     ]
     for plant in (paper, derived):
-        d = plant.discretize(params.timing.control_dt)
+        d = discretize(plant, params.timing.control_dt)
         cells = []
         for k in (k_print, paper_design.K, derived_design.K):
             cl = d.Phi - d.Gamma @ k
-            rr = np.max(np.abs(np.linalg.eigvals(cl[ROLL, ROLL])))
-            rp = np.max(np.abs(np.linalg.eigvals(cl[PITCH, PITCH])))
+            rr, rp = (np.max(np.abs(np.linalg.eigvals(cl[np.ix_(ax.indices, ax.indices)])))
+                      for ax in AXES.values())
             cells.append(f"roll {rr:.4f}, pitch {rp:.4f}")
         lines.append(f"| {plant.name} | " + " | ".join(cells) + " |")
     lines.append("")
@@ -227,4 +221,6 @@ def comparison_markdown(params: Params | None = None, threshold: float = 0.005) 
 
 
 def _gain_cells(k: np.ndarray) -> str:
-    return " | ".join(f"{k[0 if j < 3 else 1, j]:.4f}" for j in range(6))
+    """Each state's gain from its own axis's input, in state order."""
+    row = {j: ax.input_index for ax in AXES.values() for j in ax.indices}
+    return " | ".join(f"{k[row[j], j]:.4f}" for j in range(len(STATE_NAMES)))

@@ -18,7 +18,7 @@ from typing import Any
 
 from twin.params import load_params
 from twin.scenario import Initial, Scenario, load_scenario
-from twin.study.gains import GAINS, build_controller
+from twin.study.gains import GAINS, controller_options
 from twin.study.runmetrics import METRICS, run_metrics
 from twin.study.spec import RunSpec
 
@@ -66,6 +66,7 @@ def run_one(run: RunSpec) -> dict[str, Any]:
     from the result proper, ``wall_s`` (wall-clock seconds) and ``worker`` (host:pid).
     """
     from twin import loop
+    from twin.controllers import make_controller
 
     start = time.perf_counter()
     record: dict[str, Any] = {"run_id": run.run_id, "key": run.key, "status": "ok",
@@ -75,9 +76,9 @@ def run_one(run: RunSpec) -> dict[str, Any]:
         s = run.settings
         gains = {k: v for k, v in s.items() if k in GAINS}
         scenario = _scenario(s)
+        controller = make_controller(s["controller"], params, **controller_options(gains))
         result = loop.simulate(params, seconds=s["seconds"], seed=run.seed,
-                               controller=build_controller(s["controller"], params, gains),
-                               sensors=s["sensors"], scenario=scenario)
+                               controller=controller, sensors=s["sensors"], scenario=scenario)
         metrics = run_metrics(result.rows, fell=result.fell, seconds=result.seconds,
                               params=params, disturbances=scenario.disturbance_starts)
         record.update(metrics)

@@ -28,34 +28,29 @@ run that reading as a case (``examples/studies/survey_q.toml``).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
-
-import numpy as np
+from collections.abc import Mapping
+from typing import Any
 
 from twin.controllers import (
     SURVEY_PITCH_PID,
     SURVEY_ROLL_PID,
+    SURVEY_WEIGHTS,
     PidGains,
-    SurveyLqr,
-    SurveyPid,
-    axis_lqr_gain,
-    restoring_sign,
+    SurveyWeights,
 )
-from twin.params import Params
 
+_W = SURVEY_WEIGHTS
 GAINS: dict[str, float] = {
     "pid.roll_kp": SURVEY_ROLL_PID.kp, "pid.roll_ki": SURVEY_ROLL_PID.ki,
     "pid.roll_kd": SURVEY_ROLL_PID.kd, "pid.pitch_kp": SURVEY_PITCH_PID.kp,
     "pid.pitch_ki": SURVEY_PITCH_PID.ki, "pid.pitch_kd": SURVEY_PITCH_PID.kd,
-    "survey_lqr.q1": 350.0, "survey_lqr.q2": 10.0, "survey_lqr.q3": 100.0,
-    "survey_lqr.q4": 10.0, "survey_lqr.q5": 100.0, "survey_lqr.q6": 10.0,
-    "survey_lqr.q7": 350.0, "survey_lqr.q8": 10.0, "survey_lqr.r1": 1.0,
-    "survey_lqr.r2": 1.0,
+    # roll in the controller's order; pitch in the survey's (wheel angle, wheel rate,
+    # angle, rate), i.e. the controller's entries 3, 4, 1, 2
+    **{f"survey_lqr.q{i + 1}": q for i, q in enumerate(_W.q_roll)},
+    **{f"survey_lqr.q{i + 5}": _W.q_pitch[j] for i, j in enumerate((2, 3, 0, 1))},
+    "survey_lqr.r1": _W.r_roll, "survey_lqr.r2": _W.r_pitch,
 }
 """Every gain name and its default (module table)."""
-
-ROLL = slice(0, 3)
-PITCH = slice(3, 6)
 
 
 def check_gain(name: str, value: float) -> None:
@@ -68,40 +63,19 @@ def check_gain(name: str, value: float) -> None:
         raise ValueError(f"{name}: must be > 0 (R positive definite), got {value!r}")
 
 
-def _axis_gain(a3: np.ndarray, b3_duty: np.ndarray, supply: float, ts: float,
-               q: np.ndarray, r: float) -> np.ndarray:
-    """:func:`twin.controllers.axis_lqr_gain` with the diagonal of Q and the scalar R."""
-    return axis_lqr_gain(a3, b3_duty, supply, ts, np.diag(q), np.array([[r]]))
+def controller_options(gains: Mapping[str, float]) -> dict[str, Any]:
+    """The :func:`twin.controllers.make_controller` keywords for ``gains`` (names of
+    :data:`GAINS`; the ones not given keep their defaults).
 
-
-def build_controller(name: str, params: Params, gains: Mapping[str, float]
-                     ) -> str | Callable[[np.ndarray], np.ndarray]:
-    """The controller for ``name`` with ``gains`` (names of :data:`GAINS`) applied.
-
-    With no gains for the named controller, returns ``name`` itself so the loop builds
-    its own (:func:`twin.controllers.make_controller`); otherwise the same design as
-    that function with the study's numbers.
+    Returns ``pid`` (roll and pitch :class:`~twin.controllers.PidGains`) and ``weights``
+    (:class:`~twin.controllers.SurveyWeights`): the pitch weights are given in the
+    survey's pitch order (ψw, ψ̇w, ψ, ψ̇) and passed in the controller's (angle, rate,
+    wheel angle, wheel rate).
     """
-    from twin.model import derived_model, paper_model
-
     g = {**GAINS, **gains}
-    ts = params.timing.control_dt
-    supply = (params.motor_rw.supply_voltage, params.motor_wheel.supply_voltage)
-    model = derived_model(params) if params.lqr.gain_source == "derived" else paper_model()
-    if name == "pid" and any(k.startswith("pid.") for k in gains):
-        signs = (restoring_sign(model.B[2, 0]), restoring_sign(model.B[5, 1]))
-        roll = PidGains(g["pid.roll_kp"], g["pid.roll_ki"], g["pid.roll_kd"])
-        pitch = PidGains(g["pid.pitch_kp"], g["pid.pitch_ki"], g["pid.pitch_kd"])
-        return SurveyPid(ts, supply, signs, roll=roll, pitch=pitch)
-    if name == "survey-lqr" and any(k.startswith("survey_lqr.") for k in gains):
-        q_roll = np.array([g[f"survey_lqr.q{i}"] for i in (1, 2, 3, 4)])
-        # survey pitch order (ψw, ψ̇w, ψ, ψ̇) -> the controller's (angle, rate, wheel
-        # angle, wheel rate)
-        q5, q6, q7, q8 = (g[f"survey_lqr.q{i}"] for i in (5, 6, 7, 8))
-        q_pitch = np.array([q7, q8, q5, q6])
-        k_r = _axis_gain(model.A[ROLL, ROLL], model.B[ROLL, 0:1], supply[0], ts, q_roll,
-                         g["survey_lqr.r1"])
-        k_p = _axis_gain(model.A[PITCH, PITCH], model.B[PITCH, 1:2], supply[1], ts, q_pitch,
-                         g["survey_lqr.r2"])
-        return SurveyLqr(k_r, k_p, ts, supply)
-    return name
+    pid = (PidGains(g["pid.roll_kp"], g["pid.roll_ki"], g["pid.roll_kd"]),
+           PidGains(g["pid.pitch_kp"], g["pid.pitch_ki"], g["pid.pitch_kd"]))
+    q1, q2, q3, q4, q5, q6, q7, q8 = (g[f"survey_lqr.q{i}"] for i in range(1, 9))
+    weights = SurveyWeights(q_roll=(q1, q2, q3, q4), q_pitch=(q7, q8, q5, q6),
+                            r_roll=g["survey_lqr.r1"], r_pitch=g["survey_lqr.r2"])
+    return {"pid": pid, "weights": weights}
