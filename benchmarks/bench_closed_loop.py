@@ -17,7 +17,7 @@ calibration and warm-up included):
 ``truth``, ``gy86``
     ``twin.loop.simulate`` with the controller on the true state, and with GY-86 sensors
     and the Kalman estimator, as the first run in a process: a new PyBullet client, the
-    LQR designed, filterpy computing the Kalman covariance recursion.
+    LQR designed, the Kalman filter computing its covariance recursion.
 ``truth_warm``, ``gy86_warm``
     The same as a later run in the process (a study's worker, a test session): the
     simulation taken from ``twin.simulation.POOL``, the LQR design and the Kalman gain
@@ -53,7 +53,7 @@ import numpy as np
 import pybullet
 
 from twin.controllers import DESIGNS
-from twin.estimator import gain_schedule
+from twin.kalman_schedule import SCHEDULES
 from twin.loop import ClosedLoop, paper_scenario, simulate
 from twin.motor import DriveTorques
 from twin.params import Params
@@ -191,7 +191,7 @@ def simulate_rt_factor(params: Params, seconds: float, sensors: str, warm: bool)
     LQR design yet) or as a later one."""
     if not warm:
         POOL.close()
-        gain_schedule.cache_clear()
+        SCHEDULES.clear()
         DESIGNS.clear()
     start = time.perf_counter()
     result = simulate(params, seconds=seconds, sensors=sensors)

@@ -12,9 +12,11 @@ Prints one JSON object:
 ``call_us``
     One call, in a tight loop (hot caches), of the PyBullet queries the loop makes
     (``getJointStates`` of both joints, ``getLinkState`` of the body with its
-    velocity), of filterpy on the twin's tilt filter (full ``predict`` + ``update``, and
-    the functional ``predict_steadystate`` + ``update_steadystate`` the estimator uses
-    once a step's gain is known), and of the twin's ``SensorSuite.read`` and
+    velocity), of the twin's tilt filter (``twin.kalman``: full ``predict`` + ``update``,
+    and ``step_with_gain``, what the estimator does once a step's gain is known), of
+    filterpy on the same filter for reference (full steps, and its functional
+    ``predict_steadystate`` + ``update_steadystate``), and of the twin's
+    ``SensorSuite.read`` and
     ``Estimator.update`` (gain known). Best of 3 batches of ``--calls``.
 ``import_s``
     ``import`` of python-control, ``scipy.signal`` and ``filterpy.kalman`` in a fresh
@@ -38,11 +40,12 @@ from pathlib import Path
 
 import numpy as np
 import pybullet
-from filterpy.kalman import predict_steadystate, update_steadystate
+from filterpy.kalman import KalmanFilter, predict_steadystate, update_steadystate
 from pybullet_utils import bullet_client
 
 from twin.controllers import DESIGNS
-from twin.estimator import Estimator, TiltFilters, axis_noise, gain_schedule
+from twin.estimator import Estimator, TiltFilters, axis_noise, inverse_diagonal
+from twin.kalman_schedule import SCHEDULES
 from twin.loop import ClosedLoop
 from twin.params import Params
 from twin.quiet import c_output_silenced
@@ -89,7 +92,7 @@ def build_ms(params: Params) -> dict[str, float]:
 
     def first_loop() -> ClosedLoop:
         POOL.close()
-        gain_schedule.cache_clear()
+        SCHEDULES.clear()
         DESIGNS.clear()
         return ClosedLoop(params)
 
@@ -120,9 +123,17 @@ def call_us(params: Params, calls: int) -> dict[str, float]:
     tilt = TiltFilters(axis_noise(params), params.timing.control_dt)
     tilt.step(0.0, 0.0, 0.0, 0.0)
     kf, u, z = tilt._kf, np.zeros((2, 1)), np.zeros((2, 1))
-    out["filterpy_predict_update"] = per_call(lambda: (kf.predict(u=u), kf.update(z, H=kf.H)))
+    out["kalman_predict_update"] = per_call(lambda: (kf.predict(u), kf.update(z)))
+    known_gain = (kf.K.copy(), kf.P.copy())
+    out["kalman_step_with_gain"] = per_call(lambda: kf.step_with_gain(u, z, *known_gain))
+    # the same two steps in filterpy, the reference twin.kalman reproduces bit for bit
+    ref = KalmanFilter(dim_x=4, dim_z=2, dim_u=2)
+    ref.F, ref.B, ref.H, ref.Q, ref.R = kf.F, kf.B, kf.H, kf.Q, kf.R
+    ref.inv = inverse_diagonal
+    out["filterpy_predict_update"] = per_call(lambda: (ref.predict(u=u), ref.update(z, H=ref.H)))
     out["filterpy_steadystate_pair"] = per_call(
-        lambda: update_steadystate(predict_steadystate(kf.x, kf.F, u, kf.B), z, kf.K, kf.H))
+        lambda: update_steadystate(predict_steadystate(ref.x, ref.F, u, ref.B), z,
+                                   known_gain[0], ref.H))
 
     sensors = SensorSuite(params, spawn_generators(0)["imu"])
     accel = (0.1, -0.2, 0.05)

@@ -5,7 +5,7 @@
 Logged seconds replayed per wall second. The plant figure counts the simulated seconds
 (windows x 200 ms, non-overlapping, so about the log's length) and includes the
 PyBullet world's construction and the sensor comparison's readings; the estimator figure
-is the filterpy-based Kalman filter (with the run's level calibration applied) plus the
+is the twin's Kalman filter (with the run's level calibration applied) plus the
 controller on every logged row, once with the Kalman gain schedule to compute (as in a
 fresh process) and once with it known (``twin.kalman_schedule``).
 """
@@ -19,7 +19,7 @@ import time
 from telemetry.replay import plant
 from telemetry.replay.calibration import twin_calibration
 from telemetry.replay.parity import replay_estimator
-from twin.estimator import gain_schedule
+from twin.kalman_schedule import SCHEDULES
 from twin.loop import simulate
 from twin.params import Params
 
@@ -36,7 +36,7 @@ def main() -> None:
     est_rt = {}
     for schedule in ("cold", "warm"):
         if schedule == "cold":
-            gain_schedule.cache_clear()  # as in a fresh process: filterpy's full steps
+            SCHEDULES.clear()  # as in a fresh process: full Kalman steps
         t0 = time.perf_counter()
         replay_estimator(rows, p, calibration=cal)
         est_rt[schedule] = logged / (time.perf_counter() - t0)

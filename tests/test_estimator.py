@@ -8,8 +8,9 @@ import pytest
 from filterpy.kalman import KalmanFilter
 from scipy.stats import chi2
 
-from twin.estimator import Estimator, TiltFilters, axis_noise, gain_schedule
+from twin.estimator import Estimator, TiltFilters, axis_noise
 from twin.imu import Mpu6050, specific_force
+from twin.kalman_schedule import GainSchedules
 from twin.kinematics import body_rotation as world_from_body
 from twin.params import Params
 
@@ -124,6 +125,8 @@ def per_axis_filterpy(noise, ts: float, dtype) -> list[KalmanFilter]:
         kf.H = np.array([[1.0, 0.0]], dtype=dtype)
         kf.Q = np.diag([noise.q_angle, noise.q_bias]).astype(dtype)
         kf.R = np.array([[noise.r_angle]], dtype=dtype)
+        # filterpy's identity is float64 and has no constructor argument; a float32
+        # reference must have a float32 one, or numpy promotes P to float64.
         kf._I = np.eye(2, dtype=dtype)
         kf.P = np.diag([noise.r_angle, noise.p0_bias]).astype(dtype)
         axes.append(kf)
@@ -132,16 +135,17 @@ def per_axis_filterpy(noise, ts: float, dtype) -> list[KalmanFilter]:
 
 @pytest.mark.parametrize(("dtype", "steps"), [(np.float64, 9000), (np.float32, 3700)])
 def test_joint_tilt_filter_is_bit_identical_to_one_filter_per_axis(dtype, steps):
-    # TiltFilters runs both axes in one block-diagonal filterpy filter and takes each
+    # TiltFilters runs both axes in one block-diagonal twin.kalman filter and takes each
     # step's gain from the shared schedule once a filter has computed it. Every value
     # must be the one a separate 2-state filterpy filter per axis (np.linalg.inv, full
     # predict and update) computes: on the first run (schedule being recorded), on a
-    # second run (schedule replayed) and past the recursion's fixed point (reached after
-    # ~8900 updates in float64, ~3600 in float32: measured, and asserted below).
+    # second run (schedule replayed), past the recursion's fixed point (reached after
+    # ~8900 updates in float64, ~3600 in float32: measured, and asserted below), and
+    # with no schedule at all (every step in full).
     noise, ts = axis_noise(Params()), 0.01
-    gain_schedule.cache_clear()
-    for run in range(2):
-        joint = TiltFilters(noise, ts, dtype)
+    schedules = GainSchedules()
+    for run in range(3):
+        joint = TiltFilters(noise, ts, dtype, schedules if run < 2 else None)
         axes = per_axis_filterpy(noise, ts, dtype)
         rng = np.random.default_rng(3 + run)
         last = [0.0, 0.0]
@@ -163,6 +167,22 @@ def test_joint_tilt_filter_is_bit_identical_to_one_filter_per_axis(dtype, steps)
             assert np.array_equal(np.array(got), np.array(want)), (run, k)
             for i, kf in enumerate(axes):
                 assert np.array_equal(joint.P[2 * i:2 * i + 2, 2 * i:2 * i + 2], kf.P), (run, k)
-        schedule = gain_schedule(noise, ts, np.dtype(dtype))
+        schedule = schedules.schedule((noise, ts, np.dtype(dtype)))
         assert schedule.fixed_point is not None and schedule.fixed_point < steps - 1
         assert len(schedule) == schedule.fixed_point + 1
+    assert len(schedules) == 1
+
+
+def test_a_sensed_run_is_the_same_bytes_whether_it_records_or_replays_the_gains():
+    # The first GY-86 run after SCHEDULES.clear() computes every Kalman step in full and
+    # records the gains; the next one replays them. Their logs must be the same bytes
+    # (the step-by-step equality with filterpy and with no schedule is tested above).
+    from twin import runlog
+    from twin.kalman_schedule import SCHEDULES
+    from twin.loop import simulate
+
+    SCHEDULES.clear()
+    recording = simulate(Params(), seconds=1.0, seed=2)
+    assert len(SCHEDULES) == 1
+    replaying = simulate(Params(), seconds=1.0, seed=2)
+    assert runlog.to_csv_text(recording.rows) == runlog.to_csv_text(replaying.rows)

@@ -30,16 +30,15 @@ sensor's linear acceleration, which all show up as estimation error against the 
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
-from filterpy.kalman import KalmanFilter, predict_steadystate, update_steadystate
 
 from twin.encoders import SpeedEstimator
 from twin.imu import body_from_sensor
-from twin.kalman_schedule import GainSchedule
+from twin.kalman import KalmanFilter
+from twin.kalman_schedule import SCHEDULES, GainSchedules
 from twin.kinematics import tilt_from_specific_force
 from twin.params import Params
 
@@ -81,8 +80,8 @@ def inverse_diagonal(s: np.ndarray) -> np.ndarray:
     exactly ±0) and its inverse is the elementwise reciprocal of the diagonal, in
     the array's precision. That is bit-identical to the ``np.linalg.inv`` of each
     axis's 1×1 ``S`` (LAPACK's LU solve of ``s x = 1`` is the single division
-    ``1 / s``) without its per-call error-state set-up. ``S`` never has a zero on
-    the diagonal here: R has a positive floor (:func:`axis_noise`).
+    ``1 / s``). ``S`` never has a zero on the diagonal here: R has a positive floor
+    (:func:`axis_noise`).
     """
     return np.reciprocal(s, out=np.zeros(s.shape, s.dtype), where=_DIAGONAL)
 
@@ -91,62 +90,56 @@ _DIAGONAL = np.eye(2, dtype=bool)
 """Where :func:`inverse_diagonal` inverts (a constant mask)."""
 
 
-@functools.lru_cache(maxsize=8)
-def gain_schedule(noise: AxisNoise, ts: float, dtype: np.dtype) -> GainSchedule:
-    """The shared :class:`~twin.kalman_schedule.GainSchedule` of one filter model.
-
-    A few models are kept (a study sweeping the IMU noise makes a new one per value;
-    each holds at most ~4 MB).
-    """
-    return GainSchedule()
-
-
 class TiltFilters:
-    """Both axes' [angle, bias] Kalman filters as one configured filterpy ``KalmanFilter``.
+    """Both axes' [angle, bias] Kalman filters as one :class:`twin.kalman.KalmanFilter`.
 
     State ``[roll, roll bias, pitch, pitch bias]`` [rad, rad/s], input the two
     measured rates [rad/s], measurement the two accelerometer angles [rad]. F, B, H,
     Q, R and the initial P are block diagonal with one identical 2-state block per
     axis (module docstring), so the axes never couple and every entry equals what a
     separate 2-state filter per axis computes: the cross-axis terms of each product
-    are exact zeros (checked bit for bit, float64 and float32, by
-    ``tests/test_estimator.py``). One filter instead of two halves filterpy's
-    per-call overhead, which is most of the estimator's cost.
+    are exact zeros (checked bit for bit against two filterpy filters, float64 and
+    float32, by ``tests/test_estimator.py``). One filter instead of two halves the
+    per-step overhead, which is most of the estimator's cost.
 
-    All matrices are set here, once; ``dtype`` float32 mirrors single-precision
-    firmware (every array, the identity included, is float32 so numpy keeps the
-    precision through predict and update). The inverse is :func:`inverse_diagonal`,
-    and the input and measurement columns handed to filterpy are allocated once and
-    refilled every step.
+    ``dtype`` float32 mirrors single-precision firmware. The inverse of the innovation
+    covariance is :func:`inverse_diagonal`.
 
-    The gain and covariance of each step come from the model's shared
-    :func:`gain_schedule` once any filter of the same model has computed them (see
-    :mod:`twin.kalman_schedule`): the step is then filterpy's functional
-    ``predict_steadystate`` and ``update_steadystate`` with that gain, bit for bit the
-    full ``predict`` and ``update``.
+    Parameters
+    ----------
+    noise, ts, dtype
+        The filter model: covariances, control period [s], precision.
+    schedules
+        Where the gain and covariance of each step are kept for later filters of the
+        same model (:mod:`twin.kalman_schedule`); None computes every step in full.
     """
 
-    def __init__(self, noise: AxisNoise, ts: float, dtype: type = np.float64) -> None:
+    def __init__(self, noise: AxisNoise, ts: float, dtype: type = np.float64,
+                 schedules: GainSchedules | None = SCHEDULES) -> None:
         self.dtype = np.dtype(dtype)
         self.noise = noise
-        kf = KalmanFilter(dim_x=4, dim_z=2, dim_u=2)
         f, b = np.array([[1.0, -ts], [0.0, 1.0]]), np.array([[ts], [0.0]])
         zero_f, zero_b = np.zeros((2, 2)), np.zeros((2, 1))
-        kf.F = np.block([[f, zero_f], [zero_f, f]]).astype(dtype)
-        kf.B = np.block([[b, zero_b], [zero_b, b]]).astype(dtype)
-        kf.H = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]], dtype=dtype)
-        kf.Q = np.diag([noise.q_angle, noise.q_bias] * 2).astype(dtype)
-        kf.R = np.diag([noise.r_angle] * 2).astype(dtype)
-        kf._I = np.eye(4, dtype=dtype)
-        kf.inv = inverse_diagonal
-        self._kf = kf
-        self._schedule = gain_schedule(noise, float(ts), self.dtype)
+        self._kf = KalmanFilter(
+            F=np.block([[f, zero_f], [zero_f, f]]),
+            B=np.block([[b, zero_b], [zero_b, b]]),
+            H=np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]]),
+            Q=np.diag([noise.q_angle, noise.q_bias] * 2),
+            R=np.diag([noise.r_angle] * 2),
+            x0=np.zeros((4, 1)), P0=self._initial_covariance(),
+            dtype=self.dtype, inverse=inverse_diagonal)
+        self._schedule = (schedules.schedule((noise, float(ts), self.dtype))
+                          if schedules is not None else None)
         # float64 arithmetic on Python floats is numpy's float64 arithmetic, cheaper
         self.scalar = float if self.dtype == np.float64 else self.dtype.type
         """The scalar type of the filter's arithmetic (Python float for float64)."""
         self._u = np.zeros((2, 1), dtype=dtype)
         self._z = np.zeros((2, 1), dtype=dtype)
         self.reset()
+
+    def _initial_covariance(self) -> np.ndarray:
+        """P₀ = diag(R, σ_b0²) per axis (module docstring)."""
+        return np.diag([self.noise.r_angle, self.noise.p0_bias] * 2).astype(self.dtype)
 
     def reset(self) -> None:
         """Back to the uninitialized state (the next update seeds the angles)."""
@@ -155,7 +148,7 @@ class TiltFilters:
         """Predict-update steps since the filter was seeded with its first angles."""
         self._last_rates = (0.0, 0.0)
         self._kf.x = np.zeros((4, 1), dtype=self.dtype)
-        self._kf.P = np.diag([self.noise.r_angle, self.noise.p0_bias] * 2).astype(self.dtype)
+        self._kf.P = self._initial_covariance()
 
     def step(self, roll_rate: float, pitch_rate: float, roll_meas: float,
              pitch_meas: float) -> list[float]:
@@ -169,28 +162,20 @@ class TiltFilters:
             kf.x = np.array([[roll_meas], [0.0], [pitch_meas], [0.0]], dtype=self.dtype)
             self.initialized = True
         else:
-            # u = (ω_k + ω_{k-1}) / 2 (trapezoid) ; x = F x + B u ;  P = F P Fᵀ + Q
+            # u = (ω_k + ω_{k-1}) / 2: the trapezoid over the period
             last_roll, last_pitch = self._last_rates
             self._u[0, 0] = 0.5 * (cast(roll_rate) + cast(last_roll))
             self._u[1, 0] = 0.5 * (cast(pitch_rate) + cast(last_pitch))
-            # filterpy keeps a deep copy of z, so the buffer can be reused.
             self._z[0, 0] = roll_meas
             self._z[1, 0] = pitch_meas
-            known = self._schedule.lookup(self.updates)
+            known = self._schedule.lookup(self.updates) if self._schedule else None
             if known is None:
-                kf.predict(u=self._u)
-                # y = z - H x ; K = P Hᵀ (H P Hᵀ + R)⁻¹ ; x = x + K y ; Joseph-form P.
-                # z is already the (dim_z, 1) column, so H is passed to skip filterpy's
-                # reshape.
-                kf.update(self._z, H=kf.H)
-                self._schedule.record(self.updates, kf.K, kf.P)
+                kf.predict(self._u)
+                kf.update(self._z)
+                if self._schedule is not None:
+                    self._schedule.record(self.updates, kf.K, kf.P)
             else:
-                # x = F x + B u ; y = z - H x ; x = x + K y, with this step's known K:
-                # filterpy's functional steady-state forms, the arithmetic of its
-                # predict and update without their bookkeeping copies
-                kf.K, kf.P = known
-                x = predict_steadystate(kf.x, kf.F, self._u, kf.B)
-                kf.x = update_steadystate(x, self._z, kf.K, kf.H)
+                kf.step_with_gain(self._u, self._z, *known)
             self.updates += 1
         self._last_rates = (roll_rate, pitch_rate)
         return kf.x[:, 0].tolist()
@@ -253,15 +238,19 @@ class Estimator:
     [rw_speed, roll, roll_rate, wheel_speed, pitch, pitch_rate]. The travel wheel's
     encoder counts the joint (wheel relative to body); the ground speed adds the pitch
     rate, ``θ̇w = θ̇_joint + ψ̇``.
+
+    ``schedules`` keeps the Kalman gains between estimators of the same IMU model
+    (:mod:`twin.kalman_schedule`; None: every step in full); the estimates are the same
+    bits either way.
     """
 
-    def __init__(self, params: Params) -> None:
+    def __init__(self, params: Params, schedules: GainSchedules | None = SCHEDULES) -> None:
         self.params = params
         ts = params.timing.control_dt
         dtype = np.float32 if params.estimator.float32 else np.float64
         self.dtype = np.dtype(dtype)
         noise = axis_noise(params)
-        self.tilt = TiltFilters(noise, ts, dtype)
+        self.tilt = TiltFilters(noise, ts, dtype, schedules)
         self.roll_filter = self.tilt.axis(0)
         self.pitch_filter = self.tilt.axis(1)
         imu, g = params.imu, params.robot.gravity

@@ -7,12 +7,19 @@ For a filter whose F, B, H, Q and R are constant, the gain ``K_n`` and the covar
 
 They never depend on the inputs or the measurements. Every run of the twin with the
 same sensor parameters therefore computes the very same sequence, and most of a
-filterpy ``KalmanFilter``'s cost per step is that recursion. A :class:`GainSchedule`
-keeps the sequence as the first filter to reach each step computed it (with filterpy's
-own ``predict``/``update``); later filters at that step only move their state with
-filterpy's ``predict_steadystate``/``update_steadystate`` functions and the recorded
-gain, which is the same arithmetic ``update`` does once it has its gain, so every value
-is bit for bit what a plain filterpy filter gives (``tests/test_estimator.py``).
+Kalman filter's cost per step is that recursion. A :class:`GainSchedule` keeps the
+sequence as the first filter to reach each step computed it (with the full
+``predict``/``update`` of :class:`twin.kalman.KalmanFilter`); later filters at that
+step only move their state with the recorded gain
+(:meth:`~twin.kalman.KalmanFilter.step_with_gain`), which is the same arithmetic
+``update`` does once it has its gain, so every value is bit for bit what a filter
+without a schedule gives (``tests/test_estimator.py``).
+
+The schedules of the filter models seen so far are kept by a :class:`GainSchedules`,
+keyed on the model (its covariances, period and precision). The estimator takes one
+(default :data:`SCHEDULES`, the process's); ``SCHEDULES.clear()`` forgets them, and an
+estimator given none computes every step in full. A run logs the same bytes in every
+case (``tests/test_estimator.py``).
 
 The recursion reaches an exact floating-point fixed point (P_n equal bit for bit to
 P_{n−1}; then every later P and K equal the last ones): the schedule stops growing there
@@ -22,6 +29,8 @@ P_{n−1}; then every later P and K equal the last ones): the schedule stops gro
 from __future__ import annotations
 
 import threading
+from collections import OrderedDict
+from collections.abc import Hashable
 
 import numpy as np
 
@@ -62,3 +71,46 @@ class GainSchedule:
             self._covariances.append(covariance)
             if n > 0 and np.array_equal(covariance, self._covariances[-2]):
                 self.fixed_point = n
+
+
+class GainSchedules:
+    """The :class:`GainSchedule` of each filter model, by a key naming the model.
+
+    A documented cache, least recently used out: a study sweeping the IMU noise makes a
+    new model per value, and each schedule holds at most ~4 MB.
+
+    Parameters
+    ----------
+    maxsize
+        Models kept.
+    """
+
+    def __init__(self, maxsize: int = 8) -> None:
+        self.maxsize = maxsize
+        self._schedules: OrderedDict[Hashable, GainSchedule] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def __len__(self) -> int:
+        return len(self._schedules)
+
+    def schedule(self, model: Hashable) -> GainSchedule:
+        """The schedule of ``model`` (everything that fixes F, B, H, Q, R, P₀ and the
+        dtype), a new empty one the first time."""
+        with self._lock:
+            found = self._schedules.get(model)
+            if found is None:
+                found = self._schedules[model] = GainSchedule()
+                if len(self._schedules) > self.maxsize:
+                    self._schedules.popitem(last=False)
+            else:
+                self._schedules.move_to_end(model)
+            return found
+
+    def clear(self) -> None:
+        """Forget every schedule."""
+        with self._lock:
+            self._schedules.clear()
+
+
+SCHEDULES = GainSchedules()
+"""The process's schedules: the default of :class:`twin.estimator.Estimator`."""
