@@ -6,6 +6,7 @@ file stays well under a minute on two cores including a real Dask LocalCluster.
 
 import json
 import math
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -122,8 +123,11 @@ def test_cli_with_two_workers_gives_the_same_table(reference, spec_file, tmp_pat
     # On a terminal the tqdm bar goes to stderr and ends at all runs done.
     assert "study:" in stderr and "8/8" in stderr
     assert canonical(read_table(out / "runs.parquet")) == canonical(reference[1])
-    timing = read_table(out / "timing.csv")
-    assert len({w for w in timing["worker"]}) >= 1
+    # Every run names the worker process that ran it (host:pid), and no more than the
+    # two asked for ran them (which of the two took how many is the pool's business).
+    workers = read_table(out / "timing.csv")["worker"]
+    assert len(workers) == 8 and all(re.fullmatch(r"[^:]+:\d+", w) for w in workers)
+    assert 1 <= len(set(workers)) <= 2
 
 
 def test_dask_local_cluster_gives_the_same_table(reference, spec, tmp_path):
