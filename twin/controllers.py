@@ -440,8 +440,9 @@ def make_controller(name: str, params: Params, *,
     supply = (params.motor_rw.supply_voltage, params.motor_wheel.supply_voltage)
     model = design_model(params)
     if name == "pid":
-        signs = tuple(restoring_sign(model.b(ax.rate, ax.input)) for ax in (ROLL, PITCH))
-        return SurveyPid(ts, supply, signs, roll=pid[0], pitch=pid[1])  # type: ignore[arg-type]
+        signs = (restoring_sign(model.b(ROLL.rate, ROLL.input)),
+                 restoring_sign(model.b(PITCH.rate, PITCH.input)))
+        return SurveyPid(ts, supply, signs, roll=pid[0], pitch=pid[1])
     if name == "survey-lqr":
         gains = []
         for ax, v, q, r in ((ROLL, supply[0], weights.q_roll, weights.r_roll),
