@@ -4,12 +4,16 @@ import numpy as np
 import pytest
 
 from twin.identify import identified_model
-from twin.model import derived_model
+from twin.model import PITCH, ROLL, derived_model
 from twin.params import Params
 
-# Dominant entries: gravity, motor gain and back-EMF terms of both axes.
-DOMINANT_A = [(0, 0), (0, 1), (2, 0), (2, 1), (3, 3), (3, 4), (3, 5), (5, 3), (5, 4), (5, 5)]
-DOMINANT_B = [(0, 0), (2, 0), (3, 1), (5, 1)]
+# Dominant entries (row state, column state or input): gravity, motor gain and back-EMF
+# terms of both axes.
+DOMINANT_A = [("rw_speed", "rw_speed"), ("rw_speed", "roll"), ("roll_rate", "rw_speed"),
+              ("roll_rate", "roll"), *(("wheel_speed", s) for s in PITCH.states),
+              *(("pitch_rate", s) for s in PITCH.states)]
+DOMINANT_B = [("rw_speed", "duty_rw"), ("roll_rate", "duty_rw"),
+              ("wheel_speed", "duty_wheel"), ("pitch_rate", "duty_wheel")]
 
 # Tolerance: 2 %. Sources of disagreement are real but small: one-step finite
 # differences see the fast poles (|λ| dt ≈ 0.08) only through the semi-implicit Euler
@@ -25,10 +29,12 @@ def models(request):
 
 def test_dominant_entries_agree(models):
     ident, derived = models
-    for i, j in DOMINANT_A:
-        assert ident.A[i, j] == pytest.approx(derived.A[i, j], rel=REL_TOL), (i, j)
-    for i, j in DOMINANT_B:
-        assert ident.B[i, j] == pytest.approx(derived.B[i, j], rel=REL_TOL), (i, j)
+    at = ident.states.index
+    for row, col in DOMINANT_A:
+        assert ident.A[at(row), at(col)] == pytest.approx(derived.A[at(row), at(col)],
+                                                          rel=REL_TOL), (row, col)
+    for row, name in DOMINANT_B:
+        assert ident.b(row, name) == pytest.approx(derived.b(row, name), rel=REL_TOL), (row, name)
 
 
 def test_unstable_eigenvalues_agree(models):
@@ -41,8 +47,11 @@ def test_unstable_eigenvalues_agree(models):
 
 def test_roll_and_pitch_decouple_at_upright(models):
     ident, _ = models
-    assert np.max(np.abs(ident.A[0:3, 3:6])) < 1e-3
-    assert np.max(np.abs(ident.A[3:6, 0:3])) < 1e-3
+    # Measured: exactly 0 (the joint axes are orthogonal at upright). The bound, 1e-3
+    # against entries of order 1-150 (DOMINANT_A), leaves room for finite-difference
+    # noise, far below any physical coupling.
+    assert np.max(np.abs(ident.A[np.ix_(ROLL.indices, PITCH.indices)])) < 1e-3
+    assert np.max(np.abs(ident.A[np.ix_(PITCH.indices, ROLL.indices)])) < 1e-3
 
 
 def test_identification_sees_the_rim():
