@@ -8,18 +8,18 @@ The names a user starts from (``docs/python-api.md``)::
     print(run.summary())           # what `twin simulate --json` prints
     run.plot("run.png")
 
-=====================================  ==============================================
-name                                   what
-=====================================  ==============================================
-``Params``, ``load_params(path)``      the parameters (Table I) and a TOML override
-``Scenario``, ``load_scenario(path)``  initial condition and impulses
-``simulate(...)``                      a closed-loop run -> :class:`SimulationResult`
-``paper_model()``, ``derived_model()``  the paper's (eqs. 20–22) and the derived linear
-``closed_form_model()``                models (:class:`LinearModel`)
-``design_lqr(model, params)``          ZOH, Bryson weights, DLQR -> :class:`LqrDesign`
-``dlqr``, ``bryson_weights``           the design steps (``twin.controllers``)
-``make_controller(name, params)``      ``"lqr"``, ``"pid"``, ``"survey-lqr"``
-=====================================  ==============================================
+=======================================  ================================================
+name                                     what
+=======================================  ================================================
+``Params``, ``load_params(path)``        the parameters (Table I) and a TOML override
+``Scenario``, ``load_scenario(path)``    initial condition and impulses
+``simulate(...)``                        a closed-loop run -> :class:`SimulationResult`
+``paper_model()``, ``derived_model()``,  the paper's (eqs. 20–22), the derived and the
+``closed_form_model()``                  closed-form linear models (:class:`LinearModel`)
+``design_lqr(model, params)``            ZOH, Bryson weights, DLQR -> :class:`LqrDesign`
+``dlqr``, ``bryson_weights``             the design steps (``twin.controllers``)
+``make_controller(name, params)``        ``"lqr"``, ``"pid"``, ``"survey-lqr"``
+=======================================  ================================================
 
 The names load on first use (PEP 562): ``import twin`` imports neither PyBullet nor
 python-control nor matplotlib.
