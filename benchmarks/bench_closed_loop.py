@@ -17,7 +17,7 @@ calibration and warm-up included):
 ``truth``, ``gy86``
     ``twin.loop.simulate`` with the controller on the true state, and with GY-86 sensors
     and the Kalman estimator, as the first run in a process: a new PyBullet client, the
-    LQR designed, filterpy computing the Kalman covariance recursion.
+    LQR designed, the Kalman filter computing its covariance recursion.
 ``truth_warm``, ``gy86_warm``
     The same as a later run in the process (a study's worker, a test session): the
     simulation taken from ``twin.simulation.POOL``, the LQR design and the Kalman gain
@@ -52,9 +52,9 @@ from collections.abc import Callable
 import numpy as np
 import pybullet
 
-from twin.estimator import gain_schedule
+from twin.controllers import DESIGNS
+from twin.kalman_schedule import SCHEDULES
 from twin.loop import ClosedLoop, paper_scenario, simulate
-from twin.lqr import _designed_gain as lqr_designs
 from twin.motor import DriveTorques
 from twin.params import Params
 from twin.simulation import POOL, Simulation
@@ -191,8 +191,8 @@ def simulate_rt_factor(params: Params, seconds: float, sensors: str, warm: bool)
     LQR design yet) or as a later one."""
     if not warm:
         POOL.close()
-        gain_schedule.cache_clear()
-        lqr_designs.cache_clear()
+        SCHEDULES.clear()
+        DESIGNS.clear()
     start = time.perf_counter()
     result = simulate(params, seconds=seconds, sensors=sensors)
     return result.seconds / (time.perf_counter() - start)
