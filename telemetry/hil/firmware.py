@@ -34,7 +34,7 @@ from telemetry.hil.protocol import (
     parse_firmware_frame,
     sensor_frame,
 )
-from twin.lqr import StateFeedback, lqr_gain
+from twin.controllers import StateFeedback, lqr_gain
 from twin.params import Params
 from twin.sensing import Reading
 

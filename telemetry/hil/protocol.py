@@ -13,9 +13,9 @@ import math
 
 from telemetry import wire
 from telemetry.framing import unframe
+from twin.controllers import lqr_gain
 from twin.encoders import SpeedEstimator
 from twin.estimator import Estimator, axis_noise
-from twin.lqr import lqr_gain
 from twin.params import Params
 from twin.sensing import Reading
 
@@ -47,7 +47,7 @@ def firmware_header(params: Params) -> wire.HeaderInfo:
 
     Everything a firmware needs to run the paper's estimator and DLQR on these
     parameters (docs/hil.md, "Configuration"), so no constant is copied by hand:
-    ``K`` is the ``lqr`` controller's gain (:func:`twin.lqr.lqr_gain`); the parameters
+    ``K`` is the ``lqr`` controller's gain (:func:`twin.controllers.lqr_gain`); the parameters
     are the protocol version, the boot phase's frame counts, the counts-to-SI matrices of
     the IMU (body frame; mounting rotation over LSB size, as :class:`twin.estimator.
     Estimator` converts), the Kalman covariances (:func:`twin.estimator.axis_noise`),

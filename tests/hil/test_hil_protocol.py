@@ -18,7 +18,7 @@ from telemetry.hil.protocol import (
     parse_command_frame,
 )
 from twin import runlog
-from twin.lqr import lqr_gain
+from twin.controllers import lqr_gain
 from twin.params import Params
 
 counts = st.integers(-(1 << 40), 1 << 40)
