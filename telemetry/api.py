@@ -94,6 +94,12 @@ class Replay:
         """Facts about the run (alignment, what was skipped and why)."""
         return list(self.result.notes)
 
+    @property
+    def events(self) -> dict[str, Any]:
+        """The log's fall and pushes: ``fell_at_s`` (s or None), ``fall_axis``,
+        ``disturbances_s`` (docs/replay.md, *Events*)."""
+        return dict(self.result.events)
+
     def to_json(self) -> dict[str, Any]:
         """What ``telemetry replay --json`` prints."""
         return self.result.to_json()
@@ -134,7 +140,7 @@ def replay(log: ReplayLog | str | Path, mode: str = "plant",
         The twin's parameters, or a TOML file's path; None: the defaults (Table I).
     **options
         Passed to :func:`telemetry.replay.api.replay` (``thresholds``, ``apply_lag``,
-        ``max_windows``, ``controller``).
+        ``max_windows``, ``controller``, ``start_s``, ``end_s``).
 
     Raises
     ------

@@ -48,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from telemetry.decoder import FIRST_OFFSETS, Tally
+from telemetry.timing import timestamp_report
 from twin import runlog
 from twin.tomlfile import read_toml
 
@@ -224,10 +225,13 @@ class CsvStats:
     _t_min: int | None = field(default=None, repr=False)
     _t_max: int | None = field(default=None, repr=False)
     _t_last: int | None = field(default=None, repr=False)
+    _times: list[np.ndarray] = field(default_factory=list, repr=False)
+    """Every row's time, kept for the timestamp report (8 bytes per row)."""
 
     def measure(self, rows: np.ndarray) -> None:
         """Fill the time statistics from a whole table."""
         self._t_min = self._t_max = self._t_last = None
+        self._times = []
         self.time_backwards = Tally()
         self.add_times(rows["t_us"], 0)
 
@@ -246,6 +250,13 @@ class CsvStats:
         self._t_max = hi if self._t_max is None else max(self._t_max, hi)
         self._t_last = int(t[-1])
         self.duration_s = (self._t_max - self._t_min) * 1e-6
+        self._times.append(t)
+
+    @property
+    def timestamps(self) -> dict[str, Any]:
+        """The rows' timestamp irregularities (:func:`telemetry.timing.timestamp_report`)."""
+        t = np.concatenate(self._times) if self._times else np.zeros(0, dtype=np.int64)
+        return timestamp_report(t).to_json()
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -259,6 +270,7 @@ class CsvStats:
                            "first_rows": self.bad_values.first_offsets},
             "time_backwards": self.time_backwards.count,
             "time_backwards_rows": self.time_backwards.first_offsets,
+            "timestamps": self.timestamps,
         }
 
 

@@ -1,8 +1,9 @@
 """Human-readable text for ``telemetry info`` (the JSON form is ``DecodeResult.to_json``).
 
 Everything the JSON counts as a problem is shown: rejected frames and stream events of a
-binary log, bad lines, bad values and time going backwards of a text log, and the damaged
-stretches a journal reader skipped, with where they were.
+binary log, bad lines, bad values, time going backwards and the timestamp irregularities
+(:mod:`telemetry.timing`) of a text log, and the damaged stretches a journal reader
+skipped, with where they were.
 """
 
 from __future__ import annotations
@@ -60,7 +61,16 @@ def _text_lines(report: dict[str, Any]) -> list[str]:
         f"bad values      {values['count']}" + _at(values["first_rows"], "rows"),
         f"time backwards  {report['time_backwards']}"
         + _at(report.get("time_backwards_rows", []), "rows"),
+        *_timestamp_lines(report.get("timestamps")),
     ]
+
+
+def _timestamp_lines(ts: dict[str, Any] | None) -> list[str]:
+    if not ts:
+        return []
+    return [f"timestamps      period {ts['period_us']} us: {ts['steps']} steps, "
+            f"{ts['jitter']} jitter, {ts['reversals']} reversals, {ts['gaps']} gaps "
+            f"({ts['missing_rows']} rows missing)"]
 
 
 def _journal_lines(j: dict[str, Any]) -> list[str]:

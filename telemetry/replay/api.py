@@ -19,12 +19,13 @@ base.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from telemetry.replay import align, checks
+from telemetry.replay import align, checks, events
 from telemetry.replay.consistency import Consistency
 from telemetry.replay.logs import ReplayLog
 from telemetry.replay.metrics import Thresholds
@@ -51,6 +52,33 @@ def longest_segment(rows: np.ndarray, params: Params) -> slice:
     """The longest run of consecutive control steps (:func:`align.contiguous_segments`)."""
     segs = align.contiguous_segments(rows["t_us"], params.timing.control_dt_us, rows["seq"])
     return max(segs, key=lambda s: s.stop - s.start) if segs else slice(0, 0)
+
+
+def time_range(log: ReplayLog, start_s: float | None, end_s: float | None) -> ReplayLog:
+    """The rows of ``log`` with ``start_s <= t < end_s`` [s since its first row, MCU
+    time]; the log itself when neither bound is given.
+
+    Raises
+    ------
+    ReplayError
+        A bound that is not finite, an empty range, or no row inside it.
+    """
+    if start_s is None and end_s is None:
+        return log
+    lo = -math.inf if start_s is None else float(start_s)
+    hi = math.inf if end_s is None else float(end_s)
+    if math.isnan(lo) or math.isnan(hi) or hi <= lo:
+        raise ReplayError(f"--start {start_s} --end {end_s}: not a time range")
+    t = log.rows["t_us"].astype(np.int64)
+    rel = (t - t[0]) * 1e-6 if len(t) else np.zeros(0)
+    keep = (rel >= lo) & (rel < hi)
+    if not keep.any():
+        span = float(rel[-1]) if len(rel) else 0.0
+        raise ReplayError(f"no rows between {lo:g} s and {hi:g} s (the log spans "
+                          f"0-{span:.2f} s)")
+    return dataclasses.replace(
+        log, rows=log.rows[keep],
+        host_s=None if log.host_s is None else np.asarray(log.host_s)[keep])
 
 
 @dataclass
@@ -124,7 +152,8 @@ def prepare(log: ReplayLog, params: Params, mode: str = "plant") -> Prepared:
 
 def replay(log: ReplayLog, mode: str, params: Params | None = None,
            thresholds: Thresholds | None = None, *, apply_lag: bool = False,
-           max_windows: int | None = None, controller: str = "lqr") -> ReplayResult:
+           max_windows: int | None = None, controller: str = "lqr",
+           start_s: float | None = None, end_s: float | None = None) -> ReplayResult:
     """Replay ``log`` against the twin built from ``params`` (module docstring).
 
     Parameters
@@ -135,6 +164,8 @@ def replay(log: ReplayLog, mode: str, params: Params | None = None,
         Plant mode: at most this many prediction windows.
     controller
         Estimator and closed-loop modes: the twin's controller by name.
+    start_s, end_s
+        Replay only the rows in this time range (:func:`time_range`).
 
     Raises
     ------
@@ -145,6 +176,7 @@ def replay(log: ReplayLog, mode: str, params: Params | None = None,
         raise ReplayError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
     params = params or Params()
     thresholds = thresholds or Thresholds()
+    log = time_range(log, start_s, end_s)
     if not len(log.rows):
         raise ReplayError("the log has no rows")
     prep = prepare(log, params, mode)
@@ -155,8 +187,10 @@ def replay(log: ReplayLog, mode: str, params: Params | None = None,
     t_us = rows["t_us"].astype(np.int64)
     slope = drift.slope if math.isfinite(drift.ppm) else 1.0
     t_s = (t_us - t_us[0]) * 1e-6 * slope
-    metrics = [thresholds.metric("align.lag_ms", lag.lag_ms, "ms"),
-               thresholds.metric("align.drift_ppm", drift.ppm, "ppm")]
+    # a field log (no true state) is gated by the field-log profile, its lag too
+    gate = thresholds if log.has_truth else thresholds.measured_profile()
+    metrics = [gate.metric("align.lag_ms", lag.lag_ms, "ms"),
+               gate.metric("align.drift_ppm", drift.ppm, "ppm")]
     notes: list[str] = [*prep.notes, *(f"WARNING {w}" for w in prep.warnings)]
     if lag.note:
         notes.append(f"lag: {lag.note}")
@@ -169,6 +203,8 @@ def replay(log: ReplayLog, mode: str, params: Params | None = None,
                      f"({drift.bins} one-second bins)")
     else:
         notes.append("clock: no host receive times in this log; drift not estimated")
+    found = events.detect_events(rows, t_s, params)
+    notes.append(events.describe(found))
     extra: dict[str, object] = {}
     if mode == "plant":
         from telemetry.replay import plantmode
@@ -180,7 +216,7 @@ def replay(log: ReplayLog, mode: str, params: Params | None = None,
             m, table, n, pred = plantmode.run(rows, params, thresholds, t_s, delay_us=delay,
                                               max_windows=max_windows,
                                               calibration=prep.rebuilt.calibration,
-                                              rebuilt=prep.rebuilt)
+                                              rebuilt=prep.rebuilt, events=found)
         except plantmode.NoWindows as exc:
             raise ReplayError(str(exc)) from None
         extra["prediction"] = pred
@@ -201,7 +237,7 @@ def replay(log: ReplayLog, mode: str, params: Params | None = None,
         try:
             m, table, n, ex = closedloop.run(rows, params, thresholds, t_s,
                                              controller=controller,
-                                             sensed=_has_readings(prep.rebuilt))
+                                             sensed=_has_readings(prep.rebuilt), events=found)
         except closedloop.ClosedLoopUnavailable as exc:
             raise ReplayError(str(exc)) from None
         extra.update(ex)
@@ -210,7 +246,8 @@ def replay(log: ReplayLog, mode: str, params: Params | None = None,
     info = {"path": log.path, "rows": len(rows), "seconds": float(t_s[-1]) if len(t_s) else 0.0,
             "has_truth": log.has_truth, "decode": log.decode,
             "columns": prep.rebuilt.columns_json(mode), "sensors": dict(log.sensors)}
-    return ReplayResult(mode, metrics + m, lag, drift, table, notes + n, extra, info)
+    return ReplayResult(mode, metrics + m, lag, drift, table, notes + n, extra, info,
+                        found.to_json())
 
 
 def _has_readings(rb: Rebuilt) -> bool:

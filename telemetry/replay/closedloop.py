@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 from scipy.signal import welch
 
+from telemetry.replay.events import Events
 from telemetry.replay.metrics import Metric, Thresholds
 from telemetry.replay.plant import reference_states
 from twin import runlog
@@ -101,13 +102,30 @@ def _twin_run(rows: np.ndarray, params: Params, controller: str, seconds: float,
     return np.array(out, dtype=runlog.DTYPE), "true-state"
 
 
+def undisturbed_rows(events: Events | None, n: int) -> int:
+    """How many leading rows are before the first disturbance and the fall (all ``n``
+    without events): the part of a log an undisturbed twin can be compared with."""
+    if events is None:
+        return n
+    stops = [n]
+    if events.fall_row is not None:
+        stops.append(events.fall_row)
+    if events.disturbed is not None and events.disturbed.any():
+        stops.append(int(np.flatnonzero(events.disturbed)[0]))
+    return max(1, min(stops))
+
+
 def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarray, *,
-        controller: str = "lqr", sensed: bool | None = None
+        controller: str = "lqr", sensed: bool | None = None, events: Events | None = None
         ) -> tuple[list[Metric], dict[str, np.ndarray], list[str], dict[str, Any]]:
     """Closed-loop mode: metrics, aligned table, notes, extras.
 
     ``sensed``: run the twin's sensed loop (the log has raw IMU readings) or its
     true-state loop; default: sensed when the first row has a finite onboard estimate.
+    With ``events`` (:mod:`telemetry.replay.events`), the statistics cover the rows
+    before the first disturbance and the fall, which an undisturbed twin can match; a
+    log that fell has no ``recovery_*`` (it never recovered), and
+    ``closed_loop.fall_mismatch`` (1 when exactly one of log and twin fell) gates.
 
     Raises
     ------
@@ -115,6 +133,8 @@ def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarra
         The initial state is not finite.
     """
     dt = params.timing.control_dt
+    log_fell = events is not None and events.fall_row is not None
+    n_cmp = undisturbed_rows(events, len(rows))
     seconds = len(rows) * dt
     if sensed is None:
         sensed = bool(np.all(np.isfinite(runlog.states(rows[:1], "est"))))
@@ -127,8 +147,11 @@ def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarra
             seen[f"true_{s}"] = np.nan
     x_twin, _ = reference_states(seen, params)
     t_twin = np.arange(len(twin_rows)) * dt
-    s_log = statistics(t_s, x_log, dt)
-    s_twin = statistics(t_twin, x_twin, dt)
+    s_log = statistics(t_s[:n_cmp], x_log[:n_cmp], dt)
+    s_twin = statistics(t_twin[:n_cmp], x_twin[:n_cmp], dt)
+    if log_fell:
+        for name in [k for k in s_log if k.startswith("recovery_")]:
+            del s_log[name]
     metrics: list[Metric] = []
     for name, v_log in s_log.items():
         v_twin = s_twin.get(name, math.nan)
@@ -140,13 +163,24 @@ def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarra
         metrics.append(Metric(f"closed_loop.{name}.log", v_log, unit))
         metrics.append(Metric(f"closed_loop.{name}.twin", v_twin, unit))
         metrics.append(thresholds.metric(f"closed_loop.{name}.rel_diff", rel, "-"))
-    fell = len(twin_rows) < len(rows)
-    metrics.append(thresholds.metric("closed_loop.twin_fell", float(fell), "-"))
+    twin_fell = len(twin_rows) < len(rows)
+    metrics.append(thresholds.metric("closed_loop.twin_fell", float(twin_fell), "-"))
+    metrics.append(Metric("closed_loop.log_fell", float(log_fell), "-"))
+    metrics.append(thresholds.metric("closed_loop.fall_mismatch",
+                                     float(twin_fell != log_fell), "-"))
     why = ("the log has raw IMU readings" if sensed else
            "the log has no raw IMU readings to compare a sensed loop with")
     notes = [f"closed loop: twin ({loop_kind} loop, because {why}; controller "
              f"{controller}) from the logged initial {kind} state for {seconds:.2f} s; "
              f"compared on the {kind} state by statistics, not sample by sample"]
+    if n_cmp < len(rows):
+        notes.append(f"closed loop: statistics over the first {n_cmp * dt:.2f} s, before "
+                     + ("the fall" if log_fell and n_cmp == events.fall_row
+                        else "the first disturbance")
+                     + " (the twin is not disturbed)")
+    if log_fell:
+        notes.append(f"closed loop: the log fell at {events.fell_at_s:.2f} s, the twin "
+                     + ("fell too" if twin_fell else "did not: a failure"))
     n = len(rows)
     table: dict[str, np.ndarray] = {"t_s": t_s, "t_us": rows["t_us"].astype(np.int64),
                                     "seq": rows["seq"].astype(np.int64)}

@@ -56,7 +56,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
             warnings.simplefilter("ignore", RuntimeWarning)
             result = replay(log, args.mode, params, thresholds=thresholds,
                             apply_lag=args.apply_lag, max_windows=args.max_windows,
-                            controller=args.controller)
+                            controller=args.controller, start_s=args.start, end_s=args.end)
     except ReplayError as exc:
         raise CliError(str(exc)) from None
     result.write_report(args.out)
@@ -127,6 +127,10 @@ def add_commands(sub: Any) -> None:
     rp.add_argument("--apply-lag", action="store_true",
                     help="plant: delay the duties by the estimated lag")
     rp.add_argument("--max-windows", type=int, default=None, help="plant: at most N windows")
+    rp.add_argument("--start", type=float, default=None, metavar="S",
+                    help="replay from S seconds after the log's first row")
+    rp.add_argument("--end", type=float, default=None, metavar="S",
+                    help="replay up to S seconds after the log's first row")
     rp.add_argument("--json", action="store_true", help="print the result as one JSON object")
     rp.set_defaults(func=cmd_replay)
 

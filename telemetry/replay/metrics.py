@@ -55,27 +55,24 @@ DEFAULT_THRESHOLDS: dict[str, float | bool] = {
     "controller.duty_wheel.max_abs": 1e-3,
     # closed loop, relative difference of twin vs log statistics
     "closed_loop.*.rel_diff": 0.25,
-    "closed_loop.twin_fell": 0.5,  # 0 or 1: the twin must not fall
+    "closed_loop.fall_mismatch": 0.5,  # 0 or 1: the twin falls if and only if the log does
 }
 """Default thresholds by glob pattern (module docstring for the direction rule)."""
 
 MEASURED_PLANT_THRESHOLDS: dict[str, float | bool] = {
     "plant.*": False,
-    "plant.rw_speed.h50ms.fit_pct": 88.0,
-    "plant.roll_rate.h50ms.fit_pct": 80.0,
-    "plant.roll_rate.h100ms.fit_pct": 79.0,
-    "sensors.gyro_x.fit_pct": 71.0,
+    "sensors.*": False,
+    "align.lag_ms": False,
+    "plant.rw_speed.h50ms.rmse": 0.1622,
+    "plant.rw_speed.h200ms.fit_pct": 57.5,
 }
-"""Plant defaults for logs without a true state (the reference rebuilt from measurements,
-:func:`telemetry.replay.plant.reference_states`): only channels measured with little lag
-can gate (reaction wheel speed from the encoder, roll rate from the estimate and the raw
-x gyro); the Kalman angles and the pitch channels carry the estimator's own error and are
-reported only. Derived (docs/replay.md) from emulator logs of the nominal twin with the
-default (derived-model) gains, seeds 1-10, against the example robot (+15 % J_r, backlash,
-gyro bias), seeds 1-5 and 7: a metric gates only where the nominal minimum beats the
-perturbed maximum by at least 3 points, at the midpoint rounded down to 0.5 (nominal min /
-perturbed max: rw_speed h50 90.2 / 86.1; roll_rate h50 83.5 / 77.0, h100 82.7 / 75.9;
-gyro_x 75.8 / 66.8 %). Nominal seeds 11-20, not used to set them, all pass."""
+"""Defaults for logs without a true state (field logs; the reference rebuilt from the
+measurements, :func:`telemetry.replay.plant.reference_states`), calibrated by
+``python -m telemetry.replay.calibrate -n 25`` (:mod:`telemetry.replay.calibrate`) on
+simulated firmware logs of robots as built, against robots with a heavier reaction
+wheel and more wheel friction: the two gates that catch most changed robots while every
+nominal calibration log passes. They separate poorly; the rates and what limits them are
+in docs/replay.md."""
 
 AT_LEAST_SUFFIXES = (".fit_pct", ".peak")
 

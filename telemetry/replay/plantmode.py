@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from telemetry.replay import checks, plant, sensorcmp
 from telemetry.replay.calibration import Calibration
+from telemetry.replay.events import Events
 from telemetry.replay.metrics import Metric, Thresholds, error_stats
 from telemetry.replay.rebuild import Rebuilt
 from twin import runlog
@@ -87,31 +90,74 @@ def aligned_table(rows: np.ndarray, pred: plant.PlantPrediction, t_s: np.ndarray
     return table
 
 
+DISTURBED_PREFIX = "disturbed."
+"""Metrics of the windows that span a disturbance: ``disturbed.plant.…``,
+``disturbed.sensors.…``; no default threshold matches them (report only)."""
+
+
+def subset(pred: plant.PlantPrediction, keep: np.ndarray) -> plant.PlantPrediction:
+    """The windows ``keep`` (bool per window) of a prediction."""
+    def pick(a: np.ndarray | None) -> np.ndarray | None:
+        return None if a is None else a[keep]
+
+    return dataclasses.replace(
+        pred, starts=pred.starts[keep], predicted=pred.predicted[keep],
+        reference=pred.reference[keep], torques=pred.torques[keep],
+        omega_body=pick(pred.omega_body), joint_angles=pick(pred.joint_angles))
+
+
+def window_kinds(pred: plant.PlantPrediction, events: Events, n_rows: int
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Per window: ``(disturbed, fallen)``, whether its rows touch a disturbance, or the
+    fall or anything after it (:mod:`telemetry.replay.events`)."""
+    steps = pred.predicted.shape[1] - 1
+    disturbed = np.zeros(len(pred.starts), dtype=bool)
+    fallen = np.zeros(len(pred.starts), dtype=bool)
+    mask = events.disturbed if events.disturbed is not None else np.zeros(n_rows, bool)
+    for w, s in enumerate(pred.starts):
+        stop = int(s) + steps + 1
+        fallen[w] = events.fall_row is not None and stop > events.fall_row
+        disturbed[w] = bool(mask[int(s):stop].any())
+    return disturbed & ~fallen, fallen
+
+
 def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarray, *,
         delay_us: float = 0.0, max_windows: int | None = None, stride: int | None = None,
-        calibration: Calibration | None = None, rebuilt: Rebuilt | None = None
+        calibration: Calibration | None = None, rebuilt: Rebuilt | None = None,
+        events: Events | None = None
         ) -> tuple[list[Metric], dict[str, np.ndarray], list[str], plant.PlantPrediction]:
     """Plant replay of a whole log: metrics, aligned table, notes, the raw prediction.
 
     ``calibration``: the log's level calibration, removed from the logged gyro counts in
     the sensor comparison (:mod:`telemetry.replay.sensorcmp`). ``rebuilt``: what
     :func:`telemetry.replay.rebuild.rebuild` did to ``rows`` (for the reason when no
-    window can be formed).
+    window can be formed). ``events``: windows that span a disturbance are scored apart
+    (:data:`DISTURBED_PREFIX`), windows that reach the fall are left out of every metric.
 
     Raises
     ------
     NoWindows
         Not one window: the message names the short segments or the non-finite column.
     """
-    pred = plant.predict(rows, params, delay_us=delay_us, max_windows=max_windows,
+    full = plant.predict(rows, params, delay_us=delay_us, max_windows=max_windows,
                          stride=stride)
-    if not len(pred.starts):
+    if not len(full.starts):
         from telemetry.replay.rebuild import logged_columns
 
         rb = rebuilt if rebuilt is not None else Rebuilt(rows, logged_columns(rows))
         x_ref, _ = plant.reference_states(rows, params)
         raise NoWindows(checks.no_window_problem(rows, params, x_ref,
-                                                 pred.predicted.shape[1] - 1, rb))
+                                                 full.predicted.shape[1] - 1, rb))
+    pred, pred_disturbed = full, None
+    event_notes: list[str] = []
+    if events is not None:
+        disturbed, fallen = window_kinds(full, events, len(rows))
+        pred = subset(full, ~disturbed & ~fallen)
+        pred_disturbed = subset(full, disturbed) if disturbed.any() else None
+        if disturbed.any() or fallen.any():
+            event_notes.append(f"events: {int(disturbed.sum())} windows span a disturbance "
+                               f"(scored apart as {DISTURBED_PREFIX}*, not gated), "
+                               f"{int(fallen.sum())} reach the fall (left out)")
     notes = [f"plant: {len(pred.starts)} windows of {max(plant.HORIZONS_MS)} ms, restarted "
              f"from the logged {pred.reference_kind} state; "
              f"{pred.simulated_s / pred.wall_s if pred.wall_s else float('inf'):.1f}x real "
@@ -128,6 +174,7 @@ def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarra
         notes.append("plant: no true state in the log; the reference is rebuilt from the "
                      "measurements (central-difference encoder speeds, estimated angles "
                      "and rates)")
+    notes += event_notes
     if pred.reference_kind != "true":
         thresholds = thresholds.measured_profile()
     metrics = plant_metrics(pred, thresholds)
@@ -138,12 +185,25 @@ def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarra
                                                     calibration)
         metrics += sm
         readings = (logged, twin)
+    if pred_disturbed is not None:
+        metrics += [_disturbed(m, thresholds)
+                    for m in plant_metrics(pred_disturbed, thresholds)]
+        if _has_readings(rows):
+            sm, _, _ = sensorcmp.sensor_metrics(rows, pred_disturbed, params, thresholds,
+                                                calibration)
+            metrics += [_disturbed(m, thresholds) for m in sm]
         notes.append("sensors: twin gyro (body rates x nominal scale) and encoder "
                      "increments vs the logged raw readings; gyro "
                      + (f"corrected by the zero-rate offsets ({calibration.source})"
                            if calibration is not None
                         else "uncorrected (no calibration known: offsets show as bias)"))
     return metrics, aligned_table(rows, pred, t_s, params, readings), notes, pred
+
+
+def _disturbed(m: Metric, thresholds: Thresholds) -> Metric:
+    """The same number under the disturbed name, gated by whatever threshold matches
+    that name (none by default)."""
+    return thresholds.metric(DISTURBED_PREFIX + m.name, m.value, m.unit)
 
 
 def _has_readings(rows: np.ndarray) -> bool:

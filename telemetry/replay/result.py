@@ -44,6 +44,10 @@ class ReplayResult:
     notes: list[str] = field(default_factory=list)
     extra: dict[str, Any] = field(default_factory=dict)
     log_info: dict[str, Any] = field(default_factory=dict)
+    events: dict[str, Any] = field(default_factory=lambda: {"fell_at_s": None,
+                                                           "disturbances_s": []})
+    """``fell_at_s`` (float or None), ``fall_axis``, ``disturbances_s`` (list of s), on
+    the table's ``t_s`` time base (:mod:`telemetry.replay.events`)."""
 
     @property
     def passed(self) -> bool:
@@ -75,5 +79,6 @@ class ReplayResult:
             "notes": self.notes,
             "columns": self.log_info.get("columns", {"used": [], "rebuilt": []}),
             "warnings": list(self.extra.get("warnings", [])),
+            "events": self.events,
             "log": self.log_info,
         }

@@ -90,10 +90,13 @@ def test_true_state_log_has_no_estimate():
 
 
 def test_cli_json_contract_on_example_log(tmp_path, capsys):
+    # the thresholds for a robot equal to the twin (shipped with the example); the
+    # calibrated field-log defaults do not catch this robot (docs/replay.md)
+    exact = EXAMPLE.parent / "exact-twin.thresholds.toml"
     code = main(["replay", str(EXAMPLE), "--mode", "plant", "--out", str(tmp_path / "r"),
-                 "--json"])
+                 "--thresholds", str(exact), "--json"])
     doc = json.loads(capsys.readouterr().out)
-    assert code == 4  # the perturbed robot fails thresholds
+    assert code == 4  # the perturbed robot fails them
     assert doc["mode"] == "plant" and doc["passed"] is False
     assert isinstance(doc["lag_ms"], float)
     assert {"name", "value", "threshold", "passed"} <= set(doc["metrics"][0])

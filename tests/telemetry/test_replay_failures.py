@@ -115,7 +115,7 @@ def test_estimator_parity_never_passes_a_non_finite_twin_estimate():
 
 
 @pytest.mark.parametrize("name", ["plant.roll.h50ms.fit_pct", "closed_loop.rms_roll.rel_diff",
-                                  "closed_loop.twin_fell", "estimator.roll.max_abs",
+                                  "closed_loop.fall_mismatch", "estimator.roll.max_abs",
                                   "align.lag_ms"])
 @pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
 def test_a_non_finite_gated_metric_never_passes(name, value):

@@ -1,0 +1,255 @@
+"""Calibrate the field-log thresholds on a population of simulated robots.
+
+``python -m telemetry.replay.calibrate [-n N] [--seconds S] [--json]`` makes N nominal
+firmware-style logs (robots as built, :func:`telemetry.replay.firmware_example.built_robot`:
+a few percent on masses and inertias, tens of percent on friction; GY-86 noise and
+biases; the firmware's own estimate; a push near 8 s) and N changed-robot logs
+(:func:`~telemetry.replay.firmware_example.changed_robot`: reaction wheel 10–20 % heavier,
+wheel friction 30–60 % higher), each on two disjoint sets of run numbers:
+*calibration* (runs ``0..N-1``) and *held out* (runs ``N..2N-1``). Every log is replayed
+in plant mode against the nominal twin (:func:`telemetry.replay.replay`).
+
+On the calibration set, per candidate metric (:data:`CANDIDATES`), the threshold is the
+worst nominal value less a margin of :data:`MARGIN` of the nominal spread (so every
+nominal calibration log passes it), and its detection rate is the fraction of changed
+logs beyond it. Metrics are added greedily, best detection first, while each raises the
+combined detection, up to :data:`MAX_GATES`. Then the held-out set gives the rates the
+docs quote: the false-alarm rate (nominal logs failing any chosen gate) and the detection
+rate (changed logs failing at least one). Progress goes to stderr; the result (chosen
+thresholds and both sets' rates) to stdout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from telemetry.replay.metrics import Thresholds, at_least
+
+CANDIDATES: tuple[str, ...] = tuple(
+    [f"plant.{ch}.h{h}ms.{stat}" for ch in ("rw_speed", "roll_rate", "roll", "pitch",
+                                            "pitch_rate", "wheel_speed")
+     for h in (50, 100, 200) for stat in ("fit_pct", "rmse")]
+    + [f"sensors.{ch}.fit_pct" for ch in ("gyro_x", "gyro_y", "enc_rw", "enc_wheel")]
+    + ["align.lag_ms"])
+"""Metrics a field-log threshold may gate."""
+MARGIN = 0.25
+"""Threshold = worst nominal value, moved outward by this fraction of the nominal range."""
+MAX_GATES = 2
+
+
+@dataclass(frozen=True)
+class Gate:
+    name: str
+    threshold: float
+    at_least: bool
+    detection: float
+
+    def fails(self, value: float) -> bool:
+        if not math.isfinite(value):
+            return True
+        return value < self.threshold if self.at_least else abs(value) > self.threshold
+
+
+PUSH_FOUND_S = 0.1
+"""A disturbance reported this close [s] to the simulated push's start finds it."""
+
+
+def replay_metrics(kind: str, run: int, seconds: float) -> dict[str, float]:
+    """Plant-replay metric values of one simulated firmware log (ungated), plus
+    ``events.push_found`` (1 when a disturbance is reported within :data:`PUSH_FOUND_S`
+    of the push, which the log's time base puts at the run's push time; NaN when the log
+    is shorter than that) and ``events.spurious`` (disturbances reported elsewhere)."""
+    from telemetry.replay import replay
+    from telemetry.replay.firmware_example import field_log, logged_params
+
+    log, run_info = field_log(kind, seconds, run)
+    ungated = Thresholds({"*": False})
+    result = replay(log, "plant", logged_params(), ungated)
+    out = {m.name: m.value for m in result.metrics}
+    found = [abs(t - run_info.push_t_s) <= PUSH_FOUND_S
+             for t in result.events["disturbances_s"]]
+    out["events.push_found"] = float(any(found)) if run_info.push_t_s < seconds else math.nan
+    out["events.spurious"] = float(len(found) - sum(found))
+    return out
+
+
+def population(kind: str, runs: Sequence[int], seconds: float,
+               progress: Callable[[str], None] | None = None) -> list[dict[str, float]]:
+    out = []
+    for i, run in enumerate(runs):
+        out.append(replay_metrics(kind, run, seconds))
+        if progress is not None:
+            progress(f"{kind} {i + 1}/{len(runs)}")
+    return out
+
+
+def choose_gates(nominal: list[dict[str, float]], changed: list[dict[str, float]],
+                 candidates: Sequence[str] = CANDIDATES) -> list[Gate]:
+    """Greedy choice of gates on the calibration set (module docstring)."""
+    singles: list[tuple[Gate, np.ndarray]] = []
+    for name in candidates:
+        nom = np.array([m.get(name, math.nan) for m in nominal])
+        chg = np.array([m.get(name, math.nan) for m in changed])
+        if not np.all(np.isfinite(nom)):
+            continue
+        low = at_least(name)
+        v = nom if low else np.abs(nom)
+        spread = float(np.ptp(v))
+        thr = float(v.min() - MARGIN * spread) if low else float(v.max() + MARGIN * spread)
+        gate = Gate(name, thr, low, 0.0)
+        hits = np.array([gate.fails(float(c)) for c in chg])
+        singles.append((Gate(name, thr, low, float(hits.mean())), hits))
+    singles.sort(key=lambda g: -g[0].detection)
+    chosen: list[Gate] = []
+    caught = np.zeros(len(changed), dtype=bool)
+    for gate, hits in singles:
+        if len(chosen) == MAX_GATES or caught.all():
+            break
+        if (hits & ~caught).any():
+            chosen.append(gate)
+            caught |= hits
+    return chosen
+
+
+def rates(gates: Sequence[Gate], nominal: list[dict[str, float]],
+          changed: list[dict[str, float]]) -> dict[str, float]:
+    """False-alarm rate on ``nominal``, detection rate on ``changed``, for the gates; and
+    how often the event detector found the push (``push_found``, over logs long enough
+    to have one) and reported one elsewhere (``spurious_per_log``)."""
+    def fails(m: dict[str, float]) -> bool:
+        return any(g.fails(m.get(g.name, math.nan)) for g in gates)
+
+    logs = [*nominal, *changed]
+    pushes = [m["events.push_found"] for m in logs
+              if math.isfinite(m.get("events.push_found", math.nan))]
+    return {"false_alarm": float(np.mean([fails(m) for m in nominal])),
+            "detection": float(np.mean([fails(m) for m in changed])),
+            "nominal_logs": len(nominal), "changed_logs": len(changed),
+            "push_found": float(np.mean(pushes)) if pushes else math.nan,
+            "spurious_per_log": float(np.mean([m.get("events.spurious", 0.0) for m in logs]))}
+
+
+def separation(nominal: list[dict[str, float]], changed: list[dict[str, float]],
+               candidates: Sequence[str] = CANDIDATES) -> list[dict[str, float | str]]:
+    """Per candidate, how well it tells the two kinds apart: the probability that a
+    changed log's value lies beyond a nominal one's, in whichever direction is larger
+    (0.5: chance, 1: every changed log beyond every nominal one), with both medians;
+    best first."""
+    out: list[dict[str, float | str]] = []
+    for name in candidates:
+        a = np.array([m.get(name, math.nan) for m in nominal])
+        b = np.array([m.get(name, math.nan) for m in changed])
+        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))) or not len(a):
+            continue
+        above = float(np.mean(b[:, None] > a[None, :]) + 0.5 * np.mean(b[:, None] == a[None, :]))
+        out.append({"name": name, "separation": max(above, 1.0 - above),
+                    "nominal_median": float(np.median(a)),
+                    "changed_median": float(np.median(b))})
+    return sorted(out, key=lambda d: -float(d["separation"]))
+
+
+def calibrate(n: int, seconds: float, progress: Callable[[str], None] | None = None
+              ) -> dict[str, object]:
+    """The whole procedure (module docstring); JSON-ready."""
+    cal, held = range(n), range(n, 2 * n)
+    nom_c = population("nominal", cal, seconds, progress)
+    chg_c = population("changed", cal, seconds, progress)
+    gates = choose_gates(nom_c, chg_c)
+    nom_h = population("nominal", held, seconds, progress)
+    chg_h = population("changed", held, seconds, progress)
+    return {
+        "n": n, "seconds": seconds,
+        "profile": profile(gates),
+        "gates": [{"name": g.name, "threshold": g.threshold,
+                   "op": ">=" if g.at_least else "<=|x|",
+                   "calibration_detection": g.detection} for g in gates],
+        "calibration": rates(gates, nom_c, chg_c),
+        "held_out": rates(gates, nom_h, chg_h),
+        "current_defaults_held_out": rates(current_gates(), nom_h, chg_h),
+        "separation": separation([*nom_c, *nom_h], [*chg_c, *chg_h]),
+        "populations": {"calibration": {"nominal": nom_c, "changed": chg_c},
+                        "held_out": {"nominal": nom_h, "changed": chg_h}},
+    }
+
+
+def profile(gates: Sequence[Gate]) -> dict[str, float | bool]:
+    """The field-log profile these gates make (the form of
+    :data:`telemetry.replay.metrics.MEASURED_PLANT_THRESHOLDS`): every candidate off, the
+    chosen ones on, thresholds rounded outward (one decimal from 10 up, else four
+    significant digits)."""
+    out: dict[str, float | bool] = {"plant.*": False, "sensors.*": False,
+                                    "align.lag_ms": False}
+    for g in gates:
+        out[g.name] = rounded_outward(g.threshold, g.at_least)
+    return out
+
+
+def rounded_outward(value: float, low: bool) -> float:
+    """``value`` rounded away from the passing side (down for an at-least gate)."""
+    small = value != 0 and abs(value) < 10  # then four significant digits
+    digits = 3 - math.floor(math.log10(abs(value))) if small else 1
+    scale = 10.0 ** digits
+    return (math.floor if low else math.ceil)(value * scale) / scale
+
+
+def current_gates() -> list[Gate]:
+    """The field-log gates now in
+    :data:`telemetry.replay.metrics.MEASURED_PLANT_THRESHOLDS` (with ``align``)."""
+    prof = Thresholds().measured_profile()
+    out = []
+    for name in CANDIDATES:
+        thr = prof.lookup(name)
+        if thr is not None:
+            out.append(Gate(name, thr, at_least(name), math.nan))
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m telemetry.replay.calibrate",
+                                 description=__doc__.splitlines()[0])
+    ap.add_argument("-n", type=int, default=20, help="logs per kind and set")
+    ap.add_argument("--seconds", type=float, default=12.0)
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--dump", metavar="FILE", help="also write every log's metric values "
+                    "(JSON: set -> kind -> list of {name: value})")
+    args = ap.parse_args(argv)
+    out = calibrate(args.n, args.seconds,
+                    lambda s: print(f"calibrate: {s}", file=sys.stderr, flush=True))
+    if args.dump:
+        from pathlib import Path
+
+        Path(args.dump).write_text(json.dumps(out.pop("populations")), encoding="utf-8")
+    else:
+        out.pop("populations")
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print("MEASURED_PLANT_THRESHOLDS = {")
+        for name, value in out["profile"].items():  # type: ignore[union-attr]
+            print(f"    {name!r}: {value!r},")
+        print("}")
+        for g in out["gates"]:  # type: ignore[union-attr]
+            print(f'{g["name"]} {g["op"]} {g["threshold"]:.4g}: calibration detection '
+                  f'{100 * g["calibration_detection"]:.0f} %')
+        print("separation over both sets (0.5 chance, 1 perfect), best first:")
+        for d in out["separation"][:8]:  # type: ignore[index]
+            print(f"  {d['name']}: {d['separation']:.2f} (median nominal "
+                  f"{d['nominal_median']:.4g}, changed {d['changed_median']:.4g})")
+        for key in ("calibration", "held_out", "current_defaults_held_out"):
+            r = out[key]
+            print(f"{key}: false alarms {100 * r['false_alarm']:.0f} % of "  # type: ignore[index]
+                  f"{r['nominal_logs']}, detection {100 * r['detection']:.0f} % of "  # type: ignore[index]
+                  f"{r['changed_logs']}; push found in {100 * r['push_found']:.0f} % of "  # type: ignore[index]
+                  f"the logs, {r['spurious_per_log']:.2f} spurious disturbances per log")  # type: ignore[index]
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

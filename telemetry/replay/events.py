@@ -1,0 +1,163 @@
+"""Events in a log: where the robot fell, and where something pushed it.
+
+Neither is logged by the twin's schema, and a field log seldom marks them, so both come
+from the measurements:
+
+* **Fall**: the first row where |roll| or |pitch| (the true state when logged, else the
+  reference the replay uses: :func:`telemetry.replay.plant.reference_states`) is past
+  ``params.run.fall_angle_deg``; its time and axis are reported. Rows from there on are
+  not gated (the robot is on the floor, or about to be).
+* **Disturbances** (pushes): a change of the body rates that the commanded duties do not
+  explain. With the twin's linearized model discretized at the control period
+  (:func:`twin.model.derived_model`, eqs. 23–29), the one-step residual of each rate,
+  ``r[k] = x[k+1] - (Φ x[k] + Γ u[k])``, with the duties clipped to ±1 and the reaction
+  wheel's through the eq. 1 low-pass (without it, every large duty step of a release
+  transient looks like a push), is scaled by its robust spread over the log
+  (1.4826 × median absolute deviation); rows where either rate's residual exceeds
+  :data:`PUSH_Z` spreads and :data:`MIN_PUSH_STEP` are disturbed. Disturbed rows less
+  than :data:`MERGE_S` apart are one disturbance, reported at its first row's time.
+  Model error and sensor noise set the spread, so a heavier wheel or more friction does
+  not look like a push.
+
+Replay then keeps windows that span a disturbance out of the gated metrics and reports
+them on their own (:mod:`telemetry.replay.plantmode`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from telemetry.replay.align import contiguous_segments
+from telemetry.replay.plant import _lpf_states, reference_states
+from twin import runlog
+from twin.params import Params
+
+PUSH_Z = 8.0
+"""Residual, in robust spreads, above which a row is disturbed."""
+MIN_PUSH_STEP = 0.02
+"""... and at least this large [rad/s per control period]. A push of 0.05 N s at the
+reaction wheel's height changes the roll rate by about 0.13 rad/s (that momentum times
+L + d over the body's roll inertia about the contact, Table I), 0.025 rad/s per period
+over 50 ms; the twin's own noise-free logs, where the robust spread is tiny, leave
+residuals below 0.01 rad/s through a release from 5° with a 15 % heavier reaction wheel
+(what a model error looks like)."""
+MERGE_S = 0.2
+"""Disturbed rows closer than this [s] belong to one disturbance."""
+MARGIN_ROWS = 1
+"""Rows either side of a disturbed row that count as disturbed too (the residual of row k
+spans rows k and k+1, and a push starts inside a control period)."""
+SETTLE_ROWS = 3
+"""Rows at each contiguous segment's start that are not tested (the first differences
+there are one-sided, and the onboard filter may still settle)."""
+
+_RATES = tuple(runlog.STATE_NAMES.index(s) for s in ("roll_rate", "pitch_rate"))
+_ANGLES = {s: runlog.STATE_NAMES.index(s) for s in ("roll", "pitch")}
+
+
+@dataclass(frozen=True)
+class Events:
+    """What :func:`detect_events` found; times in seconds on the replay's time base."""
+
+    fell_at_s: float | None = None
+    fall_axis: str | None = None
+    fall_row: int | None = None
+    disturbances_s: list[float] = field(default_factory=list)
+    disturbed: np.ndarray | None = None
+    """Per row: inside a disturbance (with :data:`MARGIN_ROWS`)."""
+
+    def excluded(self, n: int) -> np.ndarray:
+        """Per row of ``n``: disturbed or at/after the fall (not to be gated)."""
+        out = np.zeros(n, dtype=bool) if self.disturbed is None else self.disturbed.copy()
+        if self.fall_row is not None:
+            out[self.fall_row:] = True
+        return out
+
+    def to_json(self) -> dict[str, Any]:
+        return {"fell_at_s": self.fell_at_s, "fall_axis": self.fall_axis,
+                "disturbances_s": list(self.disturbances_s)}
+
+
+def detect_fall(x: np.ndarray, params: Params) -> tuple[int, str] | None:
+    """First row whose |roll| or |pitch| in ``x`` (n, 6) is past the fall angle, and the
+    axis (the larger of the two there); None if it never is."""
+    limit = math.radians(params.run.fall_angle_deg)
+    angles = np.abs(np.column_stack([x[:, _ANGLES["roll"]], x[:, _ANGLES["pitch"]]]))
+    over = np.flatnonzero(np.any(np.nan_to_num(angles) > limit, axis=1))
+    if not len(over):
+        return None
+    k = int(over[0])
+    return k, ("roll" if angles[k, 0] >= angles[k, 1] else "pitch")
+
+
+def rate_residuals(x: np.ndarray, duty: np.ndarray, params: Params
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """One-step residuals of the roll and pitch rates against the linear model (module
+    docstring): ``(z, size)``, each (n, 2): in robust spreads, and their absolute
+    distance from the median [rad/s]; NaN where undefined."""
+    from twin.model import derived_model
+
+    model = derived_model(params).discretize(params.timing.control_dt)
+    z = np.full((len(x), 2), np.nan)
+    size = np.full((len(x), 2), np.nan)
+    if len(x) < 2:
+        return z, size
+    u = np.clip(np.nan_to_num(duty), -1.0, 1.0)
+    # the reaction wheel motor sees its duty through the eq. 1 low-pass: over each
+    # period, the mean of the filter's output at both ends
+    filtered = _lpf_states(u[:, 0], params)
+    u[:-1, 0] = 0.5 * (filtered[:-1] + filtered[1:])
+    pred = x[:-1] @ model.Phi.T + u[:-1] @ model.Gamma.T
+    r = (x[1:] - pred)[:, _RATES]
+    for j in range(2):
+        ok = np.isfinite(r[:, j])
+        if ok.sum() < 10:
+            continue
+        med = np.median(r[ok, j])
+        spread = 1.4826 * np.median(np.abs(r[ok, j] - med))
+        size[:-1, j] = np.abs(r[:, j] - med)
+        if spread > 0:
+            z[:-1, j] = size[:-1, j] / spread
+    return z, size
+
+
+def detect_events(rows: np.ndarray, t_s: np.ndarray, params: Params) -> Events:
+    """Fall and disturbances of a log (module docstring); ``t_s`` is each row's time."""
+    n = len(rows)
+    if n == 0:
+        return Events(disturbed=np.zeros(0, dtype=bool))
+    x, _ = reference_states(rows, params)
+    fall = detect_fall(x, params)
+    end = fall[0] if fall is not None else n
+    duty = np.column_stack([rows["duty_rw"], rows["duty_wheel"]]).astype(float)
+    testable = np.zeros(n, dtype=bool)
+    for seg in contiguous_segments(rows["t_us"], params.timing.control_dt_us, rows["seq"]):
+        testable[seg.start + SETTLE_ROWS:seg.stop - 1] = True
+    testable[max(0, end - 1):] = False
+    z, size = rate_residuals(x, duty, params)
+    hit = testable & np.any((np.nan_to_num(z) > PUSH_Z)
+                            & (np.nan_to_num(size) > MIN_PUSH_STEP), axis=1)
+    disturbed = np.zeros(n, dtype=bool)
+    starts: list[float] = []
+    last_t = -math.inf
+    for k in np.flatnonzero(hit):
+        if t_s[k] - last_t > MERGE_S:
+            starts.append(float(t_s[k]))
+        last_t = float(t_s[k])
+        disturbed[max(0, k - MARGIN_ROWS):k + 2 + MARGIN_ROWS] = True
+    if fall is None:
+        return Events(None, None, None, starts, disturbed)
+    k, axis = fall
+    return Events(float(t_s[k]), axis, k, starts, disturbed)
+
+
+def describe(found: Events) -> str:
+    """One line for the replay's notes."""
+    fall = (f"fell at {found.fell_at_s:.2f} s ({found.fall_axis} past the fall angle)"
+            if found.fell_at_s is not None else "no fall")
+    pushes = ", ".join(f"{t:.2f}" for t in found.disturbances_s)
+    return (f"events: {fall}; {len(found.disturbances_s)} disturbances"
+            + (f" at {pushes} s" if pushes else ""))

@@ -1,0 +1,114 @@
+"""The shipped firmware-style logs: what the script writes, and the docs' commands on them.
+
+The logs in examples/logs/ are made by ``python -m telemetry.replay.firmware_example``
+(docs/replay.md); the facts checked here are the ones that script puts in (its module
+constants), so a changed script or a changed shipped file both show.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from telemetry.cli import main as telemetry_main
+from telemetry.replay import firmware_example as fe
+
+LOGS = Path(__file__).resolve().parents[2] / "examples" / "logs"
+MAP = LOGS / "firmware.columns.toml"
+NOMINAL, CHANGED, FALL = (LOGS / f"firmware-{k}.csv" for k in ("nominal", "changed", "fall"))
+MAX_BYTES = 200_000
+"""Each shipped log stays small (the repository carries it)."""
+
+
+def run_cli(capsys, *args: str) -> tuple[int, str, str]:
+    code = telemetry_main(list(args))
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_shipped_files_are_what_the_script_writes(tmp_path) -> None:
+    fe.main([str(tmp_path), "--seconds", "12", "--seed", "3"])
+    for name in ("firmware-nominal.csv", "firmware-changed.csv", "firmware-fall.csv",
+                 "firmware.columns.toml"):
+        assert (tmp_path / name).read_bytes() == (LOGS / name).read_bytes(), name
+        assert (LOGS / name).stat().st_size < MAX_BYTES
+
+
+def test_log_looks_like_a_firmware_printed_it() -> None:
+    lines = NOMINAL.read_text().split("\n")
+    assert lines[0].startswith("UNICYCLE fw") and lines[1].startswith("calib")
+    assert lines[2].split(",") == list(fe.HEADER)
+    rows = [ln.split(",") for ln in lines[3:-1]]
+    assert all(len(r) == len(fe.HEADER) for r in rows)
+    assert len(lines[-1].split(",")) < len(fe.HEADER)  # the cut last line
+    pwm = np.array([[int(r[11]), int(r[12])] for r in rows])
+    assert np.abs(pwm).max() <= fe.PWM_TOP
+    assert FALL.read_text().rstrip("\n").endswith(fe.FALL_MARKER)
+
+
+def test_info_counts_the_timestamp_irregularities(capsys) -> None:
+    code, out, _ = run_cli(capsys, "info", str(NOMINAL), "--columns", str(MAP), "--json")
+    assert code == 0
+    rep = json.loads(out)
+    ts = rep["timestamps"]
+    # the script's clock: one 1 ms step, LOST_ROWS single rows lost, a late row now and
+    # then (LATE_PRINT_P of the rows, some of them next to a lost row and so not jitter)
+    assert ts["steps"] == 1
+    assert ts["gaps"] == fe.LOST_ROWS and ts["missing_rows"] == fe.LOST_ROWS
+    assert ts["reversals"] == 0 and ts["jitter"] > 0
+    assert rep["banner_lines"] == 2 and rep["bad_lines"]["count"] == 1
+    code, out, _ = run_cli(capsys, "info", str(NOMINAL), "--columns", str(MAP))
+    assert "timestamps" in out and "1 steps" in out
+
+
+def test_decode_to_run_log(capsys, tmp_path) -> None:
+    out = tmp_path / "nominal.csv"
+    code, _, _ = run_cli(capsys, "decode", str(NOMINAL), "--columns", str(MAP), "-o", str(out))
+    assert code == 0 and out.stat().st_size > 0
+
+
+@pytest.mark.parametrize("mode", ["plant", "estimator", "closed-loop"])
+def test_replay_each_mode_runs_and_reports_events(capsys, tmp_path, mode) -> None:
+    code, out, err = run_cli(capsys, "replay", str(NOMINAL), "--columns", str(MAP),
+                             "--mode", mode, "--out", str(tmp_path), "--json")
+    assert code in (0, 4), err  # ran; pass or threshold failure, never bad input
+    res = json.loads(out)
+    ev = res["events"]
+    assert ev["fell_at_s"] is None
+    # the push near 8 s is found from the measurements (the script draws it within
+    # PUSH_JITTER_S of PUSH_T_S; time since the first logged row)
+    assert len(ev["disturbances_s"]) == 1
+    assert abs(ev["disturbances_s"][0] - fe.PUSH_T_S) <= fe.PUSH_JITTER_S + 0.05
+    assert "est_roll_rate" in " ".join(res["columns"]["rebuilt"])
+
+
+def test_fallen_log_fails_closed_loop_and_reports_the_fall(capsys, tmp_path) -> None:
+    code, out, _ = run_cli(capsys, "replay", str(FALL), "--columns", str(MAP),
+                           "--mode", "closed-loop", "--out", str(tmp_path), "--json")
+    assert code == 4
+    res = json.loads(out)
+    fell = res["events"]["fell_at_s"]
+    assert fell is not None and abs(fell - (fe.PUSH_T_S + 0.3)) < fe.PUSH_JITTER_S + 0.3
+    assert "closed_loop.fall_mismatch" in res["failed"]
+    names = {m["name"] for m in res["metrics"]}
+    assert "closed_loop.recovery_roll.log" not in names
+
+
+def test_nominal_log_passes_plant_thresholds(capsys, tmp_path) -> None:
+    code, out, _ = run_cli(capsys, "replay", str(NOMINAL), "--columns", str(MAP),
+                           "--mode", "plant", "--out", str(tmp_path), "--json")
+    assert code == 0, json.loads(out)["failed"]
+
+
+def test_fit_runs_on_the_firmware_log(capsys, tmp_path) -> None:
+    out = tmp_path / "fit.toml"
+    code, stdout, err = run_cli(capsys, "fit", str(NOMINAL), "--columns", str(MAP),
+                                "--windows", "6", "--out", str(out), "--json")
+    assert code == 0, err
+    res = json.loads(stdout)
+    assert res["params"] and all(math.isfinite(e["value"]) for e in res["params"].values())
+    assert out.is_file()
