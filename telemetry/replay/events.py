@@ -98,9 +98,10 @@ def rate_residuals(x: np.ndarray, duty: np.ndarray, params: Params
     """One-step residuals of the roll and pitch rates against the linear model (module
     docstring): ``(z, size)``, each (n, 2): in robust spreads, and their absolute
     distance from the median [rad/s]; NaN where undefined."""
+    from twin.controllers import discretize
     from twin.model import derived_model
 
-    model = derived_model(params).discretize(params.timing.control_dt)
+    model = discretize(derived_model(params), params.timing.control_dt)
     z = np.full((len(x), 2), np.nan)
     size = np.full((len(x), 2), np.nan)
     if len(x) < 2:
