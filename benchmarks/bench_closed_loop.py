@@ -19,17 +19,18 @@ calibration and warm-up included):
     and the Kalman estimator, as the first run in a process: a new PyBullet client, the
     LQR designed, filterpy computing the Kalman covariance recursion.
 ``truth_warm``, ``gy86_warm``
-    The same as a later run in the process (a study's worker, a test session): the
-    simulation taken from ``twin.simulation.POOL``, the LQR design and the Kalman gain
-    schedule (``twin.kalman_schedule``) of the earlier run reused.
+    The same as a later run in the process (a study's worker): the simulation taken
+    from a ``twin.simulation.SimulationPool`` the benchmark passes, the LQR design and
+    the Kalman gain schedule (``twin.kalman_schedule``) of the earlier run reused.
 
 and their ratios to ``replay`` and ``bare``. Then the cost of each layer per control
 step (µs, stepping only, construction excluded, best of ``--repeat``), each layer timed
 on the same run's work so that differences are the layer's own:
 
 ``physics``   the torque replay (stepSimulation and the torque call);
-``motor``     the motor model at the physics rate driving the physics from the run's
-              duties (joint-speed query, duty filter, motor law; reproduced exactly);
+``motor``     the actuator (``twin.motor.Actuator``) at the physics rate driving the
+              physics from the run's duties (joint query, duty filter, motor law;
+              reproduced exactly);
 ``truth``     the whole true-state loop (adds the state read, LQR, actuator chain, log row);
 ``gy86_warm`` the whole sensor loop (adds the IMU and encoder models and the estimator).
 
@@ -55,9 +56,9 @@ import pybullet
 from twin.estimator import gain_schedule
 from twin.loop import ClosedLoop, paper_scenario, simulate
 from twin.lqr import _designed_gain as lqr_designs
-from twin.motor import DriveTorques
+from twin.motor import Actuator
 from twin.params import Params
-from twin.simulation import POOL, Simulation
+from twin.simulation import Simulation, SimulationPool
 from twin.urdf import REACTION_WHEEL_JOINT, WHEEL_JOINT
 
 
@@ -70,13 +71,13 @@ class RecordedRun:
             loop = ClosedLoop(params, sensors="truth", scenario=paper_scenario(), sim=sim)
             self.torques: list[tuple[float, float]] = []
             self.duties: list[tuple[float, float]] = []
-            step = sim.step_with_joint_torques
+            apply = sim.apply_joint_torques
 
             def record(tau_rw: float, tau_wheel: float) -> None:
                 self.torques.append((tau_rw, tau_wheel))
-                step(tau_rw, tau_wheel)
+                apply(tau_rw, tau_wheel)
 
-            sim.step_with_joint_torques = record  # type: ignore[method-assign]
+            sim.apply_joint_torques = record  # type: ignore[method-assign]
             for _ in range(self.control_steps(params, seconds)):
                 loop.step()
                 self.duties.append(tuple(loop.act.applied.tolist()))  # type: ignore[arg-type]
@@ -145,18 +146,17 @@ def queries_wall(params: Params, run: RecordedRun) -> float:
 
 
 def motor_wall(params: Params, run: RecordedRun) -> float:
-    """Wall seconds of the motor model driving the physics from the run's duties."""
+    """Wall seconds of the actuator driving the physics from the run's duties."""
     n = params.timing.substeps
     volts = params.motor_rw.supply_voltage
     with Simulation(params) as sim:
         sim.reset(paper_scenario().initial_state())
-        drive = DriveTorques(params.motor_rw, params.motor_wheel, params.timing.physics_dt)
-        joint_speeds, step = sim.joint_speeds, sim.step_with_joint_torques
+        actuator = Actuator(params)
         start = time.perf_counter()
         for duty_rw, duty_wheel in run.duties:
             for _ in range(n):
-                w_rw, w_wheel = joint_speeds()
-                step(*drive(duty_rw, duty_wheel, w_rw, w_wheel, volts))
+                actuator.apply(sim, duty_rw, duty_wheel, volts)
+                sim.step()
         wall = time.perf_counter() - start
         run.check(sim)
     return wall
@@ -185,16 +185,16 @@ def bare_rt_factor(params: Params, seconds: float) -> float:
         return seconds / (time.perf_counter() - start)
 
 
-def simulate_rt_factor(params: Params, seconds: float, sensors: str, warm: bool) -> float:
+def simulate_rt_factor(params: Params, seconds: float, sensors: str,
+                       pool: SimulationPool | None) -> float:
     """Real-time factor of ``twin.loop.simulate`` (construction included): as the first
-    run in a process (``warm=False``: no pooled simulation, no Kalman gain schedule, no
-    LQR design yet) or as a later one."""
-    if not warm:
-        POOL.close()
+    run in a process (``pool=None``: a new simulation, no Kalman gain schedule, no LQR
+    design yet) or as a later one (with ``pool``, which an earlier run filled)."""
+    if pool is None:
         gain_schedule.cache_clear()
         lqr_designs.cache_clear()
     start = time.perf_counter()
-    result = simulate(params, seconds=seconds, sensors=sensors)
+    result = simulate(params, seconds=seconds, sensors=sensors, pool=pool)
     return result.seconds / (time.perf_counter() - start)
 
 
@@ -205,15 +205,16 @@ def main() -> None:
     args = parser.parse_args()
     params, seconds = Params(), args.seconds
     run = RecordedRun(params, seconds)
+    pool = SimulationPool()
     # Every measurement once per round, rounds repeated: a slow spell of the shared
     # machine then hits all of them, and the best of the rounds is kept for each.
     measures: dict[str, Callable[[], float]] = {
         "bare": lambda: seconds / bare_rt_factor(params, seconds),
         "replay": lambda: replay_wall(params, run),
-        "truth": lambda: seconds / simulate_rt_factor(params, seconds, "truth", False),
-        "truth_warm": lambda: seconds / simulate_rt_factor(params, seconds, "truth", True),
-        "gy86": lambda: seconds / simulate_rt_factor(params, seconds, "gy86", False),
-        "gy86_warm": lambda: seconds / simulate_rt_factor(params, seconds, "gy86", True),
+        "truth": lambda: seconds / simulate_rt_factor(params, seconds, "truth", None),
+        "truth_warm": lambda: seconds / simulate_rt_factor(params, seconds, "truth", pool),
+        "gy86": lambda: seconds / simulate_rt_factor(params, seconds, "gy86", None),
+        "gy86_warm": lambda: seconds / simulate_rt_factor(params, seconds, "gy86", pool),
         "layer_queries": lambda: queries_wall(params, run),
         "layer_motor": lambda: motor_wall(params, run),
         "layer_truth": lambda: loop_wall(params, seconds, "truth"),

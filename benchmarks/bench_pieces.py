@@ -48,7 +48,7 @@ from twin.params import Params
 from twin.quiet import c_output_silenced
 from twin.scenario import load_scenario
 from twin.sensing import SensorSuite, spawn_generators
-from twin.simulation import POOL, Simulation
+from twin.simulation import Simulation, SimulationPool
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -88,19 +88,19 @@ def build_ms(params: Params) -> dict[str, float]:
             self.client.disconnect()
 
     def first_loop() -> ClosedLoop:
-        POOL.close()
         gain_schedule.cache_clear()
         lqr_designs.cache_clear()
         return ClosedLoop(params)
 
     first = best_ms(first_loop)
-    ClosedLoop(params).close()  # leaves a pooled world, a design and a schedule
+    pool = SimulationPool()
+    ClosedLoop(params, pool=pool).close()  # leaves a pooled world, a design and a schedule
     return {
         "connect": best_ms(Disconnecting),
         "ground_plane": min(plane_ms() for _ in range(5)),
         "simulation": best_ms(lambda: Simulation(params)),
         "loop_first_run": first,
-        "loop_later_run": best_ms(lambda: ClosedLoop(params)),
+        "loop_later_run": best_ms(lambda: ClosedLoop(params, pool=pool)),
     }
 
 

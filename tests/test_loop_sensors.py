@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pybullet
 import pytest
 
 from twin.cli import run
@@ -11,7 +12,7 @@ from twin.metrics import estimator_rms_deg
 from twin.params import Params
 from twin.runlog import to_csv_text
 from twin.scenario import Initial, Scenario
-from twin.simulation import POOL
+from twin.simulation import Simulation, SimulationPool
 
 PAPER = Scenario(initial=Initial(roll=np.radians(-5.0), pitch=np.radians(5.0)))
 
@@ -73,30 +74,41 @@ def test_cli_bad_scenario_is_one_line_exit_2(tmp_path, capsys):
 
 
 def test_a_run_on_a_pooled_simulation_logs_the_same_bytes_as_on_a_new_one():
-    # ClosedLoop takes its simulation from twin.simulation.POOL and gives it back
-    # restored to its just-built state (PyBullet saveState/restoreState, contact cache
-    # included). A run after another run, even one that ended with the robot fallen
-    # elsewhere, must log exactly what the same run logs on a new simulation.
+    # A ClosedLoop given a SimulationPool takes its simulation from there and gives it
+    # back restored to its just-built state (PyBullet saveState/restoreState, contact
+    # cache included). A run after another run, even one that ended with the robot fallen
+    # elsewhere, must log exactly what the same run logs on a simulation of its own (no
+    # pool: the loop builds one and closes it).
     params = Params()
-    POOL.close()
 
     def play(loop: ClosedLoop, steps: int) -> list:
         rows = []
-        for _ in range(steps):
-            rows.append(loop.step_values())
-            if loop.fell:
-                break
-        loop.close()
+        with loop:
+            for _ in range(steps):
+                rows.append(loop.step_values())
+                if loop.fell:
+                    break
         return rows
 
-    first = ClosedLoop(params, seed=1)
-    built = first.sim
-    reference = play(first, 150)
-    fall = ClosedLoop(params, controller=lambda x: np.zeros(2), sensors="truth",
-                      scenario=Scenario(name="fall", initial=Initial(roll=np.radians(10.0))))
-    assert fall.sim is built
-    play(fall, 1000)
-    assert fall.fell
-    again = ClosedLoop(params, seed=1)
-    assert again.sim is built
-    assert play(again, 150) == reference
+    alone = ClosedLoop(params, seed=1)
+    reference = play(alone, 150)
+    with pytest.raises(pybullet.error):  # leaving the loop closed the world it built
+        alone.sim.joint_state()
+    with SimulationPool() as pool:
+        first = ClosedLoop(params, seed=1, pool=pool)
+        built = first.sim
+        assert play(first, 150) == reference
+        fall = ClosedLoop(params, controller=lambda x: np.zeros(2), sensors="truth", pool=pool,
+                          scenario=Scenario(name="fall", initial=Initial(roll=np.radians(10.0))))
+        assert fall.sim is built
+        play(fall, 1000)
+        assert fall.fell
+        again = ClosedLoop(params, seed=1, pool=pool)
+        assert again.sim is built
+        assert play(again, 150) == reference
+
+
+def test_a_loop_refuses_a_simulation_of_another_world():
+    other = Params().replace({"contact.lateral_friction": 0.5})
+    with Simulation(other) as sim, pytest.raises(ValueError, match="other robot, contact"):
+        ClosedLoop(Params(), sim=sim)

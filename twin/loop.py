@@ -5,8 +5,8 @@ Per control period Ts::
 
     truth (PyBullet) -> SensorSuite (IMU counts, encoder counts)
       -> Estimator (Kalman) -> controller -> ActuatorChain.command (delay, PWM, dead-zone)
-      -> every physics step: motor model (twin.motor) at the motor's speed
-         -> backlash transmission (if any) -> joint torques, scenario impulses -> step
+      -> every physics step: twin.motor.Actuator (duty low-pass, motor law, gearbox
+         with backlash if any) -> joint torques, scenario impulses -> step
 
 ``sensors="truth"`` skips the sensors and the estimator and feeds the controller the true
 state (the paper's Sec. V simulation); ``"ideal"`` reads error-free sensors through the
@@ -24,14 +24,17 @@ and travel terms included). Randomness: :func:`twin.sensing.spawn_generators` fr
 run seed; the same seed gives a byte-identical run log.
 
 Speed: the control step works on Python floats and reads PyBullet once for the body and
-once for the joints (that joint read also serves the first physics step); the physics
-steps make one motor-model call and one simulation call each. A loop that makes its own
-simulation takes it from :data:`twin.simulation.POOL` and gives it back on
-:meth:`ClosedLoop.close`. Costs per layer: docs/sensors-and-control.md.
+once for the joints (that joint read also serves the first physics step); each physics
+step is one :meth:`twin.motor.Actuator.apply` and one simulation step. A loop builds its
+own PyBullet world unless it is given one (``sim``) or a
+:class:`twin.simulation.SimulationPool` to take one from (``pool``); a loop is a context
+manager, and leaving it (or :meth:`ClosedLoop.close`) closes its world or hands it back
+to the pool. Costs per layer: docs/sensors-and-control.md.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import time
 from collections.abc import Callable, Iterator
@@ -42,11 +45,11 @@ import numpy as np
 from twin import runlog
 from twin.controllers import make_controller
 from twin.estimator import Estimator
-from twin.motor import DriveTorques
+from twin.motor import Actuator
 from twin.params import Params
 from twin.scenario import Initial, Scenario
 from twin.sensing import ActuatorChain, Reading, SensorSuite, spawn_generators
-from twin.simulation import POOL, Simulation, body_point_velocity
+from twin.simulation import JointState, Simulation, SimulationPool, body_point_velocity
 
 Controller = Callable[[np.ndarray], np.ndarray]
 SENSOR_MODES: tuple[str, ...] = ("gy86", "ideal", "truth")
@@ -83,7 +86,13 @@ class ClosedLoop:
     scenario
         Initial condition and impulses (default: the paper's −5°/+5° release).
     sim
-        Reuse an existing simulation (it is reset here).
+        Run on this simulation of ``params``' world (it is reset here; the caller keeps
+        it open).
+    pool
+        Take the simulation from this pool of built worlds and hand it back on
+        :meth:`close` (ignored when ``sim`` is given); without either, the loop builds a
+        simulation of its own and closes it on :meth:`close`. The run's log is the same
+        bytes either way (``tests/test_loop_sensors.py``).
     x0
         Full initial state (paper's order, wheel speeds included), replacing the
         scenario's initial condition; used to restart the twin from a logged state.
@@ -92,7 +101,7 @@ class ClosedLoop:
     def __init__(self, params: Params | None = None, *,
                  controller: str | Controller = "lqr", sensors: str = "gy86", seed: int = 0,
                  scenario: Scenario | None = None, sim: Simulation | None = None,
-                 x0: np.ndarray | None = None) -> None:
+                 pool: SimulationPool | None = None, x0: np.ndarray | None = None) -> None:
         if sensors not in SENSOR_MODES:
             raise ValueError(f"sensors: expected one of {', '.join(SENSOR_MODES)}, "
                              f"got {sensors!r}")
@@ -102,11 +111,19 @@ class ClosedLoop:
         self.controller = (make_controller(controller, p) if isinstance(controller, str)
                            else controller)
         self.act = ActuatorChain(p)
-        self.sim = sim if sim is not None else POOL.acquire(p)
-        self._owns_sim = sim is None
-        self.drive = DriveTorques(p.motor_rw, p.motor_wheel, p.timing.physics_dt)
+        self.actuator = Actuator(p)
+        if sim is not None and SimulationPool.world(sim.params) != SimulationPool.world(p):
+            raise ValueError("sim: built for other robot, contact or timing parameters")
+        self._pool = pool if sim is None else None
+        self._own_sim = sim is None
+        if sim is not None:
+            self.sim = sim
+        elif pool is not None:
+            self.sim = pool.acquire(p)
+        else:
+            self.sim = Simulation(p)
         self.sim.reset(self.scenario.initial_state() if x0 is None else x0)
-        self.act.reset(self.sim.joint_angles())
+        self.actuator.reset(self.sim.joint_state())
         self.k = 0
         self.fell = False
         self._limit = np.deg2rad(p.run.fall_angle_deg)
@@ -135,8 +152,7 @@ class ClosedLoop:
         once; only the sensors' noise and bias walk change from one reading to the next.
         """
         assert self.sensors is not None
-        q = self.sim.joint_angles()
-        angles = (self.act.motor_angle(0, q[0]), self.act.motor_angle(1, q[1]))
+        angles = self.actuator.motor_angles(self.sim.joint_angles())
         rest = (0.0, 0.0, 0.0)
         for _ in range(n):
             yield self.sensors.read(rotation, rest, rest, *angles)
@@ -199,8 +215,7 @@ class ClosedLoop:
             v_point = body_point_velocity(body, self._imu_from_com)
             accel = [(v - v0) / dt for v, v0 in zip(v_point, self._v_prev, strict=True)]
             reading = self.sensors.read(body.rotation, body.omega, accel,
-                                        act.motor_angle(0, joints.rw_angle),
-                                        act.motor_angle(1, joints.wheel_angle))
+                                        *self.actuator.motor_angles(joints))
             x_ctrl = self.estimator.update(reading.imu, reading.enc_rw, reading.enc_wheel)
             row[_EST] = x_ctrl.tolist()
             row[_IMU] = [int(c) for c in reading.imu.tolist()]
@@ -208,8 +223,7 @@ class ClosedLoop:
             row[_COL["enc_wheel"]] = reading.enc_wheel
         duty_cmd = np.asarray(self.controller(x_ctrl), dtype=float)
         duty = act.command(duty_cmd)
-        torque_rw, torque_wheel = self._run_physics(
-            float(duty[0]), float(duty[1]), (joints.rw_speed, joints.wheel_speed))
+        torque_rw, torque_wheel = self._run_physics(float(duty[0]), float(duty[1]), joints)
         row[_COL["t_us"]] = self.k * p.timing.control_dt_us
         row[_COL["seq"]] = self.k
         row[_COL["duty_rw"]], row[_COL["duty_wheel"]] = duty_cmd.tolist()
@@ -221,46 +235,31 @@ class ClosedLoop:
         return tuple(row)
 
     def _run_physics(self, duty_rw: float, duty_wheel: float,
-                     speeds: tuple[float, float]) -> tuple[float, float]:
+                     joints: JointState) -> tuple[float, float]:
         """The physics steps of one control period; returns the mean motor torques.
 
-        ``speeds`` are the joint speeds [rad/s] at the period's start (already read for
-        the state). Runs at the physics rate: one call of the motor model and one of the
-        simulation per step, and the supply voltage, constant unless the battery sags,
-        is read once.
+        ``joints`` is the joints' state at the period's start (already read for the
+        state); each later step reads it anew for the motors' back-EMF and friction.
         """
-        p, sim, act = self.params, self.sim, self.act
+        p, sim, act, actuator = self.params, self.sim, self.act, self.actuator
         n = p.timing.substeps
         dt = p.timing.physics_dt
-        drive = self.drive
-        backlash = act.has_backlash
-        battery = act.battery.model != "constant"
+        sagging = act.battery.model != "constant"
         impulses = self.scenario.impulses
-        joint_speeds, step_with_torques = sim.joint_speeds, sim.step_with_joint_torques
         # the IMU point's velocity one physics step before the next read (module docstring)
         i_velocity = n - 2 if self.sensors is not None else -1
-        v = act.voltage
         sum_rw = sum_wheel = 0.0
-        w_rw, w_wheel = speeds
         for i in range(n):
             if i:
-                w_rw, w_wheel = joint_speeds()
-            if backlash:
-                w_rw, w_wheel = act.motor_speed(0, w_rw), act.motor_speed(1, w_wheel)
-            if battery:
-                v = act.voltage
-                act.draw((w_rw, w_wheel), dt)
-            tau_rw, tau_wheel = drive(duty_rw, duty_wheel, w_rw, w_wheel, v)
-            # external torques add up in the order applied: the stator's reaction first
-            if backlash:
-                self._apply_through_backlash(tau_rw, tau_wheel, dt)
+                joints = sim.joint_state()
+            voltage = act.voltage
+            if sagging:
+                act.draw(actuator.motor_speeds(joints), dt)
+            tau_rw, tau_wheel = actuator.apply(sim, duty_rw, duty_wheel, voltage, joints)
             if impulses:
                 self._apply_impulses((self.k * p.timing.control_dt_us
                                       + i * p.timing.physics_dt_us) * 1e-6)
-            if backlash:
-                sim.step()
-            else:
-                step_with_torques(tau_rw, tau_wheel)
+            sim.step()
             sum_rw += tau_rw
             sum_wheel += tau_wheel
             if i == i_velocity:
@@ -268,20 +267,6 @@ class ClosedLoop:
         if self.sensors is not None and n == 1:
             self._v_prev = self._point_velocity()
         return sum_rw / n, sum_wheel / n
-
-    def _apply_through_backlash(self, tau_rw: float, tau_wheel: float, dt: float) -> None:
-        """Motor torques through the backlash transmissions; the stator reacts on the body."""
-        sim, act = self.sim, self.act
-        q_rw, q_wheel, w_rw, w_wheel = sim.joint_state()
-        angles, speeds = (q_rw, q_wheel), (w_rw, w_wheel)
-        taus = [tau_rw, tau_wheel]
-        joint = [0.0, 0.0]
-        for j in (0, 1):
-            joint[j] = act.joint_torque(j, taus[j], angles[j], speeds[j], dt)
-            if joint[j] != taus[j]:
-                axis = sim.body_kinematics().rotation[:, 0 if j == 0 else 1]
-                sim.apply_body_torque(-(taus[j] - joint[j]) * axis)
-        sim.apply_joint_torques(joint[0], joint[1])
 
     def _apply_impulses(self, t: float) -> None:
         p, sim = self.params, self.sim
@@ -293,46 +278,60 @@ class ClosedLoop:
                 sim.apply_body_torque(imp.vector)
 
     def close(self) -> None:
-        """Hand the simulation back to the pool if this loop took it from there."""
-        if self._owns_sim:
-            self._owns_sim = False
-            POOL.release(self.sim)
+        """Hand the simulation back to its pool, or close it if the loop built it.
+
+        A simulation passed as ``sim`` stays open (its owner closes it). Closing twice
+        does nothing.
+        """
+        if not self._own_sim:
+            return
+        self._own_sim = False
+        if self._pool is not None:
+            self._pool.release(self.sim)
+        else:
+            self.sim.close()
+
+    def __enter__(self) -> ClosedLoop:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def stream(params: Params | None = None, *, seconds: float, seed: int = 0,
            roll0_deg: float = -5.0, pitch0_deg: float = 5.0,
            controller: str | Controller = "lqr", sensors: str = "gy86",
-           scenario: Scenario | None = None, gui: bool = False) -> Iterator[np.void]:
+           scenario: Scenario | None = None, gui: bool = False,
+           pool: SimulationPool | None = None) -> Iterator[np.void]:
     """Yield one run-log row per control step for ``seconds`` of simulated time.
 
     Stops early (after yielding the row that crossed the limit) when the robot falls.
     ``scenario`` replaces ``roll0_deg``/``pitch0_deg`` when given; ``gui`` opens
-    PyBullet's window instead of the headless DIRECT mode (it needs a display).
+    PyBullet's window instead of the headless DIRECT mode (it needs a display);
+    ``pool`` lends the headless world (:class:`ClosedLoop`).
     """
     for values in _stream_values(params, seconds=seconds, seed=seed, roll0_deg=roll0_deg,
                                  pitch0_deg=pitch0_deg, controller=controller,
-                                 sensors=sensors, scenario=scenario, gui=gui):
+                                 sensors=sensors, scenario=scenario, gui=gui, pool=pool):
         yield runlog.row_from_values(values)
 
 
 def _stream_values(params: Params | None, *, seconds: float, seed: int, roll0_deg: float,
                    pitch0_deg: float, controller: str | Controller, sensors: str,
-                   scenario: Scenario | None, gui: bool) -> Iterator[tuple[float | int, ...]]:
+                   scenario: Scenario | None, gui: bool, pool: SimulationPool | None
+                   ) -> Iterator[tuple[float | int, ...]]:
     """:func:`stream`'s rows as tuples of values (:meth:`ClosedLoop.step_values`)."""
     params = params or Params()
     scenario = scenario if scenario is not None else paper_scenario(roll0_deg, pitch0_deg)
-    sim = Simulation(params, gui=True) if gui else None
-    loop = ClosedLoop(params, controller=controller, sensors=sensors, seed=seed,
-                      scenario=scenario, sim=sim)
-    try:
+    with contextlib.ExitStack() as stack:
+        sim = stack.enter_context(Simulation(params, gui=True)) if gui else None
+        loop = stack.enter_context(ClosedLoop(params, controller=controller, sensors=sensors,
+                                              seed=seed, scenario=scenario, sim=sim,
+                                              pool=pool))
         for _ in range(round(seconds * 1e6 / params.timing.control_dt_us)):
             yield loop.step_values()
             if loop.fell:
                 return
-    finally:
-        loop.close()
-        if sim is not None:
-            sim.close()
 
 
 @dataclass(frozen=True)
@@ -355,18 +354,21 @@ def simulate(params: Params | None = None, *, seconds: float = 10.0, seed: int =
              roll0_deg: float = -5.0, pitch0_deg: float = 5.0,
              controller: str | Controller = "lqr", sensors: str = "gy86",
              scenario: Scenario | None = None, gui: bool = False,
-             on_row: Callable[[np.void], None] | None = None) -> RunResult:
+             on_row: Callable[[np.void], None] | None = None,
+             pool: SimulationPool | None = None) -> RunResult:
     """Run the closed loop and return the whole log (the paper's scenario by default).
 
     ``on_row`` is called with every row as it is made (a progress display, or the CLI's
     real-time pacing of ``--gui``); the loop itself never waits on the wall clock.
+    ``pool`` lends a built world (runs one after another save building it each time;
+    the log is the same bytes with or without it).
     """
     params = params or Params()
     start = time.perf_counter()
     rows = []
     for values in _stream_values(params, seconds=seconds, seed=seed, roll0_deg=roll0_deg,
                                  pitch0_deg=pitch0_deg, controller=controller,
-                                 sensors=sensors, scenario=scenario, gui=gui):
+                                 sensors=sensors, scenario=scenario, gui=gui, pool=pool):
         rows.append(values)
         if on_row is not None:
             on_row(runlog.row_from_values(values))

@@ -13,7 +13,6 @@ from twin.model import (
     design_lqr,
     paper_model,
 )
-from twin.numeric import clip
 from twin.params import Params
 
 
@@ -53,12 +52,10 @@ class StateFeedback:
         self.K.flags.writeable = False
         if self.K.shape != (2, 6):
             raise ValueError(f"state-feedback gain must be 2x6, got {self.K.shape}")
-        self._minus_k = -self.K
-        """−K: ``(−K) x`` is ``−(K x)`` bit for bit (negation is exact), one operation less."""
 
     def reset(self) -> None:
         """Stateless: nothing to reset."""
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """Duties [duty_rw, duty_wheel] in [-1, 1] for state ``x``."""
-        return clip(self._minus_k @ x, -1.0, 1.0)
+        return np.clip(-(self.K @ x), -1.0, 1.0)

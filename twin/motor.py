@@ -1,34 +1,54 @@
-"""The paper's geared DC motor model (eqs. 1, 15, 16), applied at every physics step.
+"""The two geared DC motors between the duties and the joints, one physics step at a time.
 
-``tau = clip(Kt/R (V duty - Ke omega), -tau_max, tau_max) - Bv omega``
+Per motor and physics step, in this order (the paper's eqs. 1, 15 and 16):
 
-with omega the joint speed (gearbox output relative to the body) in rad/s, duty the
-PWM duty cycle in [-1, 1] and V the H-bridge supply (12 V). The reaction wheel's duty
-passes first through the low-pass filter of eq. 1, ``G_lpf = 30/(s+30)``, which protects
-its gearbox from torque reversals; it is discretized exactly (zero-order hold) at the
-physics rate.
+1. **Duty low-pass** (eq. 1), ``G_lpf = a/(s+a)``, discretized exactly (zero-order hold)
+   at the physics step: the reaction wheel's ``a = 30 rad/s`` protects its gearbox from
+   torque reversals; the travel wheel's duty passes (``a = 0``).
+2. **Motor law** at the motor's speed ω (its output shaft relative to the body) [rad/s]::
+
+       tau = clip(Kt/R (V clip(duty, -1, 1) - Ke omega), -tau_max, tau_max) - Bv omega
+
+   with V the H-bridge supply [V]: back-EMF, the gearbox's torque limit on the electrical
+   torque, and viscous friction.
+3. **Gearbox**: rigid (the joint gets the motor torque, the stator's reaction acts on the
+   body through the joint), or with a backlash band (``params.actuation``,
+   :class:`twin.actuation.BacklashTransmission`): the motor then turns a rotor of its own,
+   the joint gets the mesh torque, and the rest of the motor torque (spinning up the
+   rotor) reacts on the body directly.
+
+:class:`Actuator` is the one implementation of this chain. The closed loop
+(:mod:`twin.loop`), plant replay and the fit through it (``telemetry.replay.plant``), the
+identified model (:mod:`twin.identify`) and the lag estimator (``telemetry.replay.align``)
+all use it; :func:`motor_torque` is its motor law, which the analytic model
+(:mod:`twin.model`) shares.
 """
 
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from twin.params import Motor
+from twin.actuation import BacklashTransmission
+from twin.params import Motor, Params
+
+if TYPE_CHECKING:  # the analytic model imports the motor law without PyBullet
+    from twin.simulation import JointState, Simulation
 
 
 def motor_torque(motor: Motor, duty: float, omega: float, voltage: float | None = None) -> float:
-    """Net torque at the gearbox shaft [N m]: electrical torque (clipped) minus friction.
+    """Net torque at the gearbox shaft [N m]: electrical torque (limited) minus friction.
 
     Parameters
     ----------
     motor : Motor
         Motor constants (Table I).
     duty : float
-        PWM duty in [-1, 1]; values outside are saturated.
+        PWM duty in [-1, 1] (after the low-pass); values outside are saturated.
     omega : float
-        Joint speed, output shaft relative to the body [rad/s].
+        Motor speed, output shaft relative to the body [rad/s].
     voltage : float, optional
         Supply voltage [V]; defaults to ``motor.supply_voltage``.
     """
@@ -39,58 +59,6 @@ def motor_torque(motor: Motor, duty: float, omega: float, voltage: float | None 
     return electrical - motor.viscous_friction * omega
 
 
-class DriveTorques:
-    """Both motors' :func:`motor_torque` and duty filters (:class:`DutyFilter`) as one
-    call per physics step (the 1 kHz path).
-
-    ``drive(duty_rw, duty_wheel, w_rw, w_wheel, voltage)`` filters both duties one step,
-    then applies the motor law to each; it returns ``(tau_rw, tau_wheel)`` [N m]. The
-    same operations in the same order as :func:`motor_torque` on the output of
-    :class:`DutyFilter` (cutoff 0: the duty passes), with every constant unpacked once
-    per call; ``tests/test_motor.py`` checks the two agree bit for bit.
-    """
-
-    __slots__ = ("_constants", "filtered")
-
-    def __init__(self, rw: Motor, wheel: Motor, dt: float) -> None:
-        # keep = e^{-a dt} of each duty filter, None for a pass-through (cutoff 0)
-        keep = [math.exp(-m.lpf_cutoff * dt) if m.lpf_cutoff != 0.0 else None
-                for m in (rw, wheel)]
-        self._constants = (
-            keep[0], 1.0 - (keep[0] or 0.0), rw.torque_constant / rw.resistance, rw.emf_constant,
-            rw.max_torque, rw.viscous_friction,
-            keep[1], 1.0 - (keep[1] or 0.0), wheel.torque_constant / wheel.resistance,
-            wheel.emf_constant, wheel.max_torque, wheel.viscous_friction,
-        )
-        self.filtered = (0.0, 0.0)
-        """The duty filters' outputs after the last call (rw, wheel)."""
-
-    def __call__(self, duty_rw: float, duty_wheel: float, w_rw: float, w_wheel: float,
-                 voltage: float) -> tuple[float, float]:
-        """Shaft torques [N m] at duties in [-1, 1] (before the filters), joint speeds
-        [rad/s] and supply ``voltage`` [V]."""
-        (keep_r, pass_r, gain_r, emf_r, max_r, fric_r,
-         keep_w, pass_w, gain_w, emf_w, max_w, fric_w) = self._constants
-        y_rw, y_wheel = self.filtered
-        y_rw = duty_rw if keep_r is None else keep_r * y_rw + pass_r * duty_rw
-        y_wheel = duty_wheel if keep_w is None else keep_w * y_wheel + pass_w * duty_wheel
-        self.filtered = (y_rw, y_wheel)
-        # min(hi, max(lo, x)) written out: max keeps lo unless x > lo, min keeps its
-        # argument unless it is not < hi (the same result, NaN included)
-        d = y_rw if y_rw > -1.0 else -1.0
-        d = d if d < 1.0 else 1.0
-        e = gain_r * (voltage * d - emf_r * w_rw)
-        e = e if e > -max_r else -max_r
-        e = e if e < max_r else max_r
-        tau_rw = e - fric_r * w_rw
-        d = y_wheel if y_wheel > -1.0 else -1.0
-        d = d if d < 1.0 else 1.0
-        e = gain_w * (voltage * d - emf_w * w_wheel)
-        e = e if e > -max_w else -max_w
-        e = e if e < max_w else max_w
-        return tau_rw, e - fric_w * w_wheel
-
-
 class DutyFilter:
     """First-order low-pass ``a/(s+a)`` on a duty command, exact ZOH at step ``dt`` [s].
 
@@ -98,6 +66,9 @@ class DutyFilter:
     """
 
     def __init__(self, cutoff_rad_s: float, dt: float) -> None:
+        self.cutoff = cutoff_rad_s
+        """Corner frequency a [rad/s]."""
+        self.dt = dt
         self.passthrough = cutoff_rad_s == 0.0
         self.alpha = 0.0 if self.passthrough else math.exp(-cutoff_rad_s * dt)
         self.y = 0.0
@@ -115,6 +86,128 @@ class DutyFilter:
         return self.y
 
 
-def saturate_duty(duty: np.ndarray) -> np.ndarray:
-    """Clip duties to the H-bridge's [-1, 1]."""
-    return np.clip(duty, -1.0, 1.0)
+class Actuator:
+    """Both motors: duty low-pass, motor law and gearbox, stepped at the physics rate.
+
+    Index 0 is the reaction wheel, 1 the travel wheel (the module docstring gives the
+    chain). Each physics step is one :meth:`apply` (it sets the joint torques of the
+    next ``Simulation.step``); the state carried from step to step is the low-passes'
+    outputs and, with backlash, the motor rotors' angles and speeds.
+
+    Parameters
+    ----------
+    params
+        ``motor_rw``, ``motor_wheel``, ``timing.physics_dt`` and the backlash entries of
+        ``actuation``.
+    """
+
+    def __init__(self, params: Params) -> None:
+        dt = params.timing.physics_dt
+        a = params.actuation
+        self.dt = dt
+        """Physics step [s]."""
+        self.substeps = params.timing.substeps
+        """Physics steps per control period."""
+        self.motors = (params.motor_rw, params.motor_wheel)
+        self.filters = (DutyFilter(params.motor_rw.lpf_cutoff, dt),
+                        DutyFilter(params.motor_wheel.lpf_cutoff, dt))
+        self.gearboxes: tuple[BacklashTransmission | None, BacklashTransmission | None] = tuple(
+            BacklashTransmission(math.radians(band), a.rotor_inertia, a.backlash_stiffness,
+                                 a.backlash_damping) if band > 0.0 else None
+            for band in (a.backlash_rw_deg, a.backlash_wheel_deg))  # type: ignore[assignment]
+        self.has_backlash = any(g is not None for g in self.gearboxes)
+        """True when either gearbox has a backlash band."""
+
+    def reset(self, joints: JointState | None = None,
+              filtered: tuple[float, float] = (0.0, 0.0)) -> None:
+        """Low-pass outputs to ``filtered``; rotors centred on the joints, moving with them.
+
+        ``joints`` (default: at rest at angle 0) matters only with backlash.
+        """
+        for f, y in zip(self.filters, filtered, strict=True):
+            f.reset(y)
+        angles = (0.0, 0.0) if joints is None else (joints.rw_angle, joints.wheel_angle)
+        speeds = (0.0, 0.0) if joints is None else (joints.rw_speed, joints.wheel_speed)
+        for gearbox, angle, speed in zip(self.gearboxes, angles, speeds, strict=True):
+            if gearbox is not None:
+                gearbox.reset(angle, speed)
+
+    def motor_speeds(self, joints: JointState) -> tuple[float, float]:
+        """Speeds [rad/s] the motors turn at: their rotors' with backlash, else the joints'."""
+        rw, wheel = self.gearboxes
+        return (joints.rw_speed if rw is None else rw.speed,
+                joints.wheel_speed if wheel is None else wheel.speed)
+
+    def motor_angles(self, joints: JointState | tuple[float, float]) -> tuple[float, float]:
+        """Angles [rad] the encoders (on the motors) read, from the joint angles
+        (a :class:`JointState` or the pair ``(rw, wheel)``)."""
+        q_rw, q_wheel = joints[0], joints[1]
+        rw, wheel = self.gearboxes
+        return (q_rw if rw is None else rw.angle, q_wheel if wheel is None else wheel.angle)
+
+    def apply(self, sim: Simulation, duty_rw: float, duty_wheel: float, voltage: float,
+              joints: JointState | None = None) -> tuple[float, float]:
+        """One physics step of both motors: set ``sim``'s torques for its next step.
+
+        Parameters
+        ----------
+        sim
+            The world; its joints are read unless ``joints`` gives their present state.
+        duty_rw, duty_wheel
+            Duties held over this step, before the low-passes, in [-1, 1].
+        voltage
+            H-bridge supply [V].
+        joints
+            The joints' present state, if the caller has just read it.
+
+        Returns
+        -------
+        tuple of float
+            The motor torques (reaction wheel, travel wheel) [N m].
+        """
+        if joints is None:
+            joints = sim.joint_state()
+        speed_rw, speed_wheel = self.motor_speeds(joints)
+        filter_rw, filter_wheel = self.filters
+        motor_rw, motor_wheel = self.motors
+        tau_rw = motor_torque(motor_rw, filter_rw(duty_rw), speed_rw, voltage)
+        tau_wheel = motor_torque(motor_wheel, filter_wheel(duty_wheel), speed_wheel, voltage)
+        if self.has_backlash:
+            self._apply_through_gearboxes(sim, (tau_rw, tau_wheel), joints)
+        else:
+            sim.apply_joint_torques(tau_rw, tau_wheel)
+        return tau_rw, tau_wheel
+
+    def _apply_through_gearboxes(self, sim: Simulation, motor: tuple[float, float],
+                                 joints: JointState) -> None:
+        """Motor torques through the backlash gearboxes; what the mesh does not pass to
+        the joint (the rotor's own acceleration) reacts on the body about the joint's axis
+        (the body's x axis for the reaction wheel, its y axis for the travel wheel)."""
+        angles = (joints.rw_angle, joints.wheel_angle)
+        speeds = (joints.rw_speed, joints.wheel_speed)
+        joint = [0.0, 0.0]
+        for j, gearbox in enumerate(self.gearboxes):
+            joint[j] = motor[j] if gearbox is None else gearbox.step(
+                motor[j], angles[j], speeds[j], self.dt)
+            if joint[j] != motor[j]:
+                axis = sim.body_kinematics().rotation[:, j]
+                sim.apply_body_torque(-(motor[j] - joint[j]) * axis)
+        sim.apply_joint_torques(joint[0], joint[1])
+
+    def held_duty_response(self, duties: np.ndarray) -> np.ndarray:
+        """The duty each motor law sees at every physics step, from rest.
+
+        ``duties`` (N, 2) are held for one control period each (zero-order hold, as the
+        loop holds them); the result (N · substeps, 2) is the low-passes' output at each
+        physics step, stepped as :meth:`apply` steps them (clipping to [-1, 1] happens in
+        the motor law, after the filter). Row ``k · substeps − 1`` is the filters' state
+        at the start of control period ``k``. The actuator's own filter state is left as
+        it was.
+        """
+        duties = np.asarray(duties, dtype=float).reshape(-1, 2)
+        held = np.repeat(duties, self.substeps, axis=0)
+        out = np.empty_like(held)
+        for j, f in enumerate(self.filters):
+            offline = DutyFilter(f.cutoff, f.dt)
+            out[:, j] = [offline(u) for u in held[:, j].tolist()]
+        return out

@@ -7,14 +7,13 @@ This glues the pure models together so the loop stays short:
   at the end never changes the existing ones;
 * :class:`SensorSuite` turns the simulation's true motion into the raw readings (IMU
   counts, encoder counts) the firmware sees;
-* :class:`ActuatorChain` turns the controller's duties into what reaches the motors
-  (delay, dead-zone, PWM steps, battery voltage) and, with backlash, the motor torques
-  into joint torques through :class:`twin.actuation.BacklashTransmission`.
+* :class:`ActuatorChain` turns the controller's duties into what reaches the H-bridges
+  (delay, dead-zone, PWM steps) and gives their supply voltage (the battery); from there
+  :class:`twin.motor.Actuator` turns duties into joint torques.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -22,7 +21,6 @@ import numpy as np
 
 from twin import kinematics
 from twin.actuation import (
-    BacklashTransmission,
     Battery,
     DelayLine,
     bridge_current,
@@ -31,7 +29,6 @@ from twin.actuation import (
 )
 from twin.encoders import encoder_count
 from twin.imu import Mpu6050
-from twin.numeric import clip
 from twin.params import Params
 
 STREAMS: tuple[str, ...] = ("imu", "scenario", "reserved")
@@ -100,7 +97,8 @@ class SensorSuite:
 
 
 class ActuatorChain:
-    """Duties and motor torques through the non-idealities of ``params.actuation``.
+    """The controller's duties through the non-idealities of ``params.actuation`` up
+    to the H-bridges, and the bridges' supply.
 
     Index 0 is the reaction wheel motor, 1 the travel wheel motor.
     """
@@ -112,20 +110,12 @@ class ActuatorChain:
         self.delay = DelayLine(a.delay_samples, np.zeros(2))
         self.battery = Battery(a.battery_model, params.motor_rw.supply_voltage,
                                a.battery_capacity_mah, a.battery_resistance, a.battery_soc)
-        self.backlash: list[BacklashTransmission | None] = [
-            BacklashTransmission(math.radians(b), a.rotor_inertia, a.backlash_stiffness,
-                                 a.backlash_damping) if b > 0 else None
-            for b in (a.backlash_rw_deg, a.backlash_wheel_deg)
-        ]
         self.reset()
 
-    def reset(self, joint_angles: tuple[float, float] = (0.0, 0.0)) -> None:
-        """Empty delay line, full battery, rotors centred on the joints."""
+    def reset(self) -> None:
+        """Empty delay line, full battery."""
         self.delay.reset()
         self.battery.reset()
-        for tr, q in zip(self.backlash, joint_angles, strict=True):
-            if tr is not None:
-                tr.reset(q, 0.0)
         self.applied = np.zeros(2)
 
     def command(self, duty: np.ndarray) -> np.ndarray:
@@ -135,7 +125,7 @@ class ActuatorChain:
         model takes :attr:`voltage` as its supply.
         """
         d = self.delay.push(np.asarray(duty, float))
-        d = clip(d, -1.0, 1.0)
+        d = np.clip(d, -1.0, 1.0)
         d = pwm_quantize(d, self.a.pwm_bits)
         d = dead_zone(d, self.a.deadzone_duty)
         self.applied = d
@@ -145,29 +135,6 @@ class ActuatorChain:
     def voltage(self) -> float:
         """Present bridge supply voltage [V] (constant, or the sagging battery's)."""
         return self.battery.voltage
-
-    @property
-    def has_backlash(self) -> bool:
-        """True when either gearbox has a backlash band."""
-        return any(tr is not None for tr in self.backlash)
-
-    def motor_speed(self, i: int, joint_speed: float) -> float:
-        """Speed [rad/s] the motor turns at: its rotor with backlash, else the joint."""
-        tr = self.backlash[i]
-        return joint_speed if tr is None else tr.speed
-
-    def motor_angle(self, i: int, joint_angle: float) -> float:
-        """Angle [rad] the encoder (on the motor) reads."""
-        tr = self.backlash[i]
-        return joint_angle if tr is None else tr.angle
-
-    def joint_torque(self, i: int, motor_torque: float, joint_angle: float,
-                     joint_speed: float, dt: float) -> float:
-        """Torque on joint ``i`` [N m] for one physics step of ``dt`` [s]."""
-        tr = self.backlash[i]
-        if tr is None:
-            return motor_torque
-        return tr.step(motor_torque, joint_angle, joint_speed, dt)
 
     def draw(self, speeds: tuple[float, float], dt: float) -> float:
         """Advance the battery by ``dt`` under the bridges' current; return its voltage."""

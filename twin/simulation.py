@@ -335,12 +335,6 @@ class Simulation:
         """Torques on the reaction wheel and travel wheel joints for the next step [N m]."""
         self._set_torques(forces=(tau_rw, -tau_wheel))
 
-    def step_with_joint_torques(self, tau_rw: float, tau_wheel: float) -> None:
-        """:meth:`apply_joint_torques` then :meth:`step`, in one call (the 1 kHz path)."""
-        self._set_torques(forces=(tau_rw, -tau_wheel))
-        self._step_simulation()
-        self.step_count += 1
-
     def apply_body_force(self, force_world: np.ndarray, point_body: np.ndarray) -> None:
         """An external force [N] at a point of the body (body axes, from the axle) for one step."""
         kin = self.body_kinematics()
@@ -389,15 +383,18 @@ def body_point_velocity(body: BodyMotion,
 
 
 class SimulationPool:
-    """Headless simulations kept open for the next run with the same world.
+    """Built headless worlds, kept open for the next run with the same world.
 
     Opening a PyBullet client and building the robot costs ~25 ms, as much as stepping
-    1–2 s of simulated time; runs made one after another in a process (a study's worker,
-    a test session) take a pooled simulation instead. A released simulation is restored
-    to its just-built state (:meth:`Simulation.restore_built`), so a run on a reused one
-    logs the same bytes as on a new one (``tests/test_simulation.py``). The world is
-    what :class:`Simulation` reads: ``params.robot``, ``params.contact`` and
-    ``params.timing``; at most ``size`` are kept, the oldest closed first.
+    1–2 s of simulated time. A caller that makes runs one after another (a study's
+    worker, a benchmark) creates a pool and passes it to each run
+    (``twin.loop.ClosedLoop(..., pool=pool)``); nothing is pooled unless a caller does.
+    A released simulation is restored to its just-built state
+    (:meth:`Simulation.restore_built`), so a run on a reused one logs the same bytes as on
+    a new one (``tests/test_loop_sensors.py``). The world is what :class:`Simulation`
+    reads: ``params.robot``, ``params.contact`` and ``params.timing``
+    (:meth:`world`); at most ``size`` are kept, the oldest closed first. :meth:`close`
+    (or leaving a ``with`` block) closes them all.
     """
 
     def __init__(self, size: int = 2) -> None:
@@ -411,13 +408,16 @@ class SimulationPool:
         return (params.robot, params.contact, params.timing)
 
     def acquire(self, params: Params) -> Simulation:
-        """A simulation of ``params``' world: a pooled one if any, else a new one."""
+        """A simulation of ``params``' world: a pooled one if any, else a new one.
+
+        A pooled simulation keeps the ``params`` it was built with: the same world; what
+        else a run needs (motors, sensors, …) the run takes from its own parameters.
+        """
         key = self.world(params)
         with self._lock:
             for i, (k, sim) in enumerate(self._free):
                 if k == key:
                     del self._free[i]
-                    sim.params = params
                     return sim
         return Simulation(params)
 
@@ -439,6 +439,8 @@ class SimulationPool:
         for _, sim in free:
             sim.close()
 
+    def __enter__(self) -> SimulationPool:
+        return self
 
-POOL = SimulationPool()
-"""The process's pool, used by :class:`twin.loop.ClosedLoop` when it makes its own."""
+    def __exit__(self, *exc: object) -> None:
+        self.close()

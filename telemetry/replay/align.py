@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from twin.motor import Actuator
 from twin.params import Params
 
 FINE_US = 100
@@ -94,19 +95,14 @@ NO_DRIFT = Drift(float("nan"), 1.0, 0.0, 0)
 def twin_applied_duty(duty: np.ndarray, params: Params) -> np.ndarray:
     """The reaction wheel duty the twin's motor model applies at each physics step.
 
-    Exactly :class:`twin.motor.DutyFilter` (eq. 1, ZOH at the physics step, output
-    updated before it is applied) on the zero-order-held control duties, from 0.
+    The twin's actuator's own low-pass (:meth:`twin.motor.Actuator.held_duty_response`:
+    eq. 1, ZOH at the physics step, output updated before it is applied) on the
+    zero-order-held control duties, clipped to [-1, 1] as the loop clips them, from 0.
     Shape ``(len(duty) * substeps,)``.
     """
-    from scipy.signal import lfilter
-
-    n_sub = params.timing.substeps
-    u = np.repeat(np.clip(duty, -1.0, 1.0), n_sub)
-    cutoff = params.motor_rw.lpf_cutoff
-    if cutoff <= 0.0:
-        return u
-    alpha = math.exp(-cutoff * params.timing.physics_dt)
-    return lfilter([1.0 - alpha], [1.0, -alpha], u)
+    clipped = np.clip(np.asarray(duty, dtype=float), -1.0, 1.0)
+    both = np.column_stack([clipped, np.zeros_like(clipped)])
+    return Actuator(params).held_duty_response(both)[:, 0]
 
 
 def motion_signal(rows: np.ndarray, params: Params, *, encoder_cpr: int | None = None

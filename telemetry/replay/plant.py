@@ -8,17 +8,26 @@ its state after h control periods is compared with the logged state h periods la
 
 Per window:
 
-* the PyBullet twin is :meth:`twin.simulation.Simulation.reset` to the logged state (the
-  true state when the log has it, else the onboard estimate), with rolling without slip;
-* each logged duty is held for its control period (zero-order hold) and goes through the
-  motor model (:func:`twin.motor.motor_torque`) at every physics step, as in
-  :class:`twin.loop.ClosedLoop`;
-* the reaction wheel's eq. 1 low-pass starts from the value it has at that instant when
-  run over every logged duty since the start of the contiguous segment, from 0 (which is
-  how the twin starts it). Its time constant is 33 ms, so after ~0.2 s of log the start
-  value no longer matters; a window at a segment's very start gets 0.
+* the PyBullet twin starts as a closed-loop run starts (:class:`twin.loop.ClosedLoop`):
+  the world as built (:meth:`twin.simulation.Simulation.restore_built`: the contact
+  settled at rest), then :meth:`~twin.simulation.Simulation.reset` to the logged state
+  (the true state when the log has it, else the one rebuilt from the measurements),
+  with rolling without slip;
+* each logged duty, clipped to [-1, 1] as the loop's actuator chain clips it, is held for
+  its control period (zero-order hold) and drives the twin's actuator
+  (:class:`twin.motor.Actuator`: the eq. 1 low-pass, the motor law and the gearbox) at
+  every physics step, exactly as in the closed loop, at the nominal supply voltage;
+* the low-passes start from the value they have at that instant when run over every
+  logged duty since the start of the contiguous segment, from 0 (which is how the twin
+  starts them; a non-finite duty counts as 0). The reaction wheel's time constant is
+  33 ms, so after ~0.2 s of log the start value no longer matters; a window at a
+  segment's very start gets 0. Backlash rotors start centred on their joints, moving
+  with them;
 * an optional extra delay ``delay_us`` shifts the duties later at the physics rate
   (to replay with the estimated command-to-motion lag).
+
+A window that starts where one of the twin's own runs started reproduces that run
+(``tests/telemetry/test_replay_plant.py``).
 """
 
 from __future__ import annotations
@@ -30,7 +39,7 @@ import numpy as np
 
 from telemetry.replay.align import contiguous_segments
 from twin import runlog
-from twin.motor import motor_torque
+from twin.motor import Actuator
 from twin.params import Params
 from twin.simulation import Simulation, SimulationError
 
@@ -117,18 +126,15 @@ def reference_states(rows: np.ndarray, params: Params | None = None
     return x, "measured"
 
 
-def _lpf_states(duty: np.ndarray, params: Params) -> np.ndarray:
-    """The eq. 1 filter output at each control instant, run from 0 over ``duty``."""
-    cutoff = params.motor_rw.lpf_cutoff
-    out = np.zeros(len(duty))
-    if cutoff <= 0.0:
-        return out
-    alpha = math.exp(-cutoff * params.timing.physics_dt)
-    per_period = alpha ** params.timing.substeps
-    y = 0.0
-    for k in range(len(duty)):
-        out[k] = y
-        y = per_period * y + (1.0 - per_period) * min(1.0, max(-1.0, float(duty[k])))
+def _filter_history(duty: np.ndarray, t_us: np.ndarray, actuator: Actuator,
+                    control_dt_us: int) -> np.ndarray:
+    """The duty low-passes' output after every physics step of the log (module docstring):
+    (len(duty) · substeps, 2), run from 0 in each contiguous segment."""
+    out = np.zeros((len(duty) * actuator.substeps, 2))
+    n = actuator.substeps
+    for seg in contiguous_segments(t_us, control_dt_us):
+        held = np.nan_to_num(duty[seg], nan=0.0, posinf=0.0, neginf=0.0)
+        out[seg.start * n : seg.stop * n] = actuator.held_duty_response(held)
     return out
 
 
@@ -196,14 +202,16 @@ def predict_windows(rows: np.ndarray, params: Params, starts: np.ndarray, steps:
     skipped = dict(skipped or {})
     dt_us = params.timing.control_dt_us
     x_ref, kind = reference_states(rows, params)
-    duty = np.column_stack([rows["duty_rw"], rows["duty_wheel"]])
-    lpf0 = _lpf_states(duty[:, 0], params)
+    duty = np.clip(np.column_stack([rows["duty_rw"], rows["duty_wheel"]]), -1.0, 1.0)
+    actuator = Actuator(params)
+    n_sub = actuator.substeps
+    history = _filter_history(duty, rows["t_us"], actuator, dt_us)
+    segment_start = np.zeros(len(rows), dtype=np.int64)
+    for seg in contiguous_segments(rows["t_us"], dt_us):
+        segment_start[seg] = seg.start
+    supply = params.motor_rw.supply_voltage
     own = sim is None
     sim = sim if sim is not None else Simulation(params)
-    n_sub = params.timing.substeps
-    phys_us = params.timing.physics_dt_us
-    alpha = math.exp(-params.motor_rw.lpf_cutoff * params.timing.physics_dt)
-    has_lpf = params.motor_rw.lpf_cutoff > 0.0
     pred = np.full((len(starts), steps + 1, 6), np.nan)
     torques = np.full((len(starts), steps, 2), np.nan)
     ref = np.stack([x_ref[s : s + steps + 1] for s in starts]) if len(starts) else np.zeros(
@@ -214,32 +222,33 @@ def predict_windows(rows: np.ndarray, params: Params, starts: np.ndarray, steps:
     def sense(w: int, k: int) -> None:
         kin = sim.body_kinematics()
         omega_b[w, k] = kin.rotation.T @ kin.omega
-        joints[w, k] = sim.joint_angles()
+        joints[w, k] = actuator.motor_angles(sim.joint_angles())
 
-    shift = delay_us / phys_us  # physics steps
+    shift = delay_us / params.timing.physics_dt_us  # physics steps
     t0 = time.perf_counter()
     try:
         for w, s in enumerate(starts):
+            sim.restore_built()
             sim.reset(x_ref[s])
-            y = lpf0[s] if shift == 0 else lpf0[max(0, s - math.ceil(delay_us / dt_us))]
+            # the delayed input is the held duties ceil(shift) physics steps later: the
+            # filters start where they were after the input step before the window's first
+            last = s * n_sub - 1 - math.ceil(shift)
+            start_state = history[last] if last >= segment_start[s] * n_sub else (0.0, 0.0)
+            actuator.reset(sim.joint_state(), (float(start_state[0]), float(start_state[1])))
             pred[w, 0] = x_ref[s]
             sense(w, 0)
             try:
                 for k in range(steps):
-                    acc = np.zeros(2)
+                    sum_rw = sum_wheel = 0.0
                     for i in range(n_sub):
                         j = (k * n_sub + i) - shift  # physics step, delayed
                         kk = s + math.floor(j / n_sub) if shift else s + k
-                        d = duty[max(kk, 0)]
-                        d_rw = min(1.0, max(-1.0, float(d[0])))
-                        y = alpha * y + (1.0 - alpha) * d_rw if has_lpf else d_rw
-                        w_rw, w_wh = sim.joint_speeds()
-                        tau_rw = motor_torque(params.motor_rw, y, w_rw)
-                        tau_wh = motor_torque(params.motor_wheel, float(d[1]), w_wh)
-                        sim.apply_joint_torques(tau_rw, tau_wh)
+                        d_rw, d_wheel = duty[max(kk, 0)].tolist()
+                        tau_rw, tau_wheel = actuator.apply(sim, d_rw, d_wheel, supply)
                         sim.step()
-                        acc += (tau_rw, tau_wh)
-                    torques[w, k] = acc / n_sub
+                        sum_rw += tau_rw
+                        sum_wheel += tau_wheel
+                    torques[w, k] = (sum_rw / n_sub, sum_wheel / n_sub)
                     pred[w, k + 1] = sim.true_state()
                     sense(w, k + 1)
             except SimulationError:

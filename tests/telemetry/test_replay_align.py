@@ -16,7 +16,7 @@ from telemetry.replay import ThresholdError, load_thresholds
 from telemetry.replay.align import estimate_drift, estimate_lag
 from twin import runlog
 from twin.loop import ClosedLoop, paper_scenario
-from twin.motor import DutyFilter, motor_torque
+from twin.motor import Actuator
 from twin.params import Params
 
 P = Params()
@@ -26,13 +26,12 @@ def delayed_run(delay_us: int, seconds: float = 3.0) -> np.ndarray:
     """The twin's closed loop with the applied duty ``delay_us`` behind the logged one.
 
     Delays at physics resolution (1 ms): each physics step applies the duty logged
-    ``delay_us`` earlier (zero-order hold).
+    ``delay_us`` earlier (zero-order hold) through the twin's actuator.
     """
     loop = ClosedLoop(P, sensors="truth", scenario=paper_scenario(-5.0, 5.0))
     sim = loop.sim
     n_sub, phys_us = P.timing.substeps, P.timing.physics_dt_us
-    lpf = DutyFilter(P.motor_rw.lpf_cutoff, P.timing.physics_dt)
-    wheel = DutyFilter(0.0, P.timing.physics_dt)
+    actuator = Actuator(P)
     duties: list[np.ndarray] = []
     rows = []
     for k in range(round(seconds / P.timing.control_dt)):
@@ -47,9 +46,7 @@ def delayed_run(delay_us: int, seconds: float = 3.0) -> np.ndarray:
         for i in range(n_sub):
             t_us = k * P.timing.control_dt_us + i * phys_us - delay_us
             d = duties[t_us // P.timing.control_dt_us] if t_us >= 0 else np.zeros(2)
-            w_rw, w_wh = sim.joint_speeds()
-            sim.apply_joint_torques(motor_torque(P.motor_rw, lpf(d[0]), w_rw),
-                                    motor_torque(P.motor_wheel, wheel(d[1]), w_wh))
+            actuator.apply(sim, float(d[0]), float(d[1]), P.motor_rw.supply_voltage)
             sim.step()
     loop.close()
     return np.array(rows, dtype=runlog.DTYPE)

@@ -15,9 +15,10 @@ import json
 import numpy as np
 import pytest
 
-from telemetry.replay import Thresholds, from_table, load_log, replay, write_report
+from telemetry.replay import Thresholds, from_table, load_log, plant, replay, write_report
 from telemetry.replay.calibration import twin_calibration
 from telemetry.replay.example import PERTURBATION, make_example
+from twin import runlog
 from twin.loop import simulate
 from twin.params import ParameterError, Params
 
@@ -114,3 +115,34 @@ def test_field_logs_nominal_passes_perturbed_fails(tmp_path):
     r = replay(load_log(nominal), "plant", NOMINAL)
     assert r.passed, [(m.name, m.value) for m in r.failed]
     assert r.metric("sensors.gyro_x.fit_pct").threshold == 71.0
+
+
+@pytest.mark.parametrize("sensors, overrides", [
+    ("gy86", {}),
+    ("truth", {"actuation.backlash_rw_deg": 2.0, "actuation.backlash_wheel_deg": 1.0}),
+])
+def test_replay_reproduces_the_twins_own_run(sensors, overrides):
+    # Plant replay and the closed loop share one actuator (twin.motor.Actuator) and
+    # restart the twin the same way (world as built, then reset to the state), so a
+    # window that starts where the run started, driven by the run's logged duties,
+    # must retrace the run. Expected: the run's own logged true states and mean motor
+    # torques. The only input that differs is the restart state: the logged state is the
+    # run's reset state read back from PyBullet (quaternion to Euler angles), a few ulp
+    # off (1.4e-17 rad of the 5 deg tilt); over the 200 ms window the dynamics grow that
+    # to 1e-16 (GY-86 run) ... 5e-14 (true-state run with backlash) on this machine.
+    # Tolerance 1e-12 (rad, rad/s, N m) leaves a factor 20 for another CPU's rounding.
+    # Later windows restart at the static contact depth with yaw 0, a contact state the
+    # run never had exactly, and differ by up to 1e-3 rad/s: that is the restart error
+    # the thresholds allow for, not a float tolerance.
+    params = NOMINAL.replace(overrides)
+    rows = simulate(params, seconds=0.3, sensors=sensors, seed=3).rows
+    steps = 20
+    pred = plant.predict_windows(rows, params, np.array([0]), steps)
+    logged = runlog.states(rows, "true")[: steps + 1]
+    np.testing.assert_allclose(pred.predicted[0], logged, rtol=0, atol=1e-12)
+    torques = np.column_stack([rows["torque_rw"], rows["torque_wheel"]])[:steps]
+    np.testing.assert_allclose(pred.torques[0], torques, rtol=0, atol=1e-12)
+    # the check can fail: a 3 % slower duty low-pass moves the trajectory far outside it
+    slower = params.replace({"motor_rw.lpf_cutoff": 29.0})
+    moved = plant.predict_windows(rows, slower, np.array([0]), steps).predicted[0]
+    assert np.max(np.abs(moved - logged)) > 1e-6

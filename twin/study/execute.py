@@ -6,21 +6,26 @@ estimator and actuator non-idealities, seeded by the run seed.
 :func:`run_one` is what every backend calls, in a worker process or in this one. It never
 raises: a run that fails (a :class:`~twin.simulation.SimulationError` such as a NaN
 state, or any other exception) comes back as a record with ``status = "failed"`` and the
-reason, so one bad point never stops a study.
+reason, so one bad point never stops a study. Runs in one process share its built
+PyBullet worlds (:func:`worker_worlds`).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from twin.params import load_params
 from twin.scenario import Initial, Scenario, load_scenario
 from twin.study.gains import GAINS, build_controller
 from twin.study.runmetrics import METRICS, run_metrics
 from twin.study.spec import RunSpec
+
+if TYPE_CHECKING:
+    from twin.simulation import SimulationPool
 
 
 def known_controllers() -> tuple[str, ...]:
@@ -58,6 +63,20 @@ def failed_record(run: RunSpec, reason: str) -> dict[str, Any]:
             "wall_s": math.nan, "worker": ""}
 
 
+@functools.cache
+def worker_worlds() -> SimulationPool:
+    """This process's built PyBullet worlds, lent to one study run after another.
+
+    A per-process cache: building a world costs about as much as simulating 1–2 s, and a
+    run logs the same bytes on a lent world as on a new one (``tests/test_loop_sensors.py``).
+    ``worker_worlds().close()`` closes the worlds; ``worker_worlds.cache_clear()`` then
+    forgets the pool.
+    """
+    from twin.simulation import SimulationPool
+
+    return SimulationPool()
+
+
 def run_one(run: RunSpec) -> dict[str, Any]:
     """Simulate one run and return its record (never raises).
 
@@ -77,7 +96,8 @@ def run_one(run: RunSpec) -> dict[str, Any]:
         scenario = _scenario(s)
         result = loop.simulate(params, seconds=s["seconds"], seed=run.seed,
                                controller=build_controller(s["controller"], params, gains),
-                               sensors=s["sensors"], scenario=scenario)
+                               sensors=s["sensors"], scenario=scenario,
+                               pool=worker_worlds())
         metrics = run_metrics(result.rows, fell=result.fell, seconds=result.seconds,
                               params=params, disturbances=scenario.disturbance_starts)
         record.update(metrics)
