@@ -58,4 +58,4 @@ class StateFeedback:
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """Duties [duty_rw, duty_wheel] in [-1, 1] for state ``x``."""
-        return np.clip(-(self.K @ x), -1.0, 1.0)
+        return np.clip(-self.K @ x, -1.0, 1.0)

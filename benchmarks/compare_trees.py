@@ -1,0 +1,65 @@
+"""One benchmark, two source trees, one run: the before/after figures of a change.
+
+    PYTHONPATH=. python benchmarks/compare_trees.py OLD_TREE NEW_TREE \\
+        [--rounds 3] [--script benchmarks/bench_closed_loop.py] [-- ARGS...]
+
+``OLD_TREE`` and ``NEW_TREE`` are checkouts of the repository (for example
+``git worktree add /tmp/old COMMIT``). Each round runs each tree's own copy of
+``--script`` once (in a subprocess, with that tree first on ``PYTHONPATH``, the two
+trees alternating), so a slow spell of a shared machine hits both; the script must print
+one JSON object as its last line (``bench_closed_loop.py``, ``bench_replay.py --json``).
+Per numeric key the figure kept is the best over the rounds: the highest for keys that
+are rates (``*_rt_factor``, ``*_x_realtime``, ``*_over_*``), the lowest otherwise
+(times). Prints one JSON object: ``{"old": {...}, "new": {...}, "new_over_old": {...}}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+RATE_MARKERS = ("rt_factor", "x_realtime", "_over_")
+"""Key fragments of figures where more is better."""
+
+
+def run_once(tree: Path, script: str, args: list[str]) -> dict[str, float]:
+    """The benchmark's JSON result, run in ``tree`` with ``tree``'s packages."""
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    out = subprocess.run([sys.executable, script, *args], cwd=tree, env=env, check=True,
+                         capture_output=True, text=True).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def better(key: str, a: float, b: float) -> float:
+    """The better of two figures of ``key``."""
+    return max(a, b) if any(m in key for m in RATE_MARKERS) else min(a, b)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("old", type=Path)
+    ap.add_argument("new", type=Path)
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--script", default="benchmarks/bench_closed_loop.py")
+    ap.add_argument("args", nargs=argparse.REMAINDER)
+    ns = ap.parse_args()
+    args = ns.args[1:] if ns.args[:1] == ["--"] else ns.args
+    best: dict[str, dict[str, float]] = {"old": {}, "new": {}}
+    for r in range(ns.rounds):
+        for name, tree in (("old", ns.old), ("new", ns.new)):
+            print(f"round {r + 1}/{ns.rounds}: {name} tree", file=sys.stderr)
+            for key, value in run_once(tree.resolve(), ns.script, args).items():
+                if isinstance(value, (int, float)):
+                    seen = best[name].get(key)
+                    best[name][key] = value if seen is None else better(key, seen, value)
+    ratio = {k: round(best["new"][k] / v, 3) for k, v in best["old"].items()
+             if k in best["new"] and v}
+    print(json.dumps({**best, "new_over_old": ratio}))
+
+
+if __name__ == "__main__":
+    main()
