@@ -110,7 +110,7 @@ def call_us(params: Params, calls: int) -> dict[str, float]:
 
     loop = ClosedLoop(params)
     for _ in range(100):
-        loop.step_values()
+        loop.step()
     sim = loop.sim
     out = {"getJointStates": per_call(sim._get_joint_states),
            "getLinkState": per_call(sim._get_body_state)}
@@ -150,18 +150,20 @@ def max_electrical_torque(params: Params) -> dict[str, float]:
     for path in sorted((ROOT / "examples" / "scenarios").glob("*.toml")):
         name, scenario = path.stem, load_scenario(path)
         loop = ClosedLoop(params, scenario=scenario)
-        drive, peak = loop.drive, [0.0]
+        actuator, peak = loop.actuator, [0.0]
 
-        def watched(duty_rw: float, duty_wheel: float, w_rw: float, w_wheel: float,
-                    volts: float, drive=drive, peak=peak) -> tuple[float, float]:
-            torques = drive(duty_rw, duty_wheel, w_rw, w_wheel, volts)
-            duty = min(1.0, max(-1.0, drive.filtered[0]))
-            peak[0] = max(peak[0], abs(gain * (volts * duty - motor.emf_constant * w_rw)))
+        def watched(sim: Simulation, duty_rw: float, duty_wheel: float, volts: float,
+                    joints: object = None, actuator=actuator, apply=actuator.apply,
+                    peak=peak) -> tuple[float, float]:
+            torques = apply(sim, duty_rw, duty_wheel, volts, joints)
+            duty = min(1.0, max(-1.0, actuator.filters[0].y))
+            speed = actuator.speeds[0]
+            peak[0] = max(peak[0], abs(gain * (volts * duty - motor.emf_constant * speed)))
             return torques
 
-        loop.drive = watched  # type: ignore[assignment]
+        actuator.apply = watched  # type: ignore[method-assign]
         for _ in range(round(5.0 / params.timing.control_dt)):
-            loop.step_values()
+            loop.step()
             if loop.fell:
                 break
         loop.close()

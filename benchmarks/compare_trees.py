@@ -9,8 +9,9 @@
 trees alternating), so a slow spell of a shared machine hits both; the script must print
 one JSON object as its last line (``bench_closed_loop.py``, ``bench_replay.py --json``).
 Per numeric key the figure kept is the best over the rounds: the highest for keys that
-are rates (``*_rt_factor``, ``*_x_realtime``, ``*_over_*``), the lowest otherwise
-(times). Prints one JSON object: ``{"old": {...}, "new": {...}, "new_over_old": {...}}``.
+are rates (``*_rt_factor``, ``*_x_realtime*``), the lowest otherwise (times); ratios and
+percentages the script derives within one run (``*_over_*``, ``*_pct_*``) are left
+out. Prints one JSON object: ``{"old": {...}, "new": {...}, "new_over_old": {...}}``.
 """
 
 from __future__ import annotations
@@ -22,8 +23,11 @@ import subprocess
 import sys
 from pathlib import Path
 
-RATE_MARKERS = ("rt_factor", "x_realtime", "_over_")
+RATE_MARKERS = ("rt_factor", "x_realtime")
 """Key fragments of figures where more is better."""
+DERIVED_MARKERS = ("_over_", "_pct_")
+"""Key fragments of figures computed from others within one run (ratios, percentages):
+not kept, their best over rounds means nothing; compute them from the kept figures."""
 
 
 def run_once(tree: Path, script: str, args: list[str]) -> dict[str, float]:
@@ -45,15 +49,17 @@ def main() -> None:
     ap.add_argument("new", type=Path)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--script", default="benchmarks/bench_closed_loop.py")
-    ap.add_argument("args", nargs=argparse.REMAINDER)
-    ns = ap.parse_args()
-    args = ns.args[1:] if ns.args[:1] == ["--"] else ns.args
+    argv = sys.argv[1:]
+    split = argv.index("--") if "--" in argv else len(argv)
+    ns = ap.parse_args(argv[:split])
+    args = argv[split + 1:]
     best: dict[str, dict[str, float]] = {"old": {}, "new": {}}
     for r in range(ns.rounds):
         for name, tree in (("old", ns.old), ("new", ns.new)):
             print(f"round {r + 1}/{ns.rounds}: {name} tree", file=sys.stderr)
             for key, value in run_once(tree.resolve(), ns.script, args).items():
-                if isinstance(value, (int, float)):
+                if isinstance(value, (int, float)) and not any(
+                        m in key for m in DERIVED_MARKERS):
                     seen = best[name].get(key)
                     best[name][key] = value if seen is None else better(key, seen, value)
     ratio = {k: round(best["new"][k] / v, 3) for k, v in best["old"].items()

@@ -85,7 +85,7 @@ def test_a_run_on_a_pooled_simulation_logs_the_same_bytes_as_on_a_new_one():
         rows = []
         with loop:
             for _ in range(steps):
-                rows.append(loop.step_values())
+                rows.append(loop.step())
                 if loop.fell:
                     break
         return rows

@@ -193,15 +193,6 @@ class ClosedLoop:
     # --- one control period --------------------------------------------------------
     def step(self) -> np.void:
         """Run one control period and return its log row."""
-        return runlog.row_from_values(self.step_values())
-
-    def step_values(self) -> tuple[float | int, ...]:
-        """Run one control period and return its log row's values in file order.
-
-        What :meth:`step` returns before it becomes a numpy record; a whole run's
-        tuples become a table in one conversion (:func:`simulate`), at a quarter of
-        the cost of one record per step.
-        """
         p, sim, act = self.params, self.sim, self.act
         body = sim.body_motion()
         joints = sim.joint_state()
@@ -232,14 +223,15 @@ class ClosedLoop:
         self.k += 1
         if abs(true_values[_ROLL]) > self._limit or abs(true_values[_PITCH]) > self._limit:
             self.fell = True
-        return tuple(row)
+        return runlog.row_from_values(row)
 
     def _run_physics(self, duty_rw: float, duty_wheel: float,
-                     joints: JointState) -> tuple[float, float]:
+                     joints: JointState | None) -> tuple[float, float]:
         """The physics steps of one control period; returns the mean motor torques.
 
         ``joints`` is the joints' state at the period's start (already read for the
-        state); each later step reads it anew for the motors' back-EMF and friction.
+        state); the actuator reads the joints anew at each later step (the motors'
+        back-EMF and friction need their speeds).
         """
         p, sim, act, actuator = self.params, self.sim, self.act, self.actuator
         n = p.timing.substeps
@@ -250,12 +242,11 @@ class ClosedLoop:
         i_velocity = n - 2 if self.sensors is not None else -1
         sum_rw = sum_wheel = 0.0
         for i in range(n):
-            if i:
-                joints = sim.joint_state()
             voltage = act.voltage
-            if sagging:
-                act.draw(actuator.motor_speeds(joints), dt)
             tau_rw, tau_wheel = actuator.apply(sim, duty_rw, duty_wheel, voltage, joints)
+            joints = None  # read anew at each later step, as far as the actuator needs
+            if sagging:
+                act.draw(actuator.speeds, dt)
             if impulses:
                 self._apply_impulses((self.k * p.timing.control_dt_us
                                       + i * p.timing.physics_dt_us) * 1e-6)
@@ -310,17 +301,6 @@ def stream(params: Params | None = None, *, seconds: float, seed: int = 0,
     PyBullet's window instead of the headless DIRECT mode (it needs a display);
     ``pool`` lends the headless world (:class:`ClosedLoop`).
     """
-    for values in _stream_values(params, seconds=seconds, seed=seed, roll0_deg=roll0_deg,
-                                 pitch0_deg=pitch0_deg, controller=controller,
-                                 sensors=sensors, scenario=scenario, gui=gui, pool=pool):
-        yield runlog.row_from_values(values)
-
-
-def _stream_values(params: Params | None, *, seconds: float, seed: int, roll0_deg: float,
-                   pitch0_deg: float, controller: str | Controller, sensors: str,
-                   scenario: Scenario | None, gui: bool, pool: SimulationPool | None
-                   ) -> Iterator[tuple[float | int, ...]]:
-    """:func:`stream`'s rows as tuples of values (:meth:`ClosedLoop.step_values`)."""
     params = params or Params()
     scenario = scenario if scenario is not None else paper_scenario(roll0_deg, pitch0_deg)
     with contextlib.ExitStack() as stack:
@@ -329,7 +309,7 @@ def _stream_values(params: Params | None, *, seconds: float, seed: int, roll0_de
                                               seed=seed, scenario=scenario, sim=sim,
                                               pool=pool))
         for _ in range(round(seconds * 1e6 / params.timing.control_dt_us)):
-            yield loop.step_values()
+            yield loop.step()
             if loop.fell:
                 return
 
@@ -366,12 +346,12 @@ def simulate(params: Params | None = None, *, seconds: float = 10.0, seed: int =
     params = params or Params()
     start = time.perf_counter()
     rows = []
-    for values in _stream_values(params, seconds=seconds, seed=seed, roll0_deg=roll0_deg,
-                                 pitch0_deg=pitch0_deg, controller=controller,
-                                 sensors=sensors, scenario=scenario, gui=gui, pool=pool):
-        rows.append(values)
+    for row in stream(params, seconds=seconds, seed=seed, roll0_deg=roll0_deg,
+                      pitch0_deg=pitch0_deg, controller=controller, sensors=sensors,
+                      scenario=scenario, gui=gui, pool=pool):
+        rows.append(row)
         if on_row is not None:
-            on_row(runlog.row_from_values(values))
+            on_row(row)
     wall = time.perf_counter() - start
     table = np.array(rows, dtype=runlog.DTYPE) if rows else runlog.empty(0)
     limit = np.deg2rad(params.run.fall_angle_deg)

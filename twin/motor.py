@@ -117,6 +117,9 @@ class Actuator:
             for band in (a.backlash_rw_deg, a.backlash_wheel_deg))  # type: ignore[assignment]
         self.has_backlash = any(g is not None for g in self.gearboxes)
         """True when either gearbox has a backlash band."""
+        self.speeds = (0.0, 0.0)
+        """The motor speeds [rad/s] of the last :meth:`apply` (what the motors draw
+        current at)."""
 
     def reset(self, joints: JointState | None = None,
               filtered: tuple[float, float] = (0.0, 0.0)) -> None:
@@ -152,22 +155,28 @@ class Actuator:
         Parameters
         ----------
         sim
-            The world; its joints are read unless ``joints`` gives their present state.
+            The world; the joint state the motors need is read from it unless ``joints``
+            gives it (the caller has just read it).
         duty_rw, duty_wheel
             Duties held over this step, before the low-passes, in [-1, 1].
         voltage
             H-bridge supply [V].
         joints
-            The joints' present state, if the caller has just read it.
+            The joints' present state, if the caller has it.
 
         Returns
         -------
         tuple of float
-            The motor torques (reaction wheel, travel wheel) [N m].
+            The motor torques (reaction wheel, travel wheel) [N m]; :attr:`speeds` holds
+            the motor speeds they were computed at.
         """
-        if joints is None:
-            joints = sim.joint_state()
-        speed_rw, speed_wheel = self.motor_speeds(joints)
+        if self.has_backlash:  # the rotors' speeds; the gearboxes need the joint angles too
+            joints = sim.joint_state() if joints is None else joints
+            self.speeds = self.motor_speeds(joints)
+        else:
+            self.speeds = (sim.joint_speeds() if joints is None
+                           else (joints.rw_speed, joints.wheel_speed))
+        speed_rw, speed_wheel = self.speeds
         filter_rw, filter_wheel = self.filters
         motor_rw, motor_wheel = self.motors
         tau_rw = motor_torque(motor_rw, filter_rw(duty_rw), speed_rw, voltage)
