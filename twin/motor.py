@@ -35,6 +35,7 @@ from twin.actuation import BacklashTransmission
 from twin.params import Motor, Params
 
 if TYPE_CHECKING:  # the analytic model imports the motor law without PyBullet
+    from twin.sensor_params import Actuation
     from twin.simulation import JointState, Simulation
 
 
@@ -86,6 +87,14 @@ class DutyFilter:
         return self.y
 
 
+def _backlash(actuation: Actuation, band_deg: float) -> BacklashTransmission | None:
+    """The backlash transmission of a gearbox with a ``band_deg`` band, None if 0."""
+    if band_deg <= 0.0:
+        return None
+    return BacklashTransmission(math.radians(band_deg), actuation.rotor_inertia,
+                                actuation.backlash_stiffness, actuation.backlash_damping)
+
+
 class Actuator:
     """Both motors: duty low-pass, motor law and gearbox, stepped at the physics rate.
 
@@ -111,10 +120,8 @@ class Actuator:
         self.motors = (params.motor_rw, params.motor_wheel)
         self.filters = (DutyFilter(params.motor_rw.lpf_cutoff, dt),
                         DutyFilter(params.motor_wheel.lpf_cutoff, dt))
-        self.gearboxes: tuple[BacklashTransmission | None, BacklashTransmission | None] = tuple(
-            BacklashTransmission(math.radians(band), a.rotor_inertia, a.backlash_stiffness,
-                                 a.backlash_damping) if band > 0.0 else None
-            for band in (a.backlash_rw_deg, a.backlash_wheel_deg))  # type: ignore[assignment]
+        self.gearboxes = (_backlash(a, a.backlash_rw_deg), _backlash(a, a.backlash_wheel_deg))
+        """Each motor's backlash transmission, or None for a rigid gearbox."""
         self.has_backlash = any(g is not None for g in self.gearboxes)
         """True when either gearbox has a backlash band."""
         self.speeds = (0.0, 0.0)
