@@ -12,6 +12,12 @@ Per numeric key the figure kept is the best over the rounds: the highest for key
 are rates (``*_rt_factor``, ``*_x_realtime*``), the lowest otherwise (times); ratios and
 percentages the script derives within one run (``*_over_*``, ``*_pct_*``) are left
 out. Prints one JSON object: ``{"old": {...}, "new": {...}, "new_over_old": {...}}``.
+
+``--cpu-clock`` times by the benchmark process's CPU time instead of the wall clock
+(``time.perf_counter`` replaced by ``time.process_time`` before the script runs, in both
+trees alike): on a machine shared with other busy processes the wall clock also counts
+their turns on the cores, which swamps differences of a few percent. PyBullet and the
+twin run on one thread, so their CPU time is the work done.
 """
 
 from __future__ import annotations
@@ -30,11 +36,17 @@ DERIVED_MARKERS = ("_over_", "_pct_")
 not kept, their best over rounds means nothing; compute them from the kept figures."""
 
 
-def run_once(tree: Path, script: str, args: list[str]) -> dict[str, float]:
+CPU_CLOCK = ("import runpy, sys, time; time.perf_counter = time.process_time; "
+             "sys.argv = sys.argv[1:]; runpy.run_path(sys.argv[0], run_name='__main__')")
+"""Runs a script with ``time.perf_counter`` replaced by the process's CPU time."""
+
+
+def run_once(tree: Path, script: str, args: list[str], cpu_clock: bool) -> dict[str, float]:
     """The benchmark's JSON result, run in ``tree`` with ``tree``'s packages."""
     env = dict(os.environ, PYTHONPATH=str(tree))
-    out = subprocess.run([sys.executable, script, *args], cwd=tree, env=env, check=True,
-                         capture_output=True, text=True).stdout
+    command = [sys.executable, *(["-c", CPU_CLOCK] if cpu_clock else []), script, *args]
+    out = subprocess.run(command, cwd=tree, env=env, check=True, capture_output=True,
+                         text=True).stdout
     return json.loads(out.strip().splitlines()[-1])
 
 
@@ -49,6 +61,8 @@ def main() -> None:
     ap.add_argument("new", type=Path)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--script", default="benchmarks/bench_closed_loop.py")
+    ap.add_argument("--cpu-clock", action="store_true",
+                    help="time by the process's CPU time, not the wall clock")
     argv = sys.argv[1:]
     split = argv.index("--") if "--" in argv else len(argv)
     ns = ap.parse_args(argv[:split])
@@ -57,7 +71,7 @@ def main() -> None:
     for r in range(ns.rounds):
         for name, tree in (("old", ns.old), ("new", ns.new)):
             print(f"round {r + 1}/{ns.rounds}: {name} tree", file=sys.stderr)
-            for key, value in run_once(tree.resolve(), ns.script, args).items():
+            for key, value in run_once(tree.resolve(), ns.script, args, ns.cpu_clock).items():
                 if isinstance(value, (int, float)) and not any(
                         m in key for m in DERIVED_MARKERS):
                     seen = best[name].get(key)

@@ -241,12 +241,12 @@ class ClosedLoop:
         # the IMU point's velocity one physics step before the next read (module docstring)
         i_velocity = n - 2 if self.sensors is not None else -1
         sum_rw = sum_wheel = 0.0
+        voltage = act.voltage
         for i in range(n):
-            voltage = act.voltage
             tau_rw, tau_wheel = actuator.apply(sim, duty_rw, duty_wheel, voltage, joints)
             joints = None  # read anew at each later step, as far as the actuator needs
-            if sagging:
-                act.draw(actuator.speeds, dt)
+            if sagging:  # the next step's supply, after this step's draw
+                voltage = act.draw(actuator.speeds, dt)
             if impulses:
                 self._apply_impulses((self.k * p.timing.control_dt_us
                                       + i * p.timing.physics_dt_us) * 1e-6)

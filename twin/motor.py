@@ -20,8 +20,8 @@ Per motor and physics step, in this order (the paper's eqs. 1, 15 and 16):
 :class:`Actuator` is the one implementation of this chain. The closed loop
 (:mod:`twin.loop`), plant replay and the fit through it (``telemetry.replay.plant``), the
 identified model (:mod:`twin.identify`) and the lag estimator (``telemetry.replay.align``)
-all use it; :func:`motor_torque` is its motor law, which the analytic model
-(:mod:`twin.model`) shares.
+all use it; :class:`MotorLaw` is its motor law, which the analytic model
+(:mod:`twin.model`) shares through :func:`motor_torque`.
 """
 
 from __future__ import annotations
@@ -39,25 +39,55 @@ if TYPE_CHECKING:  # the analytic model imports the motor law without PyBullet
     from twin.simulation import JointState, Simulation
 
 
-def motor_torque(motor: Motor, duty: float, omega: float, voltage: float | None = None) -> float:
-    """Net torque at the gearbox shaft [N m]: electrical torque (limited) minus friction.
+def clip(x: float, limit: float) -> float:
+    """``x`` clipped to [-limit, limit]; a NaN gives ``-limit``.
+
+    The value of ``min(limit, max(-limit, x))``, NaN included, in two comparisons (the
+    built-ins' calls cost the closed loop ~8 % of its speed at 2 kHz of motor laws).
+    """
+    x = x if x > -limit else -limit
+    return x if x < limit else limit
+
+
+class MotorLaw:
+    """The motor law of eqs. 15–16 for one motor (module docstring, step 2).
 
     Parameters
     ----------
-    motor : Motor
-        Motor constants (Table I).
-    duty : float
-        PWM duty in [-1, 1] (after the low-pass); values outside are saturated.
-    omega : float
-        Motor speed, output shaft relative to the body [rad/s].
-    voltage : float, optional
-        Supply voltage [V]; defaults to ``motor.supply_voltage``.
+    motor
+        Its constants (Table I).
+    """
+
+    __slots__ = ("emf", "friction", "gain", "limit")
+
+    def __init__(self, motor: Motor) -> None:
+        self.gain = motor.torque_constant / motor.resistance
+        """Kt/R [N m/V]."""
+        self.emf = motor.emf_constant
+        """Ke [V s/rad]."""
+        self.limit = motor.max_torque
+        """Gearbox limit on the electrical torque [N m]."""
+        self.friction = motor.viscous_friction
+        """Bv [N m s/rad]."""
+
+    def torque(self, duty: float, omega: float, voltage: float) -> float:
+        """Net torque at the gearbox shaft [N m]: electrical torque (limited) minus friction.
+
+        ``duty`` is the PWM duty after the low-pass (saturated to [-1, 1] here), ``omega``
+        the motor speed (output shaft relative to the body) [rad/s], ``voltage`` the
+        supply [V].
+        """
+        electrical = self.gain * (voltage * clip(duty, 1.0) - self.emf * omega)
+        return clip(electrical, self.limit) - self.friction * omega
+
+
+def motor_torque(motor: Motor, duty: float, omega: float, voltage: float | None = None) -> float:
+    """:meth:`MotorLaw.torque` of ``motor`` at one operating point [N m].
+
+    ``voltage`` defaults to ``motor.supply_voltage`` [V].
     """
     v = motor.supply_voltage if voltage is None else voltage
-    d = min(1.0, max(-1.0, duty))
-    electrical = motor.torque_constant / motor.resistance * (v * d - motor.emf_constant * omega)
-    electrical = min(motor.max_torque, max(-motor.max_torque, electrical))
-    return electrical - motor.viscous_friction * omega
+    return MotorLaw(motor).torque(duty, omega, v)
 
 
 class DutyFilter:
@@ -117,7 +147,7 @@ class Actuator:
         """Physics step [s]."""
         self.substeps = params.timing.substeps
         """Physics steps per control period."""
-        self.motors = (params.motor_rw, params.motor_wheel)
+        self.laws = (MotorLaw(params.motor_rw), MotorLaw(params.motor_wheel))
         self.filters = (DutyFilter(params.motor_rw.lpf_cutoff, dt),
                         DutyFilter(params.motor_wheel.lpf_cutoff, dt))
         self.gearboxes = (_backlash(a, a.backlash_rw_deg), _backlash(a, a.backlash_wheel_deg))
@@ -185,9 +215,9 @@ class Actuator:
                            else (joints.rw_speed, joints.wheel_speed))
         speed_rw, speed_wheel = self.speeds
         filter_rw, filter_wheel = self.filters
-        motor_rw, motor_wheel = self.motors
-        tau_rw = motor_torque(motor_rw, filter_rw(duty_rw), speed_rw, voltage)
-        tau_wheel = motor_torque(motor_wheel, filter_wheel(duty_wheel), speed_wheel, voltage)
+        law_rw, law_wheel = self.laws
+        tau_rw = law_rw.torque(filter_rw(duty_rw), speed_rw, voltage)
+        tau_wheel = law_wheel.torque(filter_wheel(duty_wheel), speed_wheel, voltage)
         if self.has_backlash:
             self._apply_through_gearboxes(sim, (tau_rw, tau_wheel), joints)
         else:
