@@ -5,8 +5,9 @@
 
 ``OLD_TREE`` and ``NEW_TREE`` are checkouts of the repository (for example
 ``git worktree add /tmp/old COMMIT``). Each round runs each tree's own copy of
-``--script`` once (in a subprocess, with that tree first on ``PYTHONPATH``, the two
-trees alternating), so a slow spell of a shared machine hits both; the script must print
+``--script`` once (in a subprocess, with that tree first on ``PYTHONPATH``; old then new
+in odd rounds, new then old in even ones), so a slow spell of a shared machine hits both
+and neither always runs first; the script must print
 one JSON object as its last line (``bench_closed_loop.py``, ``bench_replay.py --json``).
 Per numeric key the figure kept is the best over the rounds: the highest for keys that
 are rates (``*_rt_factor``, ``*_x_realtime*``), the lowest otherwise (times); ratios and
@@ -69,7 +70,8 @@ def main() -> None:
     args = argv[split + 1:]
     best: dict[str, dict[str, float]] = {"old": {}, "new": {}}
     for r in range(ns.rounds):
-        for name, tree in (("old", ns.old), ("new", ns.new)):
+        trees = (("old", ns.old), ("new", ns.new))
+        for name, tree in trees if r % 2 == 0 else trees[::-1]:
             print(f"round {r + 1}/{ns.rounds}: {name} tree", file=sys.stderr)
             for key, value in run_once(tree.resolve(), ns.script, args, ns.cpu_clock).items():
                 if isinstance(value, (int, float)) and not any(
