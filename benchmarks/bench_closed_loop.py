@@ -1,6 +1,6 @@
 """Closed-loop speed against bare PyBullet stepping of the same URDF, measured in one run.
 
-    PYTHONPATH=. python benchmarks/bench_closed_loop.py [--seconds 10] [--repeat 3]
+    PYTHONPATH=. python benchmarks/bench_closed_loop.py [--seconds 10] [--repeat 3] [--cpu-clock]
 
 Prints one JSON object. Real-time factors (simulated s per wall s, best of ``--repeat``)
 of whole runs as a user makes them (``twin.loop.simulate``: construction, level
@@ -38,7 +38,10 @@ on the same run's work so that differences are the layer's own:
 the chain, ``layer_queries`` is the torque replay plus only the PyBullet queries the
 GY-86 loop makes (12 per control step, nothing computed): the floor of any loop that
 keeps the exact motor law and the accelerometer model. Quote ratios: the machines are
-shared and noisy.
+shared and noisy. ``--cpu-clock`` times by the process's CPU time instead of the wall
+clock: on a machine busy with other work the wall clock also counts their turns on the
+cores; PyBullet and the twin run on one thread, so the CPU time is the work done.
+Before/after figures of a change: ``benchmarks/compare_trees.py``.
 """
 
 from __future__ import annotations
@@ -60,6 +63,9 @@ from twin.motor import Actuator
 from twin.params import Params
 from twin.simulation import Simulation, SimulationPool
 from twin.urdf import REACTION_WHEEL_JOINT, WHEEL_JOINT
+
+clock = time.perf_counter
+"""The timer: the wall clock, or the process's CPU time with ``--cpu-clock``."""
 
 
 class RecordedRun:
@@ -108,11 +114,11 @@ def replay_wall(params: Params, run: RecordedRun) -> float:
     with Simulation(params) as sim:
         sim.reset(paper_scenario().initial_state())
         set_torques, step = raw_stepping(sim)
-        start = time.perf_counter()
+        start = clock()
         for tau_rw, tau_wheel in run.torques:
             set_torques(forces=(tau_rw, -tau_wheel))
             step()
-        wall = time.perf_counter() - start
+        wall = clock() - start
         run.check(sim)
     return wall
 
@@ -128,7 +134,7 @@ def queries_wall(params: Params, run: RecordedRun) -> float:
         set_torques, step = raw_stepping(sim)
         read_body, read_joints = sim._get_body_state, sim._get_joint_states
         torques = iter(run.torques)
-        start = time.perf_counter()
+        start = clock()
         for _ in run.duties:
             read_body()
             read_joints()
@@ -140,7 +146,7 @@ def queries_wall(params: Params, run: RecordedRun) -> float:
                 step()
                 if i == n - 2:
                     read_body()
-        wall = time.perf_counter() - start
+        wall = clock() - start
         run.check(sim)
     return wall
 
@@ -152,12 +158,12 @@ def motor_wall(params: Params, run: RecordedRun) -> float:
     with Simulation(params) as sim:
         sim.reset(paper_scenario().initial_state())
         actuator = Actuator(params)
-        start = time.perf_counter()
+        start = clock()
         for duty_rw, duty_wheel in run.duties:
             for _ in range(n):
                 actuator.apply(sim, duty_rw, duty_wheel, volts)
                 sim.step()
-        wall = time.perf_counter() - start
+        wall = clock() - start
         run.check(sim)
     return wall
 
@@ -165,10 +171,10 @@ def motor_wall(params: Params, run: RecordedRun) -> float:
 def loop_wall(params: Params, seconds: float, sensors: str) -> float:
     """Wall seconds of stepping a constructed loop (construction excluded)."""
     loop = ClosedLoop(params, sensors=sensors)
-    start = time.perf_counter()
+    start = clock()
     for _ in range(RecordedRun.control_steps(params, seconds)):
         loop.step()
-    wall = time.perf_counter() - start
+    wall = clock() - start
     loop.close()
     return wall
 
@@ -179,10 +185,10 @@ def bare_rt_factor(params: Params, seconds: float) -> float:
         sim.reset()
         step = functools.partial(pybullet.stepSimulation, physicsClientId=sim.client._client)
         n = round(seconds / params.timing.physics_dt)
-        start = time.perf_counter()
+        start = clock()
         for _ in range(n):
             step()
-        return seconds / (time.perf_counter() - start)
+        return seconds / (clock() - start)
 
 
 def simulate_rt_factor(params: Params, seconds: float, sensors: str,
@@ -193,16 +199,21 @@ def simulate_rt_factor(params: Params, seconds: float, sensors: str,
     if pool is None:
         gain_schedule.cache_clear()
         lqr_designs.cache_clear()
-    start = time.perf_counter()
+    start = clock()
     result = simulate(params, seconds=seconds, sensors=sensors, pool=pool)
-    return result.seconds / (time.perf_counter() - start)
+    return result.seconds / (clock() - start)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--cpu-clock", action="store_true",
+                        help="time by the process's CPU time (see the module docstring)")
     args = parser.parse_args()
+    if args.cpu_clock:
+        global clock
+        clock = time.process_time
     params, seconds = Params(), args.seconds
     run = RecordedRun(params, seconds)
     pool = SimulationPool()
