@@ -132,8 +132,9 @@ def test_replay_reproduces_the_twins_own_run(sensors, overrides):
     # to 1e-16 (GY-86 run) ... 5e-14 (true-state run with backlash) on this machine.
     # Tolerance 1e-12 (rad, rad/s, N m) leaves a factor 20 for another CPU's rounding.
     # Later windows restart at the static contact depth with yaw 0, a contact state the
-    # run never had exactly, and differ by up to 1e-3 rad/s: that is the restart error
-    # the thresholds allow for, not a float tolerance.
+    # run never had exactly (and, with backlash, rotors centred in their bands): they
+    # differ by ~1e-3 rad/s without backlash, which is the restart error the thresholds
+    # allow for, not a float tolerance.
     params = NOMINAL.replace(overrides)
     rows = simulate(params, seconds=0.3, sensors=sensors, seed=3).rows
     steps = 20
@@ -142,7 +143,7 @@ def test_replay_reproduces_the_twins_own_run(sensors, overrides):
     np.testing.assert_allclose(pred.predicted[0], logged, rtol=0, atol=1e-12)
     torques = np.column_stack([rows["torque_rw"], rows["torque_wheel"]])[:steps]
     np.testing.assert_allclose(pred.torques[0], torques, rtol=0, atol=1e-12)
-    # the check can fail: a 3 % slower duty low-pass moves the trajectory far outside it
+    # the check can fail: a 3 % slower duty low-pass moves the trajectory by ~0.1 rad/s
     slower = params.replace({"motor_rw.lpf_cutoff": 29.0})
     moved = plant.predict_windows(rows, slower, np.array([0]), steps).predicted[0]
     assert np.max(np.abs(moved - logged)) > 1e-6
