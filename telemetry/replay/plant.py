@@ -126,13 +126,13 @@ def reference_states(rows: np.ndarray, params: Params | None = None
     return x, "measured"
 
 
-def _filter_history(duty: np.ndarray, t_us: np.ndarray, actuator: Actuator,
-                    control_dt_us: int) -> np.ndarray:
+def _filter_history(duty: np.ndarray, segments: list[slice], actuator: Actuator
+                    ) -> np.ndarray:
     """The duty low-passes' output after every physics step of the log (module docstring):
     (len(duty) · substeps, 2), run from 0 in each contiguous segment."""
     out = np.zeros((len(duty) * actuator.substeps, 2))
     n = actuator.substeps
-    for seg in contiguous_segments(t_us, control_dt_us):
+    for seg in segments:
         held = np.nan_to_num(duty[seg], nan=0.0, posinf=0.0, neginf=0.0)
         out[seg.start * n : seg.stop * n] = actuator.held_duty_response(held)
     return out
@@ -205,9 +205,10 @@ def predict_windows(rows: np.ndarray, params: Params, starts: np.ndarray, steps:
     duty = np.clip(np.column_stack([rows["duty_rw"], rows["duty_wheel"]]), -1.0, 1.0)
     actuator = Actuator(params)
     n_sub = actuator.substeps
-    history = _filter_history(duty, rows["t_us"], actuator, dt_us)
+    segments = contiguous_segments(rows["t_us"], dt_us, rows["seq"])
+    history = _filter_history(duty, segments, actuator)
     segment_start = np.zeros(len(rows), dtype=np.int64)
-    for seg in contiguous_segments(rows["t_us"], dt_us):
+    for seg in segments:
         segment_start[seg] = seg.start
     supply = params.motor_rw.supply_voltage
     own = sim is None
