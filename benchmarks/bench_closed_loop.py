@@ -1,6 +1,6 @@
 """Closed-loop speed against bare PyBullet stepping of the same URDF, measured in one run.
 
-    PYTHONPATH=. python benchmarks/bench_closed_loop.py [--seconds 10] [--repeat 3]
+    PYTHONPATH=. python benchmarks/bench_closed_loop.py [--seconds 10] [--repeat 3] [--cpu-clock]
 
 Prints one JSON object. Real-time factors (simulated s per wall s, best of ``--repeat``)
 of whole runs as a user makes them (``twin.loop.simulate``: construction, level
@@ -19,17 +19,18 @@ calibration and warm-up included):
     and the Kalman estimator, as the first run in a process: a new PyBullet client, the
     LQR designed, the Kalman filter computing its covariance recursion.
 ``truth_warm``, ``gy86_warm``
-    The same as a later run in the process (a study's worker, a test session): the
-    simulation taken from ``twin.simulation.POOL``, the LQR design and the Kalman gain
-    schedule (``twin.kalman_schedule``) of the earlier run reused.
+    The same as a later run in the process (a study's worker): the simulation taken
+    from a ``twin.simulation.SimulationPool`` the benchmark passes, the LQR design and
+    the Kalman gain schedule (``twin.kalman_schedule``) of the earlier run reused.
 
 and their ratios to ``replay`` and ``bare``. Then the cost of each layer per control
 step (µs, stepping only, construction excluded, best of ``--repeat``), each layer timed
 on the same run's work so that differences are the layer's own:
 
 ``physics``   the torque replay (stepSimulation and the torque call);
-``motor``     the motor model at the physics rate driving the physics from the run's
-              duties (joint-speed query, duty filter, motor law; reproduced exactly);
+``motor``     the actuator (``twin.motor.Actuator``) at the physics rate driving the
+              physics from the run's duties (joint query, duty filter, motor law;
+              reproduced exactly);
 ``truth``     the whole true-state loop (adds the state read, LQR, actuator chain, log row);
 ``gy86_warm`` the whole sensor loop (adds the IMU and encoder models and the estimator).
 
@@ -37,7 +38,10 @@ on the same run's work so that differences are the layer's own:
 the chain, ``layer_queries`` is the torque replay plus only the PyBullet queries the
 GY-86 loop makes (12 per control step, nothing computed): the floor of any loop that
 keeps the exact motor law and the accelerometer model. Quote ratios: the machines are
-shared and noisy.
+shared and noisy. ``--cpu-clock`` times by the process's CPU time instead of the wall
+clock: on a machine busy with other work the wall clock also counts their turns on the
+cores; PyBullet and the twin run on one thread, so the CPU time is the work done.
+Before/after figures of a change: ``benchmarks/compare_trees.py``.
 """
 
 from __future__ import annotations
@@ -55,10 +59,13 @@ import pybullet
 from twin.controllers import DESIGNS
 from twin.kalman_schedule import SCHEDULES
 from twin.loop import ClosedLoop, paper_scenario, simulate
-from twin.motor import DriveTorques
+from twin.motor import Actuator
 from twin.params import Params
-from twin.simulation import POOL, Simulation
+from twin.simulation import Simulation, SimulationPool
 from twin.urdf import REACTION_WHEEL_JOINT, WHEEL_JOINT
+
+clock = time.perf_counter
+"""The timer: the wall clock, or the process's CPU time with ``--cpu-clock``."""
 
 
 class RecordedRun:
@@ -70,13 +77,13 @@ class RecordedRun:
             loop = ClosedLoop(params, sensors="truth", scenario=paper_scenario(), sim=sim)
             self.torques: list[tuple[float, float]] = []
             self.duties: list[tuple[float, float]] = []
-            step = sim.step_with_joint_torques
+            apply = sim.apply_joint_torques
 
             def record(tau_rw: float, tau_wheel: float) -> None:
                 self.torques.append((tau_rw, tau_wheel))
-                step(tau_rw, tau_wheel)
+                apply(tau_rw, tau_wheel)
 
-            sim.step_with_joint_torques = record  # type: ignore[method-assign]
+            sim.apply_joint_torques = record  # type: ignore[method-assign]
             for _ in range(self.control_steps(params, seconds)):
                 loop.step()
                 self.duties.append(tuple(loop.act.applied.tolist()))  # type: ignore[arg-type]
@@ -107,11 +114,11 @@ def replay_wall(params: Params, run: RecordedRun) -> float:
     with Simulation(params) as sim:
         sim.reset(paper_scenario().initial_state())
         set_torques, step = raw_stepping(sim)
-        start = time.perf_counter()
+        start = clock()
         for tau_rw, tau_wheel in run.torques:
             set_torques(forces=(tau_rw, -tau_wheel))
             step()
-        wall = time.perf_counter() - start
+        wall = clock() - start
         run.check(sim)
     return wall
 
@@ -127,7 +134,7 @@ def queries_wall(params: Params, run: RecordedRun) -> float:
         set_torques, step = raw_stepping(sim)
         read_body, read_joints = sim._get_body_state, sim._get_joint_states
         torques = iter(run.torques)
-        start = time.perf_counter()
+        start = clock()
         for _ in run.duties:
             read_body()
             read_joints()
@@ -139,25 +146,24 @@ def queries_wall(params: Params, run: RecordedRun) -> float:
                 step()
                 if i == n - 2:
                     read_body()
-        wall = time.perf_counter() - start
+        wall = clock() - start
         run.check(sim)
     return wall
 
 
 def motor_wall(params: Params, run: RecordedRun) -> float:
-    """Wall seconds of the motor model driving the physics from the run's duties."""
+    """Wall seconds of the actuator driving the physics from the run's duties."""
     n = params.timing.substeps
     volts = params.motor_rw.supply_voltage
     with Simulation(params) as sim:
         sim.reset(paper_scenario().initial_state())
-        drive = DriveTorques(params.motor_rw, params.motor_wheel, params.timing.physics_dt)
-        joint_speeds, step = sim.joint_speeds, sim.step_with_joint_torques
-        start = time.perf_counter()
+        actuator = Actuator(params)
+        start = clock()
         for duty_rw, duty_wheel in run.duties:
             for _ in range(n):
-                w_rw, w_wheel = joint_speeds()
-                step(*drive(duty_rw, duty_wheel, w_rw, w_wheel, volts))
-        wall = time.perf_counter() - start
+                actuator.apply(sim, duty_rw, duty_wheel, volts)
+                sim.step()
+        wall = clock() - start
         run.check(sim)
     return wall
 
@@ -165,10 +171,10 @@ def motor_wall(params: Params, run: RecordedRun) -> float:
 def loop_wall(params: Params, seconds: float, sensors: str) -> float:
     """Wall seconds of stepping a constructed loop (construction excluded)."""
     loop = ClosedLoop(params, sensors=sensors)
-    start = time.perf_counter()
+    start = clock()
     for _ in range(RecordedRun.control_steps(params, seconds)):
         loop.step()
-    wall = time.perf_counter() - start
+    wall = clock() - start
     loop.close()
     return wall
 
@@ -179,41 +185,47 @@ def bare_rt_factor(params: Params, seconds: float) -> float:
         sim.reset()
         step = functools.partial(pybullet.stepSimulation, physicsClientId=sim.client._client)
         n = round(seconds / params.timing.physics_dt)
-        start = time.perf_counter()
+        start = clock()
         for _ in range(n):
             step()
-        return seconds / (time.perf_counter() - start)
+        return seconds / (clock() - start)
 
 
-def simulate_rt_factor(params: Params, seconds: float, sensors: str, warm: bool) -> float:
+def simulate_rt_factor(params: Params, seconds: float, sensors: str,
+                       pool: SimulationPool | None) -> float:
     """Real-time factor of ``twin.loop.simulate`` (construction included): as the first
-    run in a process (``warm=False``: no pooled simulation, no Kalman gain schedule, no
-    LQR design yet) or as a later one."""
-    if not warm:
-        POOL.close()
+    run in a process (``pool=None``: a new simulation, no Kalman gain schedule, no LQR
+    design yet) or as a later one (with ``pool``, which an earlier run filled)."""
+    if pool is None:
         SCHEDULES.clear()
         DESIGNS.clear()
-    start = time.perf_counter()
-    result = simulate(params, seconds=seconds, sensors=sensors)
-    return result.seconds / (time.perf_counter() - start)
+    start = clock()
+    result = simulate(params, seconds=seconds, sensors=sensors, pool=pool)
+    return result.seconds / (clock() - start)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--cpu-clock", action="store_true",
+                        help="time by the process's CPU time (see the module docstring)")
     args = parser.parse_args()
+    if args.cpu_clock:
+        global clock
+        clock = time.process_time
     params, seconds = Params(), args.seconds
     run = RecordedRun(params, seconds)
+    pool = SimulationPool()
     # Every measurement once per round, rounds repeated: a slow spell of the shared
     # machine then hits all of them, and the best of the rounds is kept for each.
     measures: dict[str, Callable[[], float]] = {
         "bare": lambda: seconds / bare_rt_factor(params, seconds),
         "replay": lambda: replay_wall(params, run),
-        "truth": lambda: seconds / simulate_rt_factor(params, seconds, "truth", False),
-        "truth_warm": lambda: seconds / simulate_rt_factor(params, seconds, "truth", True),
-        "gy86": lambda: seconds / simulate_rt_factor(params, seconds, "gy86", False),
-        "gy86_warm": lambda: seconds / simulate_rt_factor(params, seconds, "gy86", True),
+        "truth": lambda: seconds / simulate_rt_factor(params, seconds, "truth", None),
+        "truth_warm": lambda: seconds / simulate_rt_factor(params, seconds, "truth", pool),
+        "gy86": lambda: seconds / simulate_rt_factor(params, seconds, "gy86", None),
+        "gy86_warm": lambda: seconds / simulate_rt_factor(params, seconds, "gy86", pool),
         "layer_queries": lambda: queries_wall(params, run),
         "layer_motor": lambda: motor_wall(params, run),
         "layer_truth": lambda: loop_wall(params, seconds, "truth"),

@@ -46,7 +46,7 @@ class HilResult:
 def run_hil(link: Link, journal_path: str | Path, params: Params | None = None, *,
             seconds: float = 10.0, seed: int = 0, scenario: Scenario | None = None,
             mode: str = "lockstep", timeout_s: float = 10.0, hold_periods: int = 5,
-            on_row: Callable[[tuple[float | int, ...]], None] | None = None) -> HilResult:
+            on_row: Callable[[np.void], None] | None = None) -> HilResult:
     """Run the twin's closed loop with the firmware behind ``link`` as its controller.
 
     The twin's GY-86 sensor model reads the robot (``seed`` seeds it), the firmware
@@ -57,7 +57,7 @@ def run_hil(link: Link, journal_path: str | Path, params: Params | None = None, 
 
     A :class:`~telemetry.hil.firmware.FirmwareFault` ends the run early and is
     reported in :attr:`HilResult.fault`; the rows made before it are kept. ``on_row``
-    gets each run row's values as they are made (:meth:`twin.loop.ClosedLoop.step_values`).
+    gets each run row's values as they are made (:meth:`twin.loop.ClosedLoop.step`).
     """
     params = params or Params()
     scenario = scenario if scenario is not None else paper_scenario()
@@ -72,7 +72,7 @@ def run_hil(link: Link, journal_path: str | Path, params: Params | None = None, 
     journal.event("open", port=getattr(link, "path", ""), mode=mode, hil=True)
     fw = FirmwareInLoop(jlink, params, mode=mode, timeout_s=timeout_s,
                         hold_periods=hold_periods)
-    values: list[tuple[float | int, ...]] = []
+    values: list[np.void] = []
     fault: str | None = None
     fell = False
     start = time.perf_counter()
@@ -81,7 +81,7 @@ def run_hil(link: Link, journal_path: str | Path, params: Params | None = None, 
         loop = ClosedLoop(params, controller=fw, sensors="gy86", seed=seed,
                           scenario=scenario)
         for _ in range(round(seconds * 1e6 / params.timing.control_dt_us)):
-            values.append(loop.step_values())
+            values.append(loop.step())
             if on_row is not None:
                 on_row(values[-1])
             if loop.fell:

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from telemetry.replay.align import contiguous_segments
-from telemetry.replay.plant import _lpf_states, reference_states
+from telemetry.replay.plant import reference_states
 from twin import runlog
 from twin.params import Params
 
@@ -93,6 +93,16 @@ def detect_fall(x: np.ndarray, params: Params) -> tuple[int, str] | None:
     return k, ("roll" if angles[k, 0] >= angles[k, 1] else "pitch")
 
 
+def duty_at_period_starts(duty: np.ndarray, params: Params) -> np.ndarray:
+    """The motor laws' filtered duty (N, 2) at the start of each control period, from rest:
+    the twin's own actuator low-pass (:meth:`twin.motor.Actuator.held_duty_response`)."""
+    from twin.motor import Actuator
+
+    per_step = Actuator(params).held_duty_response(duty)
+    n = params.timing.substeps
+    return np.vstack([np.zeros((1, 2)), per_step[n - 1 :: n][:-1]])
+
+
 def rate_residuals(x: np.ndarray, duty: np.ndarray, params: Params
                    ) -> tuple[np.ndarray, np.ndarray]:
     """One-step residuals of the roll and pitch rates against the linear model (module
@@ -109,7 +119,7 @@ def rate_residuals(x: np.ndarray, duty: np.ndarray, params: Params
     u = np.clip(np.nan_to_num(duty), -1.0, 1.0)
     # the reaction wheel motor sees its duty through the eq. 1 low-pass: over each
     # period, the mean of the filter's output at both ends
-    filtered = _lpf_states(u[:, 0], params)
+    filtered = duty_at_period_starts(u, params)[:, 0]
     u[:-1, 0] = 0.5 * (filtered[:-1] + filtered[1:])
     pred = x[:-1] @ model.Phi.T + u[:-1] @ model.Gamma.T
     r = (x[1:] - pred)[:, _RATES]

@@ -224,7 +224,7 @@ def run_robot(robot: dict[str, float], seconds: float, seed: int,
         cal = loop.estimator.calibration()
         rows = []
         for k in range(round(seconds / dt)):
-            rows.append(loop.step_values())
+            rows.append(loop.step())
             if stopped[0]:
                 fell_at = k * dt
                 break
