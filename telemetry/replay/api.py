@@ -153,7 +153,8 @@ def prepare(log: ReplayLog, params: Params, mode: str = "plant") -> Prepared:
 def replay(log: ReplayLog, mode: str, params: Params | None = None,
            thresholds: Thresholds | None = None, *, apply_lag: bool = False,
            max_windows: int | None = None, controller: str = "lqr",
-           start_s: float | None = None, end_s: float | None = None) -> ReplayResult:
+           start_s: float | None = None, end_s: float | None = None,
+           reference: str = "auto") -> ReplayResult:
     """Replay ``log`` against the twin built from ``params`` (module docstring).
 
     Parameters
@@ -166,6 +167,10 @@ def replay(log: ReplayLog, mode: str, params: Params | None = None,
         Estimator and closed-loop modes: the twin's controller by name.
     start_s, end_s
         Replay only the rows in this time range (:func:`time_range`).
+    reference
+        Plant mode: the state to restart from and score against, one of
+        :data:`telemetry.replay.reference.REFERENCES` (``"auto"``: the log's true state,
+        else the smoothed state rebuilt from the raw readings).
 
     Raises
     ------
@@ -208,6 +213,7 @@ def replay(log: ReplayLog, mode: str, params: Params | None = None,
     extra: dict[str, object] = {}
     if mode == "plant":
         from telemetry.replay import plantmode
+        from telemetry.replay.reference import ReferenceUnavailable
 
         delay = lag.lag_us if apply_lag and math.isfinite(lag.lag_us) and lag.lag_us > 0 else 0.0
         if delay:
@@ -216,8 +222,9 @@ def replay(log: ReplayLog, mode: str, params: Params | None = None,
             m, table, n, pred = plantmode.run(rows, params, thresholds, t_s, delay_us=delay,
                                               max_windows=max_windows,
                                               calibration=prep.rebuilt.calibration,
-                                              rebuilt=prep.rebuilt, events=found)
-        except plantmode.NoWindows as exc:
+                                              rebuilt=prep.rebuilt, events=found,
+                                              reference=reference)
+        except (plantmode.NoWindows, ReferenceUnavailable) as exc:
             raise ReplayError(str(exc)) from None
         extra["prediction"] = pred
     elif mode == "estimator":

@@ -68,7 +68,7 @@ class SmootherSettings:
         last physics step and the read).
     """
 
-    disturbance_walk: float = 5.0
+    disturbance_walk: float = 1.0
     accel_variance_scale: float = 1.5
 
 

@@ -56,7 +56,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
             warnings.simplefilter("ignore", RuntimeWarning)
             result = replay(log, args.mode, params, thresholds=thresholds,
                             apply_lag=args.apply_lag, max_windows=args.max_windows,
-                            controller=args.controller, start_s=args.start, end_s=args.end)
+                            controller=args.controller, start_s=args.start, end_s=args.end,
+                            reference=args.reference)
     except ReplayError as exc:
         raise CliError(str(exc)) from None
     result.write_report(args.out)
@@ -112,6 +113,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
 def add_commands(sub: Any) -> None:
     """Register ``replay`` and ``fit`` on the ``telemetry`` subparsers."""
     from telemetry.fit import DEFAULT_FREE
+    from telemetry.replay.reference import REFERENCES
     from telemetry.replay.result import MODES
 
     rp = sub.add_parser("replay", help="replay a log against the twin and compare")
@@ -131,6 +133,9 @@ def add_commands(sub: Any) -> None:
                     help="replay from S seconds after the log's first row")
     rp.add_argument("--end", type=float, default=None, metavar="S",
                     help="replay up to S seconds after the log's first row")
+    rp.add_argument("--reference", choices=REFERENCES, default="auto",
+                    help="plant: state to restart from and score against (auto: the true "
+                    "state, else the smoothed one)")
     rp.add_argument("--json", action="store_true", help="print the result as one JSON object")
     rp.set_defaults(func=cmd_replay)
 

@@ -61,7 +61,8 @@ class PlantPrediction:
     reference
         Logged state at the same rows, (W, H + 1, 6).
     reference_kind
-        ``"true"`` or ``"est"``: which logged state the twin starts from and is scored on.
+        ``"true"``, ``"smoothed"``, ``"measured"`` or ``"est"``: which state the twin
+        starts from and is scored on.
     torques
         Mean twin motor torques over each period [N m], (W, H, 2).
     skipped
@@ -138,10 +139,15 @@ def _filter_history(duty: np.ndarray, segments: list[slice], actuator: Actuator
     return out
 
 
-def window_starts(rows: np.ndarray, params: Params, steps: int, stride: int
+def window_starts(rows: np.ndarray, params: Params, steps: int, stride: int,
+                  reference: tuple[np.ndarray, str] | None = None
                   ) -> tuple[np.ndarray, dict[str, int]]:
-    """Window start rows: inside one contiguous segment, with finite states and duties."""
-    x, _ = reference_states(rows, params)
+    """Window start rows: inside one contiguous segment, with finite states and duties.
+
+    ``reference``: the (n, 6) states and their kind to use instead of
+    :func:`reference_states` (e.g. the smoothed state, :mod:`telemetry.replay.reference`).
+    """
+    x, _ = reference if reference is not None else reference_states(rows, params)
     finite = np.all(np.isfinite(x), axis=1) & np.isfinite(rows["duty_rw"]) & np.isfinite(
         rows["duty_wheel"])
     starts: list[int] = []
@@ -161,7 +167,8 @@ def window_starts(rows: np.ndarray, params: Params, steps: int, stride: int
 
 def predict(rows: np.ndarray, params: Params, *, horizon_ms: int = max(HORIZONS_MS),
             stride: int | None = None, max_windows: int | None = None,
-            delay_us: float = 0.0, sim: Simulation | None = None) -> PlantPrediction:
+            delay_us: float = 0.0, sim: Simulation | None = None,
+            reference: tuple[np.ndarray, str] | None = None) -> PlantPrediction:
     """Run the k-step-ahead plant replay (module docstring).
 
     Parameters
@@ -180,28 +187,33 @@ def predict(rows: np.ndarray, params: Params, *, horizon_ms: int = max(HORIZONS_
         Extra command-to-motion delay applied to the logged duties [µs].
     sim
         A simulation built from ``params`` to reuse (it is reset per window).
+    reference
+        States (n, 6) and their kind to restart from and score against, instead of
+        :func:`reference_states`.
     """
     dt_us = params.timing.control_dt_us
     steps = max(1, round(horizon_ms * 1000 / dt_us))
     stride = stride or steps
-    starts, skipped = window_starts(rows, params, steps, stride)
+    starts, skipped = window_starts(rows, params, steps, stride, reference)
     if max_windows is not None and len(starts) > max_windows:
         pick = np.linspace(0, len(starts) - 1, max_windows).round().astype(int)
         skipped["thinned"] = len(starts) - max_windows
         starts = starts[np.unique(pick)]
     return predict_windows(rows, params, starts, steps, delay_us=delay_us, sim=sim,
-                           skipped=skipped)
+                           skipped=skipped, reference=reference)
 
 
 def predict_windows(rows: np.ndarray, params: Params, starts: np.ndarray, steps: int, *,
                     delay_us: float = 0.0, sim: Simulation | None = None,
-                    skipped: dict[str, int] | None = None) -> PlantPrediction:
-    """Plant prediction of ``steps`` control periods from each row in ``starts``."""
+                    skipped: dict[str, int] | None = None,
+                    reference: tuple[np.ndarray, str] | None = None) -> PlantPrediction:
+    """Plant prediction of ``steps`` control periods from each row in ``starts``
+    (``reference`` as in :func:`predict`)."""
     import time
 
     skipped = dict(skipped or {})
     dt_us = params.timing.control_dt_us
-    x_ref, kind = reference_states(rows, params)
+    x_ref, kind = reference if reference is not None else reference_states(rows, params)
     duty = np.clip(np.column_stack([rows["duty_rw"], rows["duty_wheel"]]), -1.0, 1.0)
     actuator = Actuator(params)
     n_sub = actuator.substeps

@@ -11,6 +11,7 @@ from telemetry.replay.calibration import Calibration
 from telemetry.replay.events import Events
 from telemetry.replay.metrics import Metric, Thresholds, error_stats
 from telemetry.replay.rebuild import Rebuilt
+from telemetry.replay.reference import reference_metrics, replay_reference
 from twin import runlog
 from twin.params import Params
 
@@ -41,8 +42,8 @@ def plant_metrics(pred: plant.PlantPrediction, thresholds: Thresholds,
 
 
 def aligned_table(rows: np.ndarray, pred: plant.PlantPrediction, t_s: np.ndarray,
-                  params: Params, readings: tuple[np.ndarray, np.ndarray] | None = None
-                  ) -> dict[str, np.ndarray]:
+                  params: Params, readings: tuple[np.ndarray, np.ndarray] | None = None,
+                  x_ref: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """One row per log row: ``real.*`` logged, ``twin.*`` the window's prediction.
 
     ``window`` is the window a row's twin values come from (-1: none) and ``k_steps``
@@ -50,9 +51,11 @@ def aligned_table(rows: np.ndarray, pred: plant.PlantPrediction, t_s: np.ndarray
     the logged (n, 4) and twin (W, H + 1, 4) sensor readings of
     :func:`telemetry.replay.sensorcmp.sensor_metrics`, add ``real.``/``twin.`` columns
     ``gyro_x``, ``gyro_y`` [counts] and ``enc_rw``, ``enc_wheel`` [count increments].
+    ``x_ref``: the ``real.*`` states (default :func:`telemetry.replay.plant.reference_states`).
     """
     n = len(rows)
-    x_ref, _ = plant.reference_states(rows, params)
+    if x_ref is None:
+        x_ref, _ = plant.reference_states(rows, params)
     table: dict[str, np.ndarray] = {"t_s": t_s, "t_us": rows["t_us"].astype(np.int64),
                                     "seq": rows["seq"].astype(np.int64)}
     for j, s in enumerate(runlog.STATE_NAMES):
@@ -124,29 +127,34 @@ def window_kinds(pred: plant.PlantPrediction, events: Events, n_rows: int
 def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarray, *,
         delay_us: float = 0.0, max_windows: int | None = None, stride: int | None = None,
         calibration: Calibration | None = None, rebuilt: Rebuilt | None = None,
-        events: Events | None = None
+        events: Events | None = None, reference: str = "auto"
         ) -> tuple[list[Metric], dict[str, np.ndarray], list[str], plant.PlantPrediction]:
     """Plant replay of a whole log: metrics, aligned table, notes, the raw prediction.
 
     ``calibration``: the log's level calibration, removed from the logged gyro counts in
-    the sensor comparison (:mod:`telemetry.replay.sensorcmp`). ``rebuilt``: what
-    :func:`telemetry.replay.rebuild.rebuild` did to ``rows`` (for the reason when no
-    window can be formed). ``events``: windows that span a disturbance are scored apart
-    (:data:`DISTURBED_PREFIX`), windows that reach the fall are left out of every metric.
+    the sensor comparison (:mod:`telemetry.replay.sensorcmp`) and from the readings the
+    reference smoother uses. ``rebuilt``: what :func:`telemetry.replay.rebuild.rebuild`
+    did to ``rows`` (for the reason when no window can be formed). ``events``: windows
+    that span a disturbance are scored apart (:data:`DISTURBED_PREFIX`), windows that
+    reach the fall are left out of every metric. ``reference``: the state to restart
+    from and score against (:func:`telemetry.replay.reference.replay_reference`;
+    ``"auto"``: the true state, else the smoothed one).
 
     Raises
     ------
     NoWindows
         Not one window: the message names the short segments or the non-finite column.
+    telemetry.replay.reference.ReferenceUnavailable
+        A forced ``reference`` the log cannot give.
     """
+    ref = replay_reference(rows, params, reference, calibration)
     full = plant.predict(rows, params, delay_us=delay_us, max_windows=max_windows,
-                         stride=stride)
+                         stride=stride, reference=(ref.states, ref.kind))
     if not len(full.starts):
         from telemetry.replay.rebuild import logged_columns
 
         rb = rebuilt if rebuilt is not None else Rebuilt(rows, logged_columns(rows))
-        x_ref, _ = plant.reference_states(rows, params)
-        raise NoWindows(checks.no_window_problem(rows, params, x_ref,
+        raise NoWindows(checks.no_window_problem(rows, params, ref.states,
                                                  full.predicted.shape[1] - 1, rb))
     pred, pred_disturbed = full, None
     event_notes: list[str] = []
@@ -170,15 +178,24 @@ def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarra
         notes.append("plant: the log has no true state and no encoder resolution; the "
                      "twin restarts from and is scored on the onboard estimate, whose own "
                      "error and lag are in the metrics")
+    elif pred.reference_kind == "smoothed":
+        notes.append("plant: the reference is the smoothed state (an RTS smoother on the "
+                     "twin's linearized model over the raw gyro, accelerometer and encoder "
+                     "readings, with the logged duties as inputs; docs/replay.md)")
     elif pred.reference_kind == "measured":
         notes.append("plant: no true state in the log; the reference is rebuilt from the "
                      "measurements (central-difference encoder speeds, estimated angles "
                      "and rates)")
     notes += event_notes
-    if pred.reference_kind != "true":
+    if pred.reference_kind == "smoothed":
+        thresholds = thresholds.smoothed_profile()
+    elif pred.reference_kind != "true":
         thresholds = thresholds.measured_profile()
     metrics = plant_metrics(pred, thresholds)
     metrics.append(thresholds.metric("plant.windows", float(len(pred.starts)), "-"))
+    metrics += [thresholds.metric(*m) for m in reference_metrics(rows, ref)]
+    if ref.note:
+        notes.append(ref.note)
     readings = None
     if _has_readings(rows):
         sm, logged, twin = sensorcmp.sensor_metrics(rows, pred, params, thresholds,
@@ -197,7 +214,7 @@ def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarra
                      + (f"corrected by the zero-rate offsets ({calibration.source})"
                            if calibration is not None
                         else "uncorrected (no calibration known: offsets show as bias)"))
-    return metrics, aligned_table(rows, pred, t_s, params, readings), notes, pred
+    return metrics, aligned_table(rows, pred, t_s, params, readings, ref.states), notes, pred
 
 
 def _disturbed(m: Metric, thresholds: Thresholds) -> Metric:

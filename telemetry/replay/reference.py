@@ -9,8 +9,10 @@ own linearized model with the logged duties as known inputs
 (:mod:`telemetry.replay.axismodel`). Each contiguous segment of the log (no time step
 other than the control period, finite duties) is smoothed on its own.
 
-:func:`smooth_reference` returns the rebuilt states; :func:`estimate_metrics` reports
-how far the onboard estimate is from them (``reference.est_vs_smoothed.*``).
+:func:`smooth_reference` returns the rebuilt states; :func:`replay_reference` picks plant
+replay's reference (the true state, the smoothed one, or the older rebuilds) and
+:func:`reference_metrics` reports how far the onboard estimate is from the smoothed
+state (``reference.est_vs_smoothed.*``).
 """
 
 from __future__ import annotations
@@ -19,11 +21,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 
 from telemetry.replay.align import contiguous_segments
 from telemetry.replay.axismodel import AXES, AxisModel, SmootherSettings, axis_model
 from telemetry.replay.calibration import Calibration
-from telemetry.replay.rts import rts_smooth
+from telemetry.replay.rts import Smoothed, rts_smooth
 from twin import runlog
 from twin.imu import body_si_per_count
 from twin.kinematics import tilt_from_specific_force
@@ -31,7 +34,6 @@ from twin.params import Params
 
 _AXIS_STATES = {"roll": ("rw_speed", "roll", "roll_rate"),
                 "pitch": ("wheel_speed", "pitch", "pitch_rate")}
-_GYRO = {"roll": 0, "pitch": 1}
 _ENCODER = {"roll": ("enc_rw", "rw_counts_per_rev"), "pitch": ("enc_wheel",
                                                                 "wheel_counts_per_rev")}
 
@@ -118,37 +120,77 @@ def smooth_reference(rows: np.ndarray, params: Params,
     if not np.any(usable):
         raise ReferenceUnavailable("the log has no finite duties to drive the smoother")
     segments = _segments(rows["t_us"], usable, params.timing.control_dt_us)
+    models = [axis_model(params, axis, calibrated=calibration is not None,
+                         settings=settings) for axis in AXES]
+    system = _BlockSystem(models)
+    z = np.column_stack([_measurements(rows, params, axis, rates, tilt) for axis in AXES])
+    u = np.where(usable[:, None], duty, 0.0)
+    y = np.column_stack([_duty_filter(u[:, i], m.keep) for i, m in enumerate(models)])
+    x = np.full((n, system.dim), np.nan)
+    sd = np.full((n, system.dim), np.nan)
+    for seg in segments:
+        before = u[seg.start - 1] if seg.start > 0 else np.zeros(2)
+        out = system.smooth(z[seg], u[seg], y[seg], before)
+        x[seg], sd[seg] = out.x, out.std
+    cols = [system.column(axis, s) for axis in AXES for s in _AXIS_STATES[axis]]
+    order = [runlog.STATE_NAMES.index(s) for axis in AXES for s in _AXIS_STATES[axis]]
     states = np.full((n, 6), np.nan)
     std = np.full((n, 6), np.nan)
-    bias = np.full((n, 2), np.nan)
-    level = np.full((n, 2), np.nan)
-    dist = np.full((n, 3), np.nan)
-    dist_cols = {"d_roll": 0, "d_wheel": 1, "d_pitch": 2}
-    for i, axis in enumerate(AXES):
-        model = axis_model(params, axis, calibrated=calibration is not None,
-                           settings=settings)
-        col, cpr_name = _ENCODER[axis]
-        cpr = getattr(params.encoders, cpr_name)
-        enc = (rows[col].astype(np.int64).astype(float) + 0.5) * (2.0 * math.pi / cpr)
-        u = duty[:, i]
-        y = _duty_filter(np.where(usable, u, 0.0), model.keep)
-        z = np.column_stack([enc, rates[:, _GYRO[axis]], tilt[:, i]])
-        for seg in segments:
-            out = _smooth_segment(model, z[seg], u[seg], y[seg],
-                                  u[seg.start - 1] if seg.start > 0 and usable[seg.start - 1]
-                                  else 0.0)
-            for j, name in enumerate(_AXIS_STATES[axis]):
-                k = runlog.STATE_NAMES.index(name)
-                states[seg, k] = out.x[:, model.index(name)]
-                std[seg, k] = out.std[:, model.index(name)]
-            bias[seg, i] = out.x[:, model.index("gyro_bias")]
-            level[seg, i] = out.x[:, model.index("level_offset")]
-            for name, c in dist_cols.items():
-                if name in model.states:
-                    dist[seg, c] = out.x[:, model.index(name)]
-            del j
-    return SmoothedReference(states, std, bias, level, dist, tuple(segments),
-                             calibration is not None)
+    states[:, order], std[:, order] = x[:, cols], sd[:, cols]
+    pick = lambda names: x[:, [system.column(a, s) for a, s in names]]  # noqa: E731
+    return SmoothedReference(
+        states, std,
+        pick([("roll", "gyro_bias"), ("pitch", "gyro_bias")]),
+        pick([("roll", "level_offset"), ("pitch", "level_offset")]),
+        pick([("roll", "d_roll"), ("pitch", "d_wheel"), ("pitch", "d_pitch")]),
+        tuple(segments), calibration is not None)
+
+
+def _measurements(rows: np.ndarray, params: Params, axis: str, rates: np.ndarray,
+                  tilt: np.ndarray) -> np.ndarray:
+    """(n, 3) encoder angle [rad], calibrated gyro rate [rad/s], accelerometer tilt [rad]
+    of one axis (the order of :data:`telemetry.replay.axismodel.MEASUREMENTS`)."""
+    col, cpr_name = _ENCODER[axis]
+    cpr = getattr(params.encoders, cpr_name)
+    # a count c means an angle in [c, c + 1) counts (twin.encoders.encoder_count)
+    enc = (rows[col].astype(np.int64).astype(float) + 0.5) * (2.0 * math.pi / cpr)
+    i = AXES.index(axis)
+    return np.column_stack([enc, rates[:, i], tilt[:, i]])
+
+
+class _BlockSystem:
+    """Both axes' models as one block-diagonal system (they never couple), so each
+    smoother step is one set of small matrix products instead of two."""
+
+    def __init__(self, models: list[AxisModel]) -> None:
+        self.models = models
+        self.F = scipy.linalg.block_diag(*[m.F for m in models])
+        self.Q = scipy.linalg.block_diag(*[m.Q for m in models])
+        self.H = scipy.linalg.block_diag(*[m.H for m in models])
+        self.R = scipy.linalg.block_diag(*[m.R for m in models])
+        self.P0 = scipy.linalg.block_diag(*[m.P0 for m in models])
+        self.x0 = np.concatenate([m.x0 for m in models])
+        self.offsets = np.cumsum([0] + [len(m.states) for m in models])
+        self.dim = int(self.offsets[-1])
+
+    def column(self, axis: str, state: str) -> int:
+        """Position of an axis's state in the combined state."""
+        i = AXES.index(axis)
+        return int(self.offsets[i]) + self.models[i].index(state)
+
+    def smooth(self, z: np.ndarray, u: np.ndarray, y: np.ndarray, u_before: np.ndarray
+               ) -> Smoothed:
+        """One segment: duties ``u`` (n, 2), filter outputs ``y`` (n, 2), the duties of
+        the row before (the sensors' first reading sees them); prior from row 0."""
+        u_prev = np.vstack([u_before, u[:-1]])
+        c = np.column_stack([np.outer(u[:, i], m.G_u) + np.outer(y[:, i], m.G_y)
+                             for i, m in enumerate(self.models)])
+        e = np.column_stack([np.outer(y[:, i], m.D_y) + np.outer(u_prev[:, i], m.D_u)
+                             for i, m in enumerate(self.models)])
+        x0 = self.x0.copy()
+        for i, axis in enumerate(AXES):
+            x0[self.column(axis, "enc_angle")] = z[0, 3 * i]
+        return rts_smooth(self.F, self.Q, self.H, self.R, z, x0, self.P0, c, e)
 
 
 def _segments(t_us: np.ndarray, usable: np.ndarray, dt_us: int) -> list[slice]:
@@ -171,28 +213,115 @@ def _duty_filter(u: np.ndarray, keep: float) -> np.ndarray:
     return y
 
 
-def _smooth_segment(model: AxisModel, z: np.ndarray, u: np.ndarray, y: np.ndarray,
-                    u_before: float):
-    """One axis over one segment: inputs into the additive terms, prior from row 0."""
-    c = np.outer(u, model.G_u) + np.outer(y, model.G_y)
-    u_prev = np.concatenate([[u_before], u[:-1]])
-    e = np.outer(y, model.D_y) + np.outer(u_prev, model.D_u)
-    x0 = model.x0.copy()
-    x0[model.index("enc_angle")] = z[0, 0]
-    return rts_smooth(model.F, model.Q, model.H, model.R, z, x0, model.P0, c, e)
+REFERENCES: tuple[str, ...] = ("auto", "true", "smoothed", "measured", "est")
+"""Reference states plant replay can restart from and score against (:func:`replay_reference`)."""
 
 
-def estimate_metrics(rows: np.ndarray, ref: SmoothedReference) -> dict[str, dict[str, float]]:
-    """RMS and max |onboard estimate − smoothed| per state, over the smoothed rows.
+@dataclass(frozen=True)
+class ReplayReference:
+    """The state a replay restarts from and scores against, and the smoothed state.
 
-    Returns ``{state: {"rms": ..., "max": ...}}`` in SI units; states without a finite
-    logged estimate are left out.
+    Attributes
+    ----------
+    states
+        (n, 6) reference states, :data:`twin.runlog.STATE_NAMES` order.
+    kind
+        ``"true"``, ``"smoothed"``, ``"measured"`` or ``"est"``.
+    smoothed
+        The smoothed state when the log has readings to smooth (also when it is not the
+        reference), else None.
+    note
+        Why the smoother could not run, if it could not; else None.
     """
-    est = runlog.states(rows, "est").astype(float)
+
+    states: np.ndarray
+    kind: str
+    smoothed: SmoothedReference | None
+    note: str | None = None
+
+
+def replay_reference(rows: np.ndarray, params: Params, choice: str = "auto",
+                     calibration: Calibration | None = None,
+                     settings: SmootherSettings | None = None) -> ReplayReference:
+    """Pick the plant replay's reference state.
+
+    ``choice``: ``"auto"`` (default) the log's true state when it has one, else the
+    smoothed state (:func:`smooth_reference`) when it has raw readings, else what
+    :func:`telemetry.replay.plant.reference_states` rebuilds (``"measured"``: encoder
+    central differences and the onboard estimate; or ``"est"``). ``"true"``,
+    ``"smoothed"``, ``"measured"`` (ignoring a true state) and ``"est"`` (the onboard
+    estimate as logged) force one.
+
+    Raises
+    ------
+    ReferenceUnavailable
+        An unknown choice, or a forced reference the log cannot give.
+    """
+    from telemetry.replay.plant import reference_states
+
+    if choice not in REFERENCES:
+        raise ReferenceUnavailable(f"reference: expected one of {', '.join(REFERENCES)}, "
+                                   f"got {choice!r}")
+    smoothed, note = None, None
+    if has_readings(rows):
+        try:
+            smoothed = smooth_reference(rows, params, calibration, settings)
+        except (ReferenceUnavailable, np.linalg.LinAlgError) as exc:
+            note = f"smoother: {exc}"
+    true = runlog.states(rows, "true")
+    has_truth = bool(len(true)) and bool(np.all(np.isfinite(true)))
+    if choice == "true" or (choice == "auto" and has_truth):
+        if not has_truth:
+            raise ReferenceUnavailable("reference true: the log has no true state")
+        return ReplayReference(true, "true", smoothed, note)
+    if choice == "smoothed" or (choice == "auto" and smoothed is not None):
+        if smoothed is None:
+            raise ReferenceUnavailable("reference smoothed: " + (
+                note or "the log has no raw IMU readings to smooth"))
+        return ReplayReference(smoothed.states, "smoothed", smoothed, note)
+    if choice == "est":
+        return ReplayReference(runlog.states(rows, "est").astype(float), "est", smoothed, note)
+    x, kind = reference_states(_without_truth(rows), params)
+    return ReplayReference(x, kind, smoothed, note)
+
+
+def _without_truth(rows: np.ndarray) -> np.ndarray:
+    """A copy of the table with the true state NaN (as a field log has it)."""
+    out = rows.copy()
+    for s in runlog.STATE_NAMES:
+        out[f"true_{s}"] = np.nan
+    return out
+
+
+def reference_metrics(rows: np.ndarray, ref: ReplayReference
+                      ) -> list[tuple[str, float, str]]:
+    """``(name, value, unit)`` of how far the onboard estimate (and, in a log with a
+    true state, the smoothed state) is from the smoothed state (the truth):
+    ``reference.est_vs_smoothed.<state>.{rms,max}`` and
+    ``reference.smoothed_vs_true.<state>.{rms,max}``, SI units. Empty without a smoothed
+    state."""
+    if ref.smoothed is None:
+        return []
+    out: list[tuple[str, float, str]] = []
+    pairs = [("est_vs_smoothed", runlog.states(rows, "est").astype(float))]
+    true = runlog.states(rows, "true")
+    if np.all(np.isfinite(true)):
+        pairs.append(("smoothed_vs_true", true))
+    for label, other in pairs:
+        for name, stats in _differences(other - ref.smoothed.states).items():
+            unit = "rad" if name in ("roll", "pitch") else "rad/s"
+            for stat, value in stats.items():
+                out.append((f"reference.{label}.{name}.{stat}", value, unit))
+    return out
+
+
+def _differences(d: np.ndarray) -> dict[str, dict[str, float]]:
+    """RMS and max |d| per state column over its finite rows (states without any left
+    out)."""
     out: dict[str, dict[str, float]] = {}
     for j, name in enumerate(runlog.STATE_NAMES):
-        d = est[:, j] - ref.states[:, j]
-        d = d[np.isfinite(d)]
-        if len(d):
-            out[name] = {"rms": float(np.sqrt(np.mean(d * d))), "max": float(np.max(np.abs(d)))}
+        col = d[:, j][np.isfinite(d[:, j])]
+        if len(col):
+            out[name] = {"rms": float(np.sqrt(np.mean(col * col))),
+                         "max": float(np.max(np.abs(col)))}
     return out

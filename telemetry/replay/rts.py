@@ -9,11 +9,11 @@ The model is time-invariant with known additive terms per step::
 their direct effect on the measurements (``D u[k]``). A NaN in ``z[k]`` means that
 measurement is missing at step k (its row and column of H and R are left out).
 
-Forward pass (filterpy's ``predict`` and ``update`` with the Joseph form), then the RTS
-backward pass; :func:`rts_smooth` returns both. ``filterpy.kalman.rts_smoother`` has no
-input terms (it predicts with ``F x`` alone), so it is the reference only for records
-without inputs (``tests/telemetry/test_rts.py`` checks both against it, and inputs by
-superposition).
+Forward pass (filterpy's ``predict`` and ``update``; the covariance update in the short
+form ``(I − K H) P``, symmetrized), then the RTS backward pass; :func:`rts_smooth`
+returns both. ``filterpy.kalman.rts_smoother`` has no input terms (it predicts with
+``F x`` alone), so it is the reference only for records without inputs
+(``tests/telemetry/test_rts.py`` checks against it, and the inputs by superposition).
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg.lapack import dposv
 
 
 @dataclass(frozen=True)
@@ -81,15 +82,15 @@ def rts_smooth(F: np.ndarray, Q: np.ndarray, H: np.ndarray, R: np.ndarray,
     Pf = np.zeros((n, dim_x, dim_x))
     xp = np.zeros((n, dim_x))
     Pp = np.zeros((n, dim_x, dim_x))
-    eye = np.eye(dim_x)
     seen = np.isfinite(z)
     full = np.all(seen, axis=1)
+    Ft = F.T
     x, P = np.asarray(x0, dtype=float), np.asarray(P0, dtype=float)
     for k in range(n):
         if k:
             # x = F x + c ; P = F P Fᵀ + Q
-            x = F @ xf[k - 1] + c[k - 1]
-            P = F @ Pf[k - 1] @ F.T + Q
+            x = F @ x + c[k - 1]
+            P = F @ P @ Ft + Q
         xp[k], Pp[k] = x, P
         if full[k]:
             h, r, zk = H, R, z[k] - e[k]
@@ -97,21 +98,38 @@ def rts_smooth(F: np.ndarray, Q: np.ndarray, H: np.ndarray, R: np.ndarray,
             m = seen[k]
             h, r, zk = H[m], R[np.ix_(m, m)], z[k, m] - e[k, m]
         if len(zk):
-            # y = z - H x ; S = H P Hᵀ + R ; K = P Hᵀ S⁻¹
+            # y = z - H x ; S = H P Hᵀ + R ; K = P Hᵀ S⁻¹ (Cholesky solve, S is SPD)
             y = zk - h @ x
             PHt = P @ h.T
-            S = h @ PHt + r
-            K = np.linalg.solve(S, PHt.T).T
-            # x = x + K y ; P = (I - K H) P (I - K H)ᵀ + K R Kᵀ (Joseph form)
+            K = _spd_solve(h @ PHt + r, PHt.T).T
+            # x = x + K y ; P = (I - K H) P, symmetrized against round-off
             x = x + K @ y
-            I_KH = eye - K @ h
-            P = I_KH @ P @ I_KH.T + K @ r @ K.T
+            P = P - K @ PHt.T
+            P = 0.5 * (P + P.T)
         xf[k], Pf[k] = x, P
     xs, Ps = xf.copy(), Pf.copy()
-    for k in range(n - 2, -1, -1):
-        # C = P_k Fᵀ P⁻_{k+1}⁻¹ ; x_k = x_k + C (xs_{k+1} - x⁻_{k+1}) ;
-        # P_k = P_k + C (Ps_{k+1} - P⁻_{k+1}) Cᵀ
-        C = np.linalg.solve(Pp[k + 1], F @ Pf[k]).T
-        xs[k] = xf[k] + C @ (xs[k + 1] - xp[k + 1])
-        Ps[k] = Pf[k] + C @ (Ps[k + 1] - Pp[k + 1]) @ C.T
+    if n > 1:
+        # C_k = P_k Fᵀ P⁻_{k+1}⁻¹ for every k at once (covariances only, no data)
+        C = np.linalg.solve(Pp[1:], F @ Pf[:-1]).transpose(0, 2, 1)
+        for k in range(n - 2, -1, -1):
+            # x_k = x_k + C (xs_{k+1} - x⁻_{k+1}) ; P_k = P_k + C (Ps_{k+1} - P⁻_{k+1}) Cᵀ
+            Ck = C[k]
+            xs[k] = xf[k] + Ck @ (xs[k + 1] - xp[k + 1])
+            Ps[k] = Pf[k] + Ck @ (Ps[k + 1] - Pp[k + 1]) @ Ck.T
     return Smoothed(xs, Ps, xf, Pf)
+
+
+def _spd_solve(S: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``S⁻¹ B`` for a symmetric positive definite S (LAPACK ``dposv``: a Cholesky
+    solve, without ``np.linalg.solve``'s per-call checks, which cost more than the
+    solve at these sizes).
+
+    Raises
+    ------
+    np.linalg.LinAlgError
+        S is not positive definite.
+    """
+    _, out, info = dposv(S, B)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"innovation covariance not positive definite ({info})")
+    return out

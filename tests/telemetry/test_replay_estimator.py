@@ -100,7 +100,8 @@ def test_cli_json_contract_on_example_log(tmp_path, capsys):
     assert doc["mode"] == "plant" and doc["passed"] is False
     assert isinstance(doc["lag_ms"], float)
     assert {"name", "value", "threshold", "passed"} <= set(doc["metrics"][0])
-    assert {"plant.rw_speed.h50ms.fit_pct", "plant.roll_rate.h50ms.fit_pct",
+    # the gates of the smoothed reference (telemetry/replay/metrics.py)
+    assert {"plant.roll.h50ms.fit_pct", "plant.roll_rate.h50ms.fit_pct",
             "plant.roll_rate.h100ms.fit_pct", "sensors.gyro_x.fit_pct"} <= set(doc["failed"])
     # the example's MCU clock runs 40 ppm fast (telemetry/replay/example.py)
     assert 0.0 < doc["drift_ppm"] < 80.0
