@@ -77,20 +77,20 @@ in docs/replay.md."""
 SMOOTHED_PLANT_THRESHOLDS: dict[str, float | bool] = {
     "plant.*": False,
     "sensors.*": False,
-    "plant.roll.h50ms.fit_pct": 94.0,
+    "plant.roll.h50ms.fit_pct": 94.5,
     "plant.roll.h100ms.fit_pct": 90.0,
     "plant.roll.h200ms.fit_pct": 83.5,
     "plant.roll_rate.h50ms.fit_pct": 87.5,
     "plant.roll_rate.h100ms.fit_pct": 87.0,
     "plant.roll_rate.h200ms.fit_pct": 83.5,
-    "sensors.gyro_x.fit_pct": 83.0,
+    "sensors.gyro_x.fit_pct": 82.5,
 }
 """Plant defaults for logs without a true state whose reference is the smoothed state
 (:func:`telemetry.replay.reference.replay_reference`, the default for logs with raw
 readings). The same rule and journals as :data:`MEASURED_PLANT_THRESHOLDS`, by
 ``benchmarks/field_thresholds.py --reference smoothed`` (nominal min / perturbed max:
-roll h50 96.7 / 91.9, h100 95.3 / 85.5, h200 92.3 / 75.6; roll_rate h50 92.5 / 83.4,
-h100 93.7 / 80.9, h200 93.2 / 74.6; gyro_x 92.9 / 73.3 %). The smoother uses the nominal
+roll h50 96.9 / 92.2, h100 95.4 / 85.1, h200 92.5 / 75.0; roll_rate h50 92.9 / 82.9,
+h100 94.1 / 80.5, h200 93.3 / 74.3; gyro_x 93.0 / 72.8 %). The smoother uses the nominal
 model, so the reaction-wheel speed no longer separates (98.0 / 98.5 % at 50 ms): the
 reference follows the model there. Nominal seeds 11-20 all pass."""
 

@@ -114,7 +114,7 @@ def test_field_logs_nominal_passes_perturbed_fails(tmp_path):
     make_example(nominal, seed=11, perturbed=False)
     r = replay(load_log(nominal), "plant", NOMINAL)
     assert r.passed, [(m.name, m.value) for m in r.failed]
-    assert r.metric("sensors.gyro_x.fit_pct").threshold == 83.0
+    assert r.metric("sensors.gyro_x.fit_pct").threshold == 82.5
 
 
 @pytest.mark.parametrize("sensors, overrides", [
