@@ -18,6 +18,12 @@ speeds in deg/s), the mean and the worst over the seeds. Cases:
 * ``changed``: the example's changed robot (``telemetry.replay.example.PERTURBATION``:
   +15 % reaction-wheel inertia, 0.5° backlash, 2 °/s gyro-bias spread) released as in
   ``release``, smoothed with the nominal model (model error).
+
+With ``--plant`` also the plant replay's 50 ms prediction error *against the truth* in
+the ``release`` case when the twin restarts from the onboard estimate (``est``), the
+older rebuild (``measured``: encoder central differences and the estimate) or the
+smoothed state: RMS over the windows at the window start and 50 ms later, roll and
+pitch in deg.
 """
 
 from __future__ import annotations
@@ -31,10 +37,11 @@ from pathlib import Path
 
 import numpy as np
 
+from telemetry.replay import plant
 from telemetry.replay.axismodel import SmootherSettings
 from telemetry.replay.calibration import twin_calibration
 from telemetry.replay.example import PERTURBATION
-from telemetry.replay.reference import smooth_reference
+from telemetry.replay.reference import replay_reference, smooth_reference
 from twin import runlog
 from twin.loop import simulate
 from twin.params import Params
@@ -81,6 +88,28 @@ def run(seeds: int, seconds: float, settings: SmootherSettings) -> dict:
     return out
 
 
+def plant_vs_truth(seeds: int, seconds: float, settings: SmootherSettings) -> dict:
+    """50 ms plant prediction error against the truth per reference (module docstring)."""
+    params, scenario = cases()["release"]
+    steps = plant.horizon_steps((50,), params.timing.control_dt_us)[0]
+    errs: dict[str, dict[str, list[float]]] = {}
+    for seed in range(1, seeds + 1):
+        print(f"  plant seed {seed}", file=sys.stderr)
+        rows = simulate(params, seconds=seconds, seed=seed, scenario=scenario).rows
+        calibration = twin_calibration(params, seed)
+        true = runlog.states(rows, "true")
+        for choice in ("est", "measured", "smoothed"):
+            ref = replay_reference(rows, params, choice, calibration, settings)
+            pred = plant.predict(rows, params, reference=(ref.states, ref.kind))
+            for at, k in (("start", 0), ("h50ms", steps)):
+                e = pred.predicted[:, k] - true[pred.starts + k]
+                for s in ("roll", "pitch"):
+                    j = runlog.STATE_NAMES.index(s)
+                    errs.setdefault(choice, {}).setdefault(f"{s}.{at}", []).append(
+                        rms_deg(e[:, j]))
+    return {c: {k: float(np.mean(v)) for k, v in d.items()} for c, d in errs.items()}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=5)
@@ -89,10 +118,14 @@ def main() -> None:
     ap.add_argument("--disturbance-walk", type=float, default=default.disturbance_walk)
     ap.add_argument("--accel-variance-scale", type=float,
                     default=default.accel_variance_scale)
+    ap.add_argument("--plant", action="store_true",
+                    help="also the plant replay's prediction error against the truth")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
-    res = run(args.seeds, args.seconds,
-              SmootherSettings(args.disturbance_walk, args.accel_variance_scale))
+    settings = SmootherSettings(args.disturbance_walk, args.accel_variance_scale)
+    res = run(args.seeds, args.seconds, settings)
+    if args.plant:
+        res["plant_vs_truth"] = plant_vs_truth(args.seeds, args.seconds, settings)
     if args.json:
         print(json.dumps(res))
         return
@@ -105,6 +138,13 @@ def main() -> None:
             print(f"  {s:12s} {e['mean']:7.3f} ({e['max']:.3f}) -> "
                   f"{m['mean']:6.3f} ({m['max']:.3f})")
     print(f"smoother: {res['smoother_x_realtime']:.0f} x real time")
+    if args.plant:
+        print("plant replay, release case, RMS error against the truth (deg), mean over "
+              "seeds: window start / 50 ms")
+        for choice, d in res["plant_vs_truth"].items():
+            print(f"  restart from {choice:9s} roll {d['roll.start']:.3f} / "
+                  f"{d['roll.h50ms']:.3f}   pitch {d['pitch.start']:.3f} / "
+                  f"{d['pitch.h50ms']:.3f}")
 
 
 if __name__ == "__main__":
