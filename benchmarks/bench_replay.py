@@ -7,7 +7,10 @@ Logged seconds replayed per wall second. The plant figure counts the simulated s
 PyBullet world's construction and the sensor comparison's readings; the estimator figure
 is the twin's Kalman filter (with the run's level calibration applied) plus the
 controller on every logged row, once with the Kalman gain schedule to compute (as in a
-fresh process) and once with it known (``twin.kalman_schedule``).
+fresh process) and once with it known (``twin.kalman_schedule``). The field-log plant
+figure replays the same log with its true state removed, as a field log: the reference
+smoother (``telemetry.replay.reference``, timed alone as well) and then the same windows
+from the smoothed state.
 """
 
 from __future__ import annotations
@@ -16,9 +19,13 @@ import argparse
 import json
 import time
 
+import numpy as np
+
 from telemetry.replay import plant
 from telemetry.replay.calibration import twin_calibration
 from telemetry.replay.parity import replay_estimator
+from telemetry.replay.reference import replay_reference
+from twin import runlog
 from twin.kalman_schedule import SCHEDULES
 from twin.loop import simulate
 from twin.params import Params
@@ -43,11 +50,22 @@ def main() -> None:
     t0 = time.perf_counter()
     pred = plant.predict(rows, p)
     wall = time.perf_counter() - t0
+    field = rows.copy()
+    for s in runlog.STATE_NAMES:
+        field[f"true_{s}"] = np.nan
+    t0 = time.perf_counter()
+    ref = replay_reference(field, p, "auto", cal)
+    smooth_wall = time.perf_counter() - t0
+    pred_field = plant.predict(field, p, reference=(ref.states, ref.kind))
+    field_wall = time.perf_counter() - t0
+    assert ref.kind == "smoothed"
     out = {"log_seconds": logged, "estimator_x_realtime": est_rt["warm"],
            "estimator_cold_x_realtime": est_rt["cold"],
            "plant_x_realtime": pred.simulated_s / wall,
            "plant_x_realtime_sim_only": pred.simulated_s / pred.wall_s,
-           "plant_windows": len(pred.starts)}
+           "plant_windows": len(pred.starts),
+           "plant_field_x_realtime": pred_field.simulated_s / field_wall,
+           "smoother_x_realtime": logged / smooth_wall}
     if args.json:
         print(json.dumps(out))
     else:
@@ -56,6 +74,8 @@ def main() -> None:
         print(f"plant replay:     {out['plant_x_realtime']:6.1f} x real time "
               f"({len(pred.starts)} windows of 200 ms; "
               f"{out['plant_x_realtime_sim_only']:.1f} x excluding world construction)")
+        print(f"plant replay as a field log: {out['plant_field_x_realtime']:6.1f} x real time "
+              f"(smoothed reference; the smoother alone {out['smoother_x_realtime']:.0f} x)")
 
 
 if __name__ == "__main__":

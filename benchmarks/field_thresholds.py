@@ -68,12 +68,16 @@ def run(reference: str, nominal: list[int], perturbed: list[int], check: list[in
             table[name] = {"nominal_min": lo, "perturbed_max": hi, "threshold": threshold}
         gates = {k: v["threshold"] for k, v in table.items() if v["threshold"] is not None}
         failed = {}
+        check_min = dict.fromkeys(gates, math.inf)
         for s in check:
             log = load_log(journal(s, False))
             r = replay(log, "plant", Params(), Thresholds().with_overrides(
                 {"plant.*": False, "sensors.*": False, **gates}), reference=reference)
             failed[s] = [m.name for m in r.failed]
-    return {"reference": reference, "metrics": table, "gates": gates, "check_failed": failed}
+            for name in gates:
+                check_min[name] = min(check_min[name], r.metric(name).value)
+    return {"reference": reference, "metrics": table, "gates": gates, "check_failed": failed,
+            "check_min": check_min}
 
 
 def main() -> None:
@@ -93,6 +97,8 @@ def main() -> None:
     for name, d in res["metrics"].items():
         t = f">= {d['threshold']:g}" if d["threshold"] is not None else "-"
         print(f"  {name:34s} {d['nominal_min']:7.1f} / {d['perturbed_max']:7.1f}  {t}")
+    for name, lo in res["check_min"].items():
+        print(f"  check seeds' minimum {name}: {lo:.1f}")
     bad = {s: f for s, f in res["check_failed"].items() if f}
     print(f"check seeds: {len(res['check_failed']) - len(bad)} of "
           f"{len(res['check_failed'])} nominal journals pass" + (f"; failed {bad}" if bad else ""))

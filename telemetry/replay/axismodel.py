@@ -44,7 +44,7 @@ import numpy as np
 import scipy.linalg
 
 from twin.estimator import axis_noise
-from twin.model import UnicycleDynamics, derived_model
+from twin.model import LinearModel, UnicycleDynamics, derived_model
 from twin.params import Motor, Params
 from twin.runlog import STATE_NAMES
 
@@ -110,22 +110,29 @@ _RATE_OF_Q = {"rw": "rw_speed", "roll": "roll_rate", "wheel": "wheel_speed",
               "pitch": "pitch_rate"}
 
 
-def axis_model(params: Params, axis: str, *, calibrated: bool,
-               settings: SmootherSettings | None = None) -> AxisModel:
-    """The smoother's model of ``axis`` (``"roll"`` or ``"pitch"``) from ``params``.
+def axis_models(params: Params, *, calibrated: bool,
+                settings: SmootherSettings | None = None) -> dict[str, AxisModel]:
+    """Both axes' smoother models (:data:`AXES` order) from ``params``.
 
     ``calibrated``: the gyro and accelerometer readings have the log's level calibration
     removed, so the priors of b and ℓ are the calibration's own averaging error
     (``estimator.calibration_s`` of readings); otherwise the sensor's residual bias
     spread (``imu.gyro_bias_sigma``, ``imu.accel_bias_sigma``).
     """
-    if axis not in AXES:
-        raise ValueError(f"axis: expected one of {', '.join(AXES)}, got {axis!r}")
     settings = settings or SmootherSettings()
+    model = derived_model(params)
+    m_inv = np.linalg.inv(UnicycleDynamics(params).mass_matrix(np.zeros(4)))
+    return {axis: _axis_model(params, axis, model, m_inv, calibrated, settings)
+            for axis in AXES}
+
+
+def _axis_model(params: Params, axis: str, model: LinearModel, m_inv: np.ndarray,
+                calibrated: bool, settings: SmootherSettings) -> AxisModel:
+    """One axis's model; ``model`` the linearized twin, ``m_inv`` the inverse mass
+    matrix at upright (q = [θr, φ, θw, ψ])."""
     paper, pushed, j = _AXIS[axis]
     motor: Motor = params.motor_rw if axis == "roll" else params.motor_wheel
     imu, g, ts = params.imu, params.robot.gravity, params.timing.control_dt
-    model = derived_model(params)
     cols = [STATE_NAMES.index(s) for s in paper]
     speed, angle, rate = paper
     dist = tuple(f"d_{q}" for q in pushed)
@@ -146,7 +153,6 @@ def axis_model(params: Params, axis: str, *, calibrated: bool,
         b[ix["duty_filter"]] = motor.lpf_cutoff
     else:
         b[mech] = drive
-    m_inv = np.linalg.inv(UnicycleDynamics(params).mass_matrix(np.zeros(4)))
     for d, q in zip(dist, pushed, strict=True):
         for target in _Q_INDEX:
             state = _RATE_OF_Q[target]
@@ -231,15 +237,18 @@ def _read_lag(tau: float, ts: float) -> float:
 
 def _discretize(a: np.ndarray, b: np.ndarray, qc: np.ndarray, ts: float
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """ZOH ``Φ, Γ`` and Van Loan's ``Q_d = ∫₀^Ts e^{Aτ} Q_c e^{Aᵀτ} dτ`` (Q_c diagonal)."""
+    """ZOH ``Φ, Γ`` and ``Q_d = ∫₀^Ts e^{Aτ} Q_c e^{Aᵀτ} dτ`` (Q_c diagonal) in one
+    matrix exponential: Van Loan's ``expm([[-Ã, Q̃], [0, Ãᵀ]] Ts) = [[·, Φ̃⁻¹ Q̃_d], [0, Φ̃ᵀ]]``
+    of the system with the held input as an extra, noise-free state
+    (``Ã = [[A, B], [0, 0]]``, whose ``Φ̃ = [[Φ, Γ], [0, 1]]``)."""
     n = len(a)
-    aug = np.zeros((n + 1, n + 1))
-    aug[:n, :n], aug[:n, n] = a, b
-    e = scipy.linalg.expm(aug * ts)
-    phi, gamma = e[:n, :n], e[:n, n]
-    # Van Loan: expm([[-A, Qc], [0, Aᵀ]] Ts) = [[·, Φ⁻¹ Q_d], [0, Φᵀ]]
-    vl = np.zeros((2 * n, 2 * n))
-    vl[:n, :n], vl[:n, n:], vl[n:, n:] = -a, np.diag(qc), a.T
+    a_held = np.zeros((n + 1, n + 1))
+    a_held[:n, :n], a_held[:n, n] = a, b
+    m = n + 1
+    vl = np.zeros((2 * m, 2 * m))
+    vl[:m, :m], vl[m:, m:] = -a_held, a_held.T
+    vl[:n, m:m + n] = np.diag(qc)
     ev = scipy.linalg.expm(vl * ts)
-    q_d = phi @ ev[:n, n:]
-    return phi, gamma, 0.5 * (q_d + q_d.T)
+    phi_held = ev[m:, m:].T
+    q_d = (phi_held @ ev[:m, m:])[:n, :n]
+    return phi_held[:n, :n], phi_held[:n, n], 0.5 * (q_d + q_d.T)

@@ -24,7 +24,7 @@ import numpy as np
 import scipy.linalg
 
 from telemetry.replay.align import contiguous_segments
-from telemetry.replay.axismodel import AXES, AxisModel, SmootherSettings, axis_model
+from telemetry.replay.axismodel import AXES, AxisModel, SmootherSettings, axis_models
 from telemetry.replay.calibration import Calibration
 from telemetry.replay.rts import Smoothed, rts_smooth
 from twin import runlog
@@ -120,8 +120,8 @@ def smooth_reference(rows: np.ndarray, params: Params,
     if not np.any(usable):
         raise ReferenceUnavailable("the log has no finite duties to drive the smoother")
     segments = _segments(rows["t_us"], usable, params.timing.control_dt_us)
-    models = [axis_model(params, axis, calibrated=calibration is not None,
-                         settings=settings) for axis in AXES]
+    models = list(axis_models(params, calibrated=calibration is not None,
+                              settings=settings).values())
     system = _BlockSystem(models)
     z = np.column_stack([_measurements(rows, params, axis, rates, tilt) for axis in AXES])
     u = np.where(usable[:, None], duty, 0.0)

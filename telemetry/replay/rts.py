@@ -84,7 +84,8 @@ def rts_smooth(F: np.ndarray, Q: np.ndarray, H: np.ndarray, R: np.ndarray,
     Pp = np.zeros((n, dim_x, dim_x))
     seen = np.isfinite(z)
     full = np.all(seen, axis=1)
-    Ft = F.T
+    ze = z - e
+    Ft, Ht = F.T, H.T
     x, P = np.asarray(x0, dtype=float), np.asarray(P0, dtype=float)
     for k in range(n):
         if k:
@@ -93,17 +94,17 @@ def rts_smooth(F: np.ndarray, Q: np.ndarray, H: np.ndarray, R: np.ndarray,
             P = F @ P @ Ft + Q
         xp[k], Pp[k] = x, P
         if full[k]:
-            h, r, zk = H, R, z[k] - e[k]
+            h, ht, r, zk = H, Ht, R, ze[k]
         else:
             m = seen[k]
-            h, r, zk = H[m], R[np.ix_(m, m)], z[k, m] - e[k, m]
+            h, r, zk = H[m], R[np.ix_(m, m)], ze[k, m]
+            ht = h.T
         if len(zk):
             # y = z - H x ; S = H P Hᵀ + R ; K = P Hᵀ S⁻¹ (Cholesky solve, S is SPD)
-            y = zk - h @ x
-            PHt = P @ h.T
+            PHt = P @ ht
             K = _spd_solve(h @ PHt + r, PHt.T).T
             # x = x + K y ; P = (I - K H) P, symmetrized against round-off
-            x = x + K @ y
+            x = x + K @ (zk - h @ x)
             P = P - K @ PHt.T
             P = 0.5 * (P + P.T)
         xf[k], Pf[k] = x, P
