@@ -152,8 +152,14 @@ def _measurements(rows: np.ndarray, params: Params, axis: str, rates: np.ndarray
     of one axis (the order of :data:`telemetry.replay.axismodel.MEASUREMENTS`)."""
     col, cpr_name = _ENCODER[axis]
     cpr = getattr(params.encoders, cpr_name)
-    # a count c means an angle in [c, c + 1) counts (twin.encoders.encoder_count)
-    enc = (rows[col].astype(np.int64).astype(float) + 0.5) * (2.0 * math.pi / cpr)
+    counts = rows[col].astype(np.int64)
+    if len(counts) > 1 and np.all(counts == counts[0]):
+        # a count that never changes was not logged (a table's integer columns default
+        # to 0): no encoder measurement, the model and the duties carry the wheel
+        enc = np.full(len(counts), np.nan)
+    else:
+        # a count c means an angle in [c, c + 1) counts (twin.encoders.encoder_count)
+        enc = (counts.astype(float) + 0.5) * (2.0 * math.pi / cpr)
     i = AXES.index(axis)
     return np.column_stack([enc, rates[:, i], tilt[:, i]])
 
@@ -189,7 +195,8 @@ class _BlockSystem:
                              for i, m in enumerate(self.models)])
         x0 = self.x0.copy()
         for i, axis in enumerate(AXES):
-            x0[self.column(axis, "enc_angle")] = z[0, 3 * i]
+            first = z[0, 3 * i]
+            x0[self.column(axis, "enc_angle")] = first if np.isfinite(first) else 0.0
         return rts_smooth(self.F, self.Q, self.H, self.R, z, x0, self.P0, c, e)
 
 

@@ -97,6 +97,23 @@ def test_segments_smoothed_apart(release_log):
     assert math.degrees(_rms(ref.states[:, j] - cut["true_roll"])) < GOAL_DEG
 
 
+def test_without_encoder_counts(release_log):
+    # a log whose encoder columns never change (not logged): the model and the duties
+    # carry the wheels; the angles stay within the goal, the wheel speeds still beat the
+    # onboard estimate's (which needs the encoders)
+    rows, cal = release_log
+    blind = rows.copy()
+    blind["enc_rw"], blind["enc_wheel"] = 0, 0
+    ref = smooth_reference(blind, P, cal)
+    true, est = runlog.states(rows, "true"), runlog.states(rows, "est")
+    for name in ("roll", "pitch"):
+        j = runlog.STATE_NAMES.index(name)
+        assert math.degrees(_rms(ref.states[:, j] - true[:, j])) < GOAL_DEG
+    for name in ("rw_speed", "wheel_speed"):
+        j = runlog.STATE_NAMES.index(name)
+        assert _rms(ref.states[:, j] - true[:, j]) < _rms(est[:, j] - true[:, j])
+
+
 def test_plant_prediction_from_the_smoothed_state(release_log):
     # the issue: restarted from the onboard estimate, the 50 ms roll prediction was off by
     # about the estimate's own error at the window start; from the smoothed state the
