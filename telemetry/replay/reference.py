@@ -17,6 +17,7 @@ state (``reference.est_vs_smoothed.*``).
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -197,7 +198,8 @@ class _BlockSystem:
         for i, axis in enumerate(AXES):
             first = z[0, 3 * i]
             x0[self.column(axis, "enc_angle")] = first if np.isfinite(first) else 0.0
-        return rts_smooth(self.F, self.Q, self.H, self.R, z, x0, self.P0, c, e)
+        blocks = [slice(int(a), int(b)) for a, b in itertools.pairwise(self.offsets)]
+        return rts_smooth(self.F, self.Q, self.H, self.R, z, x0, self.P0, c, e, blocks)
 
 
 def _segments(t_us: np.ndarray, usable: np.ndarray, dt_us: int) -> list[slice]:

@@ -50,7 +50,8 @@ class Smoothed:
 
 def rts_smooth(F: np.ndarray, Q: np.ndarray, H: np.ndarray, R: np.ndarray,
                z: np.ndarray, x0: np.ndarray, P0: np.ndarray,
-               c: np.ndarray | None = None, e: np.ndarray | None = None) -> Smoothed:
+               c: np.ndarray | None = None, e: np.ndarray | None = None,
+               blocks: list[slice] | None = None) -> Smoothed:
     """Kalman filter forward, RTS smoother backward (module docstring for the model).
 
     Parameters
@@ -68,6 +69,10 @@ def rts_smooth(F: np.ndarray, Q: np.ndarray, H: np.ndarray, R: np.ndarray,
     c, e
         Known additive terms (n, dim_x) of the transition from step k to k+1 and
         (n, dim_z) of the measurement at step k; default zeros.
+    blocks
+        Slices of state blocks that never couple (F, Q, H, R and P0 block diagonal, as
+        independent axes): the smoother gains are then solved per block, which is
+        cheaper than one solve of the whole state.
 
     Returns
     -------
@@ -111,7 +116,13 @@ def rts_smooth(F: np.ndarray, Q: np.ndarray, H: np.ndarray, R: np.ndarray,
     xs, Ps = xf.copy(), Pf.copy()
     if n > 1:
         # C_k = P_k Fᵀ P⁻_{k+1}⁻¹ for every k at once (covariances only, no data)
-        C = np.linalg.solve(Pp[1:], F @ Pf[:-1]).transpose(0, 2, 1)
+        FP = F @ Pf[:-1]
+        if blocks is None:
+            C = np.linalg.solve(Pp[1:], FP).transpose(0, 2, 1)
+        else:
+            C = np.zeros_like(FP)
+            for b in blocks:
+                C[:, b, b] = np.linalg.solve(Pp[1:, b, b], FP[:, b, b]).transpose(0, 2, 1)
         for k in range(n - 2, -1, -1):
             # x_k = x_k + C (xs_{k+1} - x⁻_{k+1}) ; P_k = P_k + C (Ps_{k+1} - P⁻_{k+1}) Cᵀ
             Ck = C[k]
