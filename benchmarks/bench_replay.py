@@ -10,7 +10,8 @@ controller on every logged row, once with the Kalman gain schedule to compute (a
 fresh process) and once with it known (``twin.kalman_schedule``). The field-log plant
 figure replays the same log with its true state removed, as a field log: the reference
 smoother (``telemetry.replay.reference``, timed alone as well) and then the same windows
-from the smoothed state.
+from the smoothed state. The smoother's CPU time over the plant replay's (process time,
+less sensitive to other load than wall time) is the figure to compare across machines.
 """
 
 from __future__ import annotations
@@ -47,15 +48,15 @@ def main() -> None:
         t0 = time.perf_counter()
         replay_estimator(rows, p, calibration=cal)
         est_rt[schedule] = logged / (time.perf_counter() - t0)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     pred = plant.predict(rows, p)
-    wall = time.perf_counter() - t0
+    wall, plant_cpu = time.perf_counter() - t0, time.process_time() - c0
     field = rows.copy()
     for s in runlog.STATE_NAMES:
         field[f"true_{s}"] = np.nan
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     ref = replay_reference(field, p, "auto", cal)
-    smooth_wall = time.perf_counter() - t0
+    smooth_wall, smooth_cpu = time.perf_counter() - t0, time.process_time() - c0
     pred_field = plant.predict(field, p, reference=(ref.states, ref.kind))
     field_wall = time.perf_counter() - t0
     assert ref.kind == "smoothed"
@@ -65,7 +66,8 @@ def main() -> None:
            "plant_x_realtime_sim_only": pred.simulated_s / pred.wall_s,
            "plant_windows": len(pred.starts),
            "plant_field_x_realtime": pred_field.simulated_s / field_wall,
-           "smoother_x_realtime": logged / smooth_wall}
+           "smoother_x_realtime": logged / smooth_wall,
+           "smoother_cpu_over_plant_cpu": smooth_cpu / plant_cpu}
     if args.json:
         print(json.dumps(out))
     else:
@@ -75,7 +77,8 @@ def main() -> None:
               f"({len(pred.starts)} windows of 200 ms; "
               f"{out['plant_x_realtime_sim_only']:.1f} x excluding world construction)")
         print(f"plant replay as a field log: {out['plant_field_x_realtime']:6.1f} x real time "
-              f"(smoothed reference; the smoother alone {out['smoother_x_realtime']:.0f} x)")
+              f"(smoothed reference; the smoother alone {out['smoother_x_realtime']:.0f} x, "
+              f"{100 * out['smoother_cpu_over_plant_cpu']:.0f} % of plant replay's CPU time)")
 
 
 if __name__ == "__main__":

@@ -89,6 +89,7 @@ def rts_smooth(F: np.ndarray, Q: np.ndarray, H: np.ndarray, R: np.ndarray,
     Pp = np.zeros((n, dim_x, dim_x))
     seen = np.isfinite(z)
     full = np.all(seen, axis=1)
+    some = np.any(seen, axis=1)
     ze = z - e
     Ft, Ht = F.T, H.T
     x, P = np.asarray(x0, dtype=float), np.asarray(P0, dtype=float)
@@ -100,11 +101,11 @@ def rts_smooth(F: np.ndarray, Q: np.ndarray, H: np.ndarray, R: np.ndarray,
         xp[k], Pp[k] = x, P
         if full[k]:
             h, ht, r, zk = H, Ht, R, ze[k]
-        else:
+        elif some[k]:
             m = seen[k]
             h, r, zk = H[m], R[np.ix_(m, m)], ze[k, m]
             ht = h.T
-        if len(zk):
+        if some[k]:
             # y = z - H x ; S = H P Hᵀ + R ; K = P Hᵀ S⁻¹ (Cholesky solve, S is SPD)
             PHt = P @ ht
             K = _spd_solve(h @ PHt + r, PHt.T).T
