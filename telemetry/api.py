@@ -140,7 +140,7 @@ def replay(log: ReplayLog | str | Path, mode: str = "plant",
         The twin's parameters, or a TOML file's path; None: the defaults (Table I).
     **options
         Passed to :func:`telemetry.replay.api.replay` (``thresholds``, ``apply_lag``,
-        ``max_windows``, ``controller``, ``start_s``, ``end_s``).
+        ``max_windows``, ``controller``, ``start_s``, ``end_s``, ``reference``).
 
     Raises
     ------
