@@ -22,7 +22,8 @@ Measurements at t_k, ``z = H x + D_y y[k] + D_u u[k−1]`` (the sensors are read
 the new duty acts):
 
 * encoder angle: θr, or the joint θw − ψ, noise one count's ``q²/12``;
-* gyro: ``φ̇ + b − τ_g φ̈`` (the DLPF delay τ_g as a first-order lag);
+* gyro: ``φ̇ + b − τ_g φ̈``, τ_g the DLPF's delay as the IMU model applies it (a
+  first-order lag stepped once per read: a fraction of a microsecond at 100 Hz);
 * accelerometer tilt (:func:`twin.kinematics.tilt_from_specific_force` minus the level
   calibration): the specific force at the IMU, linearized at upright (twin frame,
   ``R = Rx(φ) Ry(ψ)``, IMU at height ``imu.mount_z`` above the axle, axle at R_w)::
@@ -91,8 +92,6 @@ class AxisModel:
     and G_y, D_y are zero)."""
     x0: np.ndarray
     P0: np.ndarray
-    duty: str
-    """The run-log duty column that drives this axis."""
 
     def index(self, state: str) -> int:
         """Position of a state by name."""
@@ -130,99 +129,140 @@ def _axis_model(params: Params, axis: str, model: LinearModel, m_inv: np.ndarray
                 calibrated: bool, settings: SmootherSettings) -> AxisModel:
     """One axis's model; ``model`` the linearized twin, ``m_inv`` the inverse mass
     matrix at upright (q = [θr, φ, θw, ψ])."""
-    paper, pushed, j = _AXIS[axis]
-    motor: Motor = params.motor_rw if axis == "roll" else params.motor_wheel
-    imu, g, ts = params.imu, params.robot.gravity, params.timing.control_dt
-    cols = [STATE_NAMES.index(s) for s in paper]
-    speed, angle, rate = paper
+    paper, pushed, _ = _AXIS[axis]
     dist = tuple(f"d_{q}" for q in pushed)
-    states = ("enc_angle", speed, angle, rate, *dist, "gyro_bias", "level_offset")
+    states = ("enc_angle", *paper, *dist, "gyro_bias", "level_offset")
+    motor = _motor(params, axis)
     filtered = motor.lpf_cutoff > 0.0
     aug = (*states, "duty_filter") if filtered else states
     ix = {s: i for i, s in enumerate(aug)}
-    n = len(aug)
-    a = np.zeros((n, n))
-    b = np.zeros(n)
+    a, b, qc = _continuous(params, axis, model, m_inv, ix, settings)
+    ts = params.timing.control_dt
+    phi, gamma, q_d = _discretize(a, b, qc, ts)
+    h, d_u = _measurement_rows(params, axis, a, b, ix)
+    keep_ix = [ix[s] for s in states]
+    if filtered:
+        f = ix["duty_filter"]
+        G_y, D_y, keep = phi[keep_ix, f], h[:, f], float(phi[f, f])
+    else:
+        G_y, D_y, keep = np.zeros(len(states)), np.zeros(len(MEASUREMENTS)), 0.0
+    x0, p0 = _prior(params, axis, states, calibrated)
+    return AxisModel(axis, states, phi[np.ix_(keep_ix, keep_ix)],
+                     q_d[np.ix_(keep_ix, keep_ix)], gamma[keep_ix], G_y, h[:, keep_ix],
+                     _measurement_noise(params, axis, settings), d_u, D_y, keep, x0,
+                     np.diag(p0**2))
+
+
+def _motor(params: Params, axis: str) -> Motor:
+    return params.motor_rw if axis == "roll" else params.motor_wheel
+
+
+def _continuous(params: Params, axis: str, model: LinearModel, m_inv: np.ndarray,
+                ix: dict[str, int], settings: SmootherSettings
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``ẋ = A x + B u`` over the states ``ix`` (the duty filter's, if any, last) and
+    the white-noise intensities of the random walks (diagonal)."""
+    paper, pushed, j = _AXIS[axis]
+    motor = _motor(params, axis)
+    n = len(ix)
+    a, b = np.zeros((n, n)), np.zeros(n)
+    cols = [STATE_NAMES.index(s) for s in paper]
     mech = [ix[s] for s in paper]
-    a[ix["enc_angle"], ix[speed]] = 1.0
+    a[ix["enc_angle"], ix[paper[0]]] = 1.0  # the encoder angle integrates the speed
     a[np.ix_(mech, mech)] = model.A[np.ix_(cols, cols)]
     drive = model.B[cols, j]
-    if filtered:
+    if "duty_filter" in ix:  # eq. 1: the motor takes the filtered duty
         a[mech, ix["duty_filter"]] = drive
         a[ix["duty_filter"], ix["duty_filter"]] = -motor.lpf_cutoff
         b[ix["duty_filter"]] = motor.lpf_cutoff
     else:
         b[mech] = drive
-    for d, q in zip(dist, pushed, strict=True):
-        for target in _Q_INDEX:
-            state = _RATE_OF_Q[target]
+    for q in pushed:  # generalized force on q -> accelerations M⁻¹ e_q
+        for target, state in _RATE_OF_Q.items():
             if state in paper:
-                a[ix[state], ix[d]] = m_inv[_Q_INDEX[target], _Q_INDEX[q]]
+                a[ix[state], ix[f"d_{q}"]] = m_inv[_Q_INDEX[target], _Q_INDEX[q]]
     noise = axis_noise(params)
-    # continuous white-noise intensities of the random walks
     qc = np.zeros(n)
-    qc[[ix[d] for d in dist]] = settings.disturbance_walk**2
-    qc[ix["gyro_bias"]] = noise.q_bias / ts
-    qc[ix["level_offset"]] = (imu.accel_bias_walk * 1e-3) ** 2
-    phi, gamma, q_d = _discretize(a, b, qc, ts)
-    keep_ix = [ix[s] for s in states]
-    F = phi[np.ix_(keep_ix, keep_ix)]
-    Q = q_d[np.ix_(keep_ix, keep_ix)]
-    G_u = gamma[keep_ix]
-    G_y = phi[keep_ix, ix["duty_filter"]] if filtered else np.zeros(len(states))
-    keep = float(phi[ix["duty_filter"], ix["duty_filter"]]) if filtered else 0.0
-    # measurement rows over the augmented state, then split into H and D_y
-    h = np.zeros((3, n))
-    d_u = np.zeros(3)
-    h[0, ix["enc_angle"]] = 1.0
-    if axis == "pitch":
-        h[0, ix[angle]] = -1.0  # the encoder counts the joint, θw − ψ
-    accel_row = {rate: a[ix[rate]]}
-    accel_input = {rate: b[ix[rate]]}
-    h[1, ix[rate]] = 1.0
-    h[1, ix["gyro_bias"]] = 1.0
+    qc[[ix[f"d_{q}"] for q in pushed]] = settings.disturbance_walk**2
+    qc[ix["gyro_bias"]] = noise.q_bias / params.timing.control_dt
+    qc[ix["level_offset"]] = (params.imu.accel_bias_walk * 1e-3) ** 2
+    return a, b, qc
+
+
+def _measurement_rows(params: Params, axis: str, a: np.ndarray, b: np.ndarray,
+                      ix: dict[str, int]) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of :data:`MEASUREMENTS` over the states ``ix`` and their direct duty term
+    (module docstring); an acceleration is its row of ``A`` (and ``B``)."""
+    speed, angle, rate = _AXIS[axis][0]
+    imu, g, rb = params.imu, params.robot.gravity, params.robot
+    ts = params.timing.control_dt
     gyro_lag, accel_lag = (_read_lag(tau, ts) if imu.dlpf_lag else 0.0
                            for tau in (imu.gyro_delay_s, imu.accel_delay_s))
-    h[1] -= gyro_lag * accel_row[rate]
-    d_u[1] -= gyro_lag * accel_input[rate]
-    rb = params.robot
+    h, d_u = np.zeros((len(MEASUREMENTS), len(ix))), np.zeros(len(MEASUREMENTS))
+    encoder, gyro, accel = (MEASUREMENTS.index(m) for m in ("encoder", "gyro", "accel"))
+    h[encoder, ix["enc_angle"]] = 1.0
+    if axis == "pitch":
+        h[encoder, ix[angle]] = -1.0  # the encoder counts the joint, θw − ψ
+    # gyro: rate + bias − τ_g (rate)˙
+    h[gyro, ix[rate]] = 1.0
+    h[gyro, ix["gyro_bias"]] = 1.0
+    h[gyro] -= gyro_lag * a[ix[rate]]
+    d_u[gyro] -= gyro_lag * b[ix[rate]]
+    # accelerometer tilt: angle + level − (lever arms × accelerations) / g − τ_a rate
     if axis == "roll":
-        lever = {rate: (rb.wheel_radius + imu.mount_z) / g}
+        levers = {rate: rb.wheel_radius + imu.mount_z}
     else:
-        lever = {speed: rb.wheel_radius / g, rate: imu.mount_z / g}
-    h[2, ix[angle]] = 1.0
-    h[2, ix["level_offset"]] = 1.0
-    h[2, ix[rate]] -= accel_lag
-    for s, arm in lever.items():
-        h[2] -= arm * a[ix[s]]
-        d_u[2] -= arm * b[ix[s]]
-    H = h[:, keep_ix]
-    D_y = h[:, ix["duty_filter"]] if filtered else np.zeros(3)
-    cpr = (params.encoders.rw_counts_per_rev if axis == "roll"
-           else params.encoders.wheel_counts_per_rev)
-    count = 2.0 * math.pi / cpr
-    R = np.diag([count**2 / 12.0, noise.q_angle / ts**2,
-                 noise.r_angle * settings.accel_variance_scale])
-    x0 = np.zeros(len(states))
-    p0 = np.zeros(len(states))
-    p0[states.index(speed)] = motor.supply_voltage / motor.emf_constant
-    p0[states.index(angle)] = math.radians(params.run.fall_angle_deg)
-    # the first count (the caller's x0), give or take the tilt (the pitch encoder counts
-    # θw − ψ)
-    p0[states.index("enc_angle")] = math.hypot(count, p0[states.index(angle)])
-    p0[states.index(rate)] = math.radians(imu.gyro_range_dps)
-    for d in dist:
-        p0[states.index(d)] = motor.max_torque
+        levers = {speed: rb.wheel_radius, rate: imu.mount_z}
+    h[accel, ix[angle]] = 1.0
+    h[accel, ix["level_offset"]] = 1.0
+    h[accel, ix[rate]] -= accel_lag
+    for state, arm in levers.items():
+        h[accel] -= arm / g * a[ix[state]]
+        d_u[accel] -= arm / g * b[ix[state]]
+    return h, d_u
+
+
+def _measurement_noise(params: Params, axis: str, settings: SmootherSettings) -> np.ndarray:
+    """R: one encoder count's quantization, the gyro's and the accelerometer tilt's noise
+    (:func:`twin.estimator.axis_noise`), the latter scaled by the settings."""
+    noise, ts = axis_noise(params), params.timing.control_dt
+    return np.diag([_count_rad(params, axis) ** 2 / 12.0, noise.q_angle / ts**2,
+                    noise.r_angle * settings.accel_variance_scale])
+
+
+def _count_rad(params: Params, axis: str) -> float:
+    """One encoder count of the axis's wheel [rad]."""
+    enc = params.encoders
+    return 2.0 * math.pi / (enc.rw_counts_per_rev if axis == "roll"
+                            else enc.wheel_counts_per_rev)
+
+
+def _prior(params: Params, axis: str, states: tuple[str, ...], calibrated: bool
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """Prior mean (zeros; the caller sets the encoder angle from the first count) and
+    standard deviations: the tilt within the fall angle, the rate within the gyro's full
+    scale, the wheel within the motor's no-load speed, the disturbances within the
+    motor's torque limit, the biases as :func:`axis_models` says."""
+    speed, angle, rate = _AXIS[axis][0]
+    motor, imu = _motor(params, axis), params.imu
+    noise, ts = axis_noise(params), params.timing.control_dt
+    sd = dict.fromkeys(states, 0.0)
+    sd[speed] = motor.supply_voltage / motor.emf_constant  # no-load speed
+    sd[angle] = math.radians(params.run.fall_angle_deg)
+    # the first count, give or take the tilt (the pitch encoder counts θw − ψ)
+    sd["enc_angle"] = math.hypot(_count_rad(params, axis), sd[angle])
+    sd[rate] = math.radians(imu.gyro_range_dps)
+    for s in states:
+        if s.startswith("d_"):
+            sd[s] = motor.max_torque
     n_cal = round(params.estimator.calibration_s / ts)
     if calibrated and n_cal > 0:
-        p0[states.index("gyro_bias")] = math.sqrt(noise.q_angle / ts**2 / n_cal)
-        p0[states.index("level_offset")] = math.sqrt(noise.r_angle / n_cal)
+        sd["gyro_bias"] = math.sqrt(noise.q_angle / ts**2 / n_cal)
+        sd["level_offset"] = math.sqrt(noise.r_angle / n_cal)
     else:
-        p0[states.index("gyro_bias")] = math.sqrt(noise.p0_bias)
-        p0[states.index("level_offset")] = imu.accel_bias_sigma * 1e-3
-    duty = "duty_rw" if axis == "roll" else "duty_wheel"
-    return AxisModel(axis, states, F, Q, G_u, G_y, H, R, d_u, D_y, keep, x0,
-                     np.diag(p0**2), duty)
+        sd["gyro_bias"] = math.sqrt(noise.p0_bias)
+        sd["level_offset"] = imu.accel_bias_sigma * 1e-3
+    return np.zeros(len(states)), np.array([sd[s] for s in states])
 
 
 def _read_lag(tau: float, ts: float) -> float:

@@ -130,7 +130,9 @@ def smooth_reference(rows: np.ndarray, params: Params,
     x = np.full((n, system.dim), np.nan)
     sd = np.full((n, system.dim), np.nan)
     for seg in segments:
-        before = u[seg.start - 1] if seg.start > 0 else np.zeros(2)
+        # the duties the segment's first reading saw: none at the log's start (motors
+        # off), unknown after a break (then the segment's first)
+        before = u[seg.start] if seg.start > 0 else np.zeros(2)
         out = system.smooth(z[seg], u[seg], y[seg], before)
         x[seg], sd[seg] = out.x, out.std
     cols = [system.column(axis, s) for axis in AXES for s in _AXIS_STATES[axis]]
@@ -138,7 +140,10 @@ def smooth_reference(rows: np.ndarray, params: Params,
     states = np.full((n, 6), np.nan)
     std = np.full((n, 6), np.nan)
     states[:, order], std[:, order] = x[:, cols], sd[:, cols]
-    pick = lambda names: x[:, [system.column(a, s) for a, s in names]]  # noqa: E731
+
+    def pick(names: list[tuple[str, str]]) -> np.ndarray:
+        return x[:, [system.column(axis, state) for axis, state in names]]
+
     return SmoothedReference(
         states, std,
         pick([("roll", "gyro_bias"), ("pitch", "gyro_bias")]),
