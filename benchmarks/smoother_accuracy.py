@@ -7,9 +7,10 @@ Per case and seed the twin's sensed closed loop (GY-86 sensors, level calibratio
 Kalman estimator, LQR) makes a log whose true state is known; the smoother
 (:func:`telemetry.replay.reference.smooth_reference`) rebuilds the state from the log's
 raw readings and duties with the *nominal* parameters and the run's level calibration
-(what the firmware's header carries). Printed: the RMS error against the truth of the
-onboard estimate and of the smoothed state, per state (angles in deg, rates and wheel
-speeds in deg/s), the mean and the worst over the seeds. Cases:
+(what the firmware's header carries; ``--uncalibrated``: without it). Printed: the RMS
+error against the truth of the onboard estimate and of the smoothed state, per state
+(angles in deg, rates and wheel speeds in deg/s), the mean and the worst over the
+seeds. Cases:
 
 * ``release``: nominal robot released at rest from roll −4°, pitch 3° (the example
   log's scenario, ``telemetry.replay.example``);
@@ -62,7 +63,8 @@ def rms_deg(err: np.ndarray) -> float:
     return math.degrees(float(np.sqrt(np.mean(err[np.isfinite(err)] ** 2))))
 
 
-def run(seeds: int, seconds: float, settings: SmootherSettings) -> dict:
+def run(seeds: int, seconds: float, settings: SmootherSettings,
+        calibrated: bool = True) -> dict:
     nominal = Params()
     out: dict = {"settings": vars(settings), "seeds": seeds, "seconds": seconds, "cases": {}}
     smooth_s = log_s = 0.0
@@ -71,7 +73,7 @@ def run(seeds: int, seconds: float, settings: SmootherSettings) -> dict:
         for seed in range(1, seeds + 1):
             print(f"  {name} seed {seed}", file=sys.stderr)
             rows = simulate(params, seconds=seconds, seed=seed, scenario=scenario).rows
-            calibration = twin_calibration(params, seed)
+            calibration = twin_calibration(params, seed) if calibrated else None
             t0 = time.perf_counter()
             ref = smooth_reference(rows, nominal, calibration, settings)
             smooth_s += time.perf_counter() - t0
@@ -118,12 +120,14 @@ def main() -> None:
     ap.add_argument("--disturbance-walk", type=float, default=default.disturbance_walk)
     ap.add_argument("--accel-variance-scale", type=float,
                     default=default.accel_variance_scale)
+    ap.add_argument("--uncalibrated", action="store_true",
+                    help="smooth the raw readings without the run's level calibration")
     ap.add_argument("--plant", action="store_true",
                     help="also the plant replay's prediction error against the truth")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     settings = SmootherSettings(args.disturbance_walk, args.accel_variance_scale)
-    res = run(args.seeds, args.seconds, settings)
+    res = run(args.seeds, args.seconds, settings, calibrated=not args.uncalibrated)
     if args.plant:
         res["plant_vs_truth"] = plant_vs_truth(args.seeds, args.seconds, settings)
     if args.json:
