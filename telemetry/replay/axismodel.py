@@ -66,7 +66,8 @@ class SmootherSettings:
     accel_variance_scale
         The accelerometer tilt's variance over its sensor noise: what the linearized
         specific force leaves unexplained (second-order terms, the 0.5 ms between the
-        last physics step and the read).
+        last physics step and the read). The angles hardly depend on it (1 to 3 give the
+        same within 0.002° in ``benchmarks/smoother_accuracy.py``).
     """
 
     disturbance_walk: float = 1.0
