@@ -193,7 +193,8 @@ def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarra
         thresholds = thresholds.measured_profile()
     metrics = plant_metrics(pred, thresholds)
     metrics.append(thresholds.metric("plant.windows", float(len(pred.starts)), "-"))
-    metrics += [thresholds.metric(*m) for m in reference_metrics(rows, ref)]
+    logged = rebuilt.logged if rebuilt is not None else None
+    metrics += [thresholds.metric(*m) for m in reference_metrics(rows, ref, logged)]
     if ref.note:
         notes.append(ref.note)
     readings = None

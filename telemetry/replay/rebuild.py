@@ -47,7 +47,8 @@ STILL_NOISE_SIGMAS = 4.0
 MODE_READS: dict[str, tuple[str, ...]] = {
     "plant": ("t_us", "seq", "duty_rw", "duty_wheel", *(f"true_{s}" for s in
               runlog.STATE_NAMES), "est_roll", "est_pitch", "est_roll_rate",
-              "est_pitch_rate", "enc_rw", "enc_wheel", "imu_gx", "imu_gy"),
+              "est_pitch_rate", "enc_rw", "enc_wheel", *(f"imu_{a}" for a in
+              runlog.IMU_AXES)),
     "estimator": ("t_us", "seq", *(f"imu_{a}" for a in runlog.IMU_AXES), "enc_rw",
                   "enc_wheel", *(f"est_{s}" for s in runlog.STATE_NAMES), "duty_rw",
                   "duty_wheel"),

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Collection
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,10 +28,9 @@ import scipy.linalg
 from telemetry.replay.align import contiguous_segments
 from telemetry.replay.axismodel import AXES, AxisModel, SmootherSettings, axis_models
 from telemetry.replay.calibration import Calibration
+from telemetry.replay.rebuild import accel_tilt, gyro_body_rates
 from telemetry.replay.rts import Smoothed, rts_smooth
 from twin import runlog
-from twin.imu import body_si_per_count
-from twin.kinematics import tilt_from_specific_force
 from twin.params import Params
 
 _AXIS_STATES = {"roll": ("rw_speed", "roll", "roll_rate"),
@@ -59,7 +59,7 @@ class SmoothedReference:
     segments
         The row slices smoothed.
     calibrated
-        Whether the log's level calibration was removed from the readings.
+        Whether a level calibration (not an estimated one) was removed from the readings.
     """
 
     states: np.ndarray
@@ -94,8 +94,9 @@ def smooth_reference(rows: np.ndarray, params: Params,
         The twin's parameters: model, sensor scales and noise, encoder resolution.
     calibration
         The log's level calibration, removed from the gyro and accelerometer readings
-        (as the firmware's estimator does); None: raw readings, and the smoother
-        estimates the offsets from a wider prior.
+        (as the firmware's estimator does); None: raw readings. Without one, or with an
+        estimated one (source ``"estimated"``), the smoother estimates the offsets from
+        the sensor's bias spread.
     settings
         The model's tuning (:class:`telemetry.replay.axismodel.SmootherSettings`).
 
@@ -107,22 +108,21 @@ def smooth_reference(rows: np.ndarray, params: Params,
     if not has_readings(rows):
         raise ReferenceUnavailable("the log has no raw IMU readings to smooth")
     n = len(rows)
-    g = params.robot.gravity
-    counts = np.column_stack([rows[f"imu_{a}"] for a in runlog.IMU_AXES]).astype(float)
-    si = counts @ body_si_per_count(params.imu, g).T
-    tilt = np.array([tilt_from_specific_force(fx, fy, fz) for fx, fy, fz in si[:, :3]])
-    rates = si[:, 3:5].copy()
+    tilt = accel_tilt(rows, params)
+    rates = gyro_body_rates(rows, params)
     if calibration is not None:
         tilt = tilt - calibration.level_offset
         rates = rates - calibration.gyro_offset
+    # an estimated calibration (no header, telemetry.replay.rebuild) centres the readings
+    # but is no better than the sensor's spread
+    calibrated = calibration is not None and calibration.source != "estimated"
     duty = np.clip(np.column_stack([rows["duty_rw"], rows["duty_wheel"]]).astype(float),
                    -1.0, 1.0)
     usable = np.all(np.isfinite(duty), axis=1)
     if not np.any(usable):
         raise ReferenceUnavailable("the log has no finite duties to drive the smoother")
     segments = _segments(rows["t_us"], usable, params.timing.control_dt_us)
-    models = list(axis_models(params, calibrated=calibration is not None,
-                              settings=settings).values())
+    models = list(axis_models(params, calibrated=calibrated, settings=settings).values())
     system = _BlockSystem(models)
     z = np.column_stack([_measurements(rows, params, axis, rates, tilt) for axis in AXES])
     u = np.where(usable[:, None], duty, 0.0)
@@ -149,7 +149,7 @@ def smooth_reference(rows: np.ndarray, params: Params,
         pick([("roll", "gyro_bias"), ("pitch", "gyro_bias")]),
         pick([("roll", "level_offset"), ("pitch", "level_offset")]),
         pick([("roll", "d_roll"), ("pitch", "d_wheel"), ("pitch", "d_pitch")]),
-        tuple(segments), calibration is not None)
+        tuple(segments), calibrated)
 
 
 def _measurements(rows: np.ndarray, params: Params, axis: str, rates: np.ndarray,
@@ -307,17 +307,24 @@ def _without_truth(rows: np.ndarray) -> np.ndarray:
     return out
 
 
-def reference_metrics(rows: np.ndarray, ref: ReplayReference
-                      ) -> list[tuple[str, float, str]]:
+def reference_metrics(rows: np.ndarray, ref: ReplayReference,
+                      logged: Collection[str] | None = None) -> list[tuple[str, float, str]]:
     """``(name, value, unit)`` of how far the onboard estimate (and, in a log with a
     true state, the smoothed state) is from the smoothed state (the truth):
     ``reference.est_vs_smoothed.<state>.{rms,max}`` and
     ``reference.smoothed_vs_true.<state>.{rms,max}``, SI units. Empty without a smoothed
-    state."""
+    state. ``logged``: the columns the log carried; an ``est_*`` column rebuilt by the
+    replay (:mod:`telemetry.replay.rebuild`) is not the firmware's estimate and is left
+    out."""
     if ref.smoothed is None:
         return []
     out: list[tuple[str, float, str]] = []
-    pairs = [("est_vs_smoothed", runlog.states(rows, "est").astype(float))]
+    est = runlog.states(rows, "est").astype(float)
+    if logged is not None:
+        for j, name in enumerate(runlog.STATE_NAMES):
+            if f"est_{name}" not in logged:
+                est[:, j] = np.nan
+    pairs = [("est_vs_smoothed", est)]
     true = runlog.states(rows, "true")
     if np.all(np.isfinite(true)):
         pairs.append(("smoothed_vs_true", true))
