@@ -71,20 +71,6 @@ def body_from_sensor(params: Imu) -> np.ndarray:
     )
 
 
-def body_si_per_count(params: Imu, g: float, dtype: type = np.float64) -> np.ndarray:
-    """(6, 6) matrix from raw counts (ax, ay, az, gx, gy, gz) to body-frame SI values
-    (specific force [m/s²], angular velocity [rad/s]).
-
-    The firmware's conversion: the mounting rotation (:func:`body_from_sensor`) with each
-    column divided by the nominal sensitivity; it does not know the bias or scale errors.
-    Computed in ``dtype`` (float32 for a single-precision estimator).
-    """
-    rotation, zero = body_from_sensor(params), np.zeros((3, 3))
-    lsb_accel = np.array(params.accel_lsb_per_m_s2(g), dtype=dtype)
-    lsb_gyro = np.array(params.gyro_lsb_per_rad_s, dtype=dtype)
-    return np.block([[rotation / lsb_accel, zero], [zero, rotation / lsb_gyro]]).astype(dtype)
-
-
 class Mpu6050:
     """A sampled MPU-6050 with its own random generator.
 

@@ -21,13 +21,13 @@ import pytest
 from telemetry.cli import main
 from telemetry.replay import from_table, replay
 from telemetry.replay.calibration import twin_calibration
+from telemetry.replay.rebuild import gyro_body_rates
 from telemetry.replay.reference import (
     ReferenceUnavailable,
     replay_reference,
     smooth_reference,
 )
 from twin import runlog
-from twin.imu import body_si_per_count
 from twin.loop import simulate
 from twin.params import Params
 from twin.scenario import Initial, Scenario, load_scenario
@@ -60,9 +60,7 @@ def _rms(err: np.ndarray) -> float:
 
 def _gyro_error(rows: np.ndarray, calibration) -> np.ndarray:
     """RMS error [rad/s] of the calibrated raw gyro (x, y) against the true rates."""
-    counts = np.column_stack([rows[f"imu_{a}"] for a in runlog.IMU_AXES]).astype(float)
-    rates = (counts @ body_si_per_count(P.imu, P.robot.gravity).T)[:, 3:5]
-    rates -= calibration.gyro_offset
+    rates = gyro_body_rates(rows, P) - calibration.gyro_offset
     true = np.column_stack([rows["true_roll_rate"], rows["true_pitch_rate"]])
     return np.sqrt(np.mean((rates - true) ** 2, axis=0))
 
