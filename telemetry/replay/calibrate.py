@@ -1,13 +1,16 @@
 """Calibrate the field-log thresholds on a population of simulated robots.
 
-``python -m telemetry.replay.calibrate [-n N] [--seconds S] [--json]`` makes N nominal
+``python -m telemetry.replay.calibrate [-n N] [--seconds S] [--reference R] [--json]``
+makes N nominal
 firmware-style logs (robots as built, :func:`telemetry.replay.firmware_example.built_robot`:
 a few percent on masses and inertias, tens of percent on friction; GY-86 noise and
 biases; the firmware's own estimate; a push near 8 s) and N changed-robot logs
 (:func:`~telemetry.replay.firmware_example.changed_robot`: reaction wheel 10–20 % heavier,
 wheel friction 30–60 % higher), each on two disjoint sets of run numbers:
 *calibration* (runs ``0..N-1``) and *held out* (runs ``N..2N-1``). Every log is replayed
-in plant mode against the nominal twin (:func:`telemetry.replay.replay`).
+in plant mode against the nominal twin (:func:`telemetry.replay.replay`), from the
+smoothed reference state by default (``--reference measured``: the older rebuild from
+encoder differences and the firmware's estimate).
 
 On the calibration set, per candidate metric (:data:`CANDIDATES`), the threshold is the
 worst nominal value less a margin of :data:`MARGIN` of the nominal spread (so every
@@ -61,7 +64,8 @@ PUSH_FOUND_S = 0.1
 """A disturbance reported this close [s] to the simulated push's start finds it."""
 
 
-def replay_metrics(kind: str, run: int, seconds: float) -> dict[str, float]:
+def replay_metrics(kind: str, run: int, seconds: float, reference: str = "auto"
+                   ) -> dict[str, float]:
     """Plant-replay metric values of one simulated firmware log (ungated), plus
     ``events.push_found`` (1 when a disturbance is reported within :data:`PUSH_FOUND_S`
     of the push, which the log's time base puts at the run's push time; NaN when the log
@@ -71,7 +75,7 @@ def replay_metrics(kind: str, run: int, seconds: float) -> dict[str, float]:
 
     log, run_info = field_log(kind, seconds, run)
     ungated = Thresholds({"*": False})
-    result = replay(log, "plant", logged_params(), ungated)
+    result = replay(log, "plant", logged_params(), ungated, reference=reference)
     out = {m.name: m.value for m in result.metrics}
     found = [abs(t - run_info.push_t_s) <= PUSH_FOUND_S
              for t in result.events["disturbances_s"]]
@@ -81,10 +85,11 @@ def replay_metrics(kind: str, run: int, seconds: float) -> dict[str, float]:
 
 
 def population(kind: str, runs: Sequence[int], seconds: float,
-               progress: Callable[[str], None] | None = None) -> list[dict[str, float]]:
+               progress: Callable[[str], None] | None = None, reference: str = "auto"
+               ) -> list[dict[str, float]]:
     out = []
     for i, run in enumerate(runs):
-        out.append(replay_metrics(kind, run, seconds))
+        out.append(replay_metrics(kind, run, seconds, reference))
         if progress is not None:
             progress(f"{kind} {i + 1}/{len(runs)}")
     return out
@@ -155,24 +160,26 @@ def separation(nominal: list[dict[str, float]], changed: list[dict[str, float]],
     return sorted(out, key=lambda d: -float(d["separation"]))
 
 
-def calibrate(n: int, seconds: float, progress: Callable[[str], None] | None = None
-              ) -> dict[str, object]:
-    """The whole procedure (module docstring); JSON-ready."""
+def calibrate(n: int, seconds: float, progress: Callable[[str], None] | None = None,
+              reference: str = "auto") -> dict[str, object]:
+    """The whole procedure (module docstring); JSON-ready. ``reference``: the plant
+    replay's reference state (``"auto"``: the smoothed state for these logs;
+    ``"measured"`` calibrates :data:`~telemetry.replay.metrics.MEASURED_PLANT_THRESHOLDS`)."""
     cal, held = range(n), range(n, 2 * n)
-    nom_c = population("nominal", cal, seconds, progress)
-    chg_c = population("changed", cal, seconds, progress)
+    nom_c = population("nominal", cal, seconds, progress, reference)
+    chg_c = population("changed", cal, seconds, progress, reference)
     gates = choose_gates(nom_c, chg_c)
-    nom_h = population("nominal", held, seconds, progress)
-    chg_h = population("changed", held, seconds, progress)
+    nom_h = population("nominal", held, seconds, progress, reference)
+    chg_h = population("changed", held, seconds, progress, reference)
     return {
-        "n": n, "seconds": seconds,
+        "n": n, "seconds": seconds, "reference": reference,
         "profile": profile(gates),
         "gates": [{"name": g.name, "threshold": g.threshold,
                    "op": ">=" if g.at_least else "<=|x|",
                    "calibration_detection": g.detection} for g in gates],
         "calibration": rates(gates, nom_c, chg_c),
         "held_out": rates(gates, nom_h, chg_h),
-        "current_defaults_held_out": rates(current_gates(), nom_h, chg_h),
+        "current_defaults_held_out": rates(current_gates(reference), nom_h, chg_h),
         "separation": separation([*nom_c, *nom_h], [*chg_c, *chg_h]),
         "populations": {"calibration": {"nominal": nom_c, "changed": chg_c},
                         "held_out": {"nominal": nom_h, "changed": chg_h}},
@@ -181,7 +188,7 @@ def calibrate(n: int, seconds: float, progress: Callable[[str], None] | None = N
 
 def profile(gates: Sequence[Gate]) -> dict[str, float | bool]:
     """The field-log profile these gates make (the form of
-    :data:`telemetry.replay.metrics.MEASURED_PLANT_THRESHOLDS`): every candidate off, the
+    :data:`telemetry.replay.metrics.SMOOTHED_PLANT_THRESHOLDS`): every candidate off, the
     chosen ones on, thresholds rounded outward (one decimal from 10 up, else four
     significant digits)."""
     out: dict[str, float | bool] = {"plant.*": False, "sensors.*": False,
@@ -199,10 +206,11 @@ def rounded_outward(value: float, low: bool) -> float:
     return (math.floor if low else math.ceil)(value * scale) / scale
 
 
-def current_gates() -> list[Gate]:
-    """The field-log gates now in
-    :data:`telemetry.replay.metrics.MEASURED_PLANT_THRESHOLDS` (with ``align``)."""
-    prof = Thresholds().measured_profile()
+def current_gates(reference: str = "auto") -> list[Gate]:
+    """The field-log gates now in :data:`telemetry.replay.metrics.SMOOTHED_PLANT_THRESHOLDS`
+    (``reference`` ``"measured"``: ``MEASURED_PLANT_THRESHOLDS``), with ``align``."""
+    prof = (Thresholds().measured_profile() if reference == "measured"
+            else Thresholds().smoothed_profile())
     out = []
     for name in CANDIDATES:
         thr = prof.lookup(name)
@@ -216,12 +224,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                                  description=__doc__.splitlines()[0])
     ap.add_argument("-n", type=int, default=20, help="logs per kind and set")
     ap.add_argument("--seconds", type=float, default=12.0)
+    ap.add_argument("--reference", choices=("auto", "measured"), default="auto",
+                    help="plant replay's reference state (auto: the smoothed state)")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--dump", metavar="FILE", help="also write every log's metric values "
                     "(JSON: set -> kind -> list of {name: value})")
     args = ap.parse_args(argv)
     out = calibrate(args.n, args.seconds,
-                    lambda s: print(f"calibrate: {s}", file=sys.stderr, flush=True))
+                    lambda s: print(f"calibrate: {s}", file=sys.stderr, flush=True),
+                    args.reference)
     if args.dump:
         from pathlib import Path
 
@@ -231,7 +242,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.json:
         print(json.dumps(out))
     else:
-        print("MEASURED_PLANT_THRESHOLDS = {")
+        profile = ("MEASURED" if args.reference == "measured" else "SMOOTHED")
+        print(f"{profile}_PLANT_THRESHOLDS = {{")
         for name, value in out["profile"].items():  # type: ignore[union-attr]
             print(f"    {name!r}: {value!r},")
         print("}")

@@ -77,22 +77,15 @@ in docs/replay.md."""
 SMOOTHED_PLANT_THRESHOLDS: dict[str, float | bool] = {
     "plant.*": False,
     "sensors.*": False,
-    "plant.roll.h50ms.fit_pct": 94.5,
-    "plant.roll.h100ms.fit_pct": 90.0,
-    "plant.roll.h200ms.fit_pct": 83.5,
-    "plant.roll_rate.h50ms.fit_pct": 87.5,
-    "plant.roll_rate.h100ms.fit_pct": 87.0,
-    "plant.roll_rate.h200ms.fit_pct": 83.5,
-    "sensors.gyro_x.fit_pct": 82.5,
+    "align.lag_ms": False,
+    "plant.wheel_speed.h50ms.fit_pct": 84.1,
+    "plant.wheel_speed.h100ms.fit_pct": 82.7,
 }
-"""Plant defaults for logs without a true state whose reference is the smoothed state
-(:func:`telemetry.replay.reference.replay_reference`, the default for logs with raw
-readings). The same rule and journals as :data:`MEASURED_PLANT_THRESHOLDS`, by
-``benchmarks/field_thresholds.py --reference smoothed`` (nominal min / perturbed max:
-roll h50 96.9 / 92.2, h100 95.4 / 85.1, h200 92.5 / 75.0; roll_rate h50 92.9 / 82.9,
-h100 94.1 / 80.5, h200 93.3 / 74.3; gyro_x 93.0 / 72.8 %). The smoother uses the nominal
-model, so the reaction-wheel speed no longer separates (98.0 / 98.5 % at 50 ms): the
-reference follows the model there. Nominal seeds 11-20 all pass."""
+"""Defaults for logs without a true state whose reference is the smoothed state
+(:func:`telemetry.replay.reference.replay_reference`, the default when the log has raw
+readings), calibrated as :data:`MEASURED_PLANT_THRESHOLDS` by
+``python -m telemetry.replay.calibrate -n 25`` (its default reference): held out, 4 %
+false alarms and 72 % detection (docs/replay.md)."""
 
 AT_LEAST_SUFFIXES = (".fit_pct", ".peak")
 
@@ -155,11 +148,17 @@ class Thresholds:
 
     def measured_profile(self) -> Thresholds:
         """The same overrides on the defaults for logs without a true state."""
-        return Thresholds({**self.defaults, **MEASURED_PLANT_THRESHOLDS}, self.overrides)
+        return self._profile(MEASURED_PLANT_THRESHOLDS)
 
     def smoothed_profile(self) -> Thresholds:
         """The same overrides on the defaults for logs scored on the smoothed state."""
-        return Thresholds({**self.defaults, **SMOOTHED_PLANT_THRESHOLDS}, self.overrides)
+        return self._profile(SMOOTHED_PLANT_THRESHOLDS)
+
+    def _profile(self, profile: dict[str, float | bool]) -> Thresholds:
+        # the profile's entries after every default (the last match wins: a gate whose
+        # name is also a default key must not stay before the profile's "plant.*" off)
+        rest = {k: v for k, v in self.defaults.items() if k not in profile}
+        return Thresholds({**rest, **profile}, self.overrides)
 
     def lookup(self, name: str) -> float | None:
         """The threshold for a metric name, or None."""

@@ -25,7 +25,8 @@ def test_small_population_runs_and_keeps_its_promises(capsys) -> None:
     assert all(g.name in calibrate.CANDIDATES for g in gates)
     assert len(gates) <= calibrate.MAX_GATES
     # the profile it proposes gates exactly the chosen metrics, loosened only by rounding
-    prof = Thresholds({**Thresholds().defaults, **out["profile"]})
+    defaults = {k: v for k, v in Thresholds().defaults.items() if k not in out["profile"]}
+    prof = Thresholds({**defaults, **out["profile"]})  # the profile after the defaults
     for g in gates:
         thr = prof.lookup(g.name)
         assert thr is not None
@@ -36,6 +37,6 @@ def test_small_population_runs_and_keeps_its_promises(capsys) -> None:
 def test_cli_prints_the_profile_and_rates(capsys) -> None:
     assert calibrate.main(["-n", "1", "--seconds", "2"]) == 0
     out = capsys.readouterr()
-    assert "MEASURED_PLANT_THRESHOLDS = {" in out.out
+    assert "SMOOTHED_PLANT_THRESHOLDS = {" in out.out  # the default reference
     assert "held_out: false alarms" in out.out
     assert "calibrate: nominal 1/1" in out.err

@@ -108,13 +108,14 @@ def test_sensor_comparison_reported(nominal_log):
 
 
 def test_field_logs_nominal_passes_perturbed_fails(tmp_path):
-    # emulator journals (no true state: the smoothed reference and its thresholds).
-    # Seed 11 is not one of the seeds the thresholds were set on (docs/replay.md).
+    # emulator journals (no true state: the smoothed reference and its field-log
+    # profile, calibrated on firmware-style logs of other robots, docs/replay.md)
     nominal = tmp_path / "nominal.journal"
     make_example(nominal, seed=11, perturbed=False)
     r = replay(load_log(nominal), "plant", NOMINAL)
     assert r.passed, [(m.name, m.value) for m in r.failed]
-    assert r.metric("sensors.gyro_x.fit_pct").threshold == 82.5
+    assert r.metric("plant.wheel_speed.h50ms.fit_pct").threshold == 84.1
+    assert r.metric("sensors.gyro_x.fit_pct").threshold is None
 
 
 @pytest.mark.parametrize("sensors, overrides", [
