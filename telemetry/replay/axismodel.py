@@ -14,9 +14,11 @@ zero-rate bias, ℓ the accelerometer's level offset, both random walks with the
 own walk (:class:`twin.sensor_params.Imu`). Continuous dynamics ``ẋ = A x + B u``; a
 motor with a duty low-pass (eq. 1, ``lpf_cutoff``) takes the filter's output
 ``ẏ = a (u − y)`` instead of u. Zero-order hold at the control period, Van Loan for Q,
-and the filter output is split off as a known input (it depends on the duties only)::
+and the filter output is split off as a known input (it depends on the duties only; the
+caller takes it from the twin's own actuator,
+:func:`telemetry.replay.events.duty_at_period_starts`)::
 
-    x[k+1] = F x[k] + G_u u[k] + G_y y[k],     y[k+1] = keep y[k] + (1 − keep) u[k]
+    x[k+1] = F x[k] + G_u u[k] + G_y y[k]
 
 Measurements at t_k, ``z = H x + D_y y[k] + D_u u[k−1]`` (the sensors are read before
 the new duty acts):
@@ -88,9 +90,6 @@ class AxisModel:
     R: np.ndarray
     D_u: np.ndarray
     D_y: np.ndarray
-    keep: float
-    """Duty low-pass: ``y[k+1] = keep y[k] + (1 − keep) u[k]`` (keep 0: y = previous u,
-    and G_y, D_y are zero)."""
     x0: np.ndarray
     P0: np.ndarray
 
@@ -144,13 +143,13 @@ def _axis_model(params: Params, axis: str, model: LinearModel, m_inv: np.ndarray
     keep_ix = [ix[s] for s in states]
     if filtered:
         f = ix["duty_filter"]
-        G_y, D_y, keep = phi[keep_ix, f], h[:, f], float(phi[f, f])
+        G_y, D_y = phi[keep_ix, f], h[:, f]
     else:
-        G_y, D_y, keep = np.zeros(len(states)), np.zeros(len(MEASUREMENTS)), 0.0
+        G_y, D_y = np.zeros(len(states)), np.zeros(len(MEASUREMENTS))
     x0, p0 = _prior(params, axis, states, calibrated)
     return AxisModel(axis, states, phi[np.ix_(keep_ix, keep_ix)],
                      q_d[np.ix_(keep_ix, keep_ix)], gamma[keep_ix], G_y, h[:, keep_ix],
-                     _measurement_noise(params, axis, settings), d_u, D_y, keep, x0,
+                     _measurement_noise(params, axis, settings), d_u, D_y, x0,
                      np.diag(p0**2))
 
 

@@ -28,6 +28,7 @@ import scipy.linalg
 from telemetry.replay.align import contiguous_segments
 from telemetry.replay.axismodel import AXES, AxisModel, SmootherSettings, axis_models
 from telemetry.replay.calibration import Calibration
+from telemetry.replay.events import duty_at_period_starts
 from telemetry.replay.rebuild import accel_tilt, gyro_body_rates
 from telemetry.replay.rts import Smoothed, rts_smooth
 from twin import runlog
@@ -121,12 +122,14 @@ def smooth_reference(rows: np.ndarray, params: Params,
     usable = np.all(np.isfinite(duty), axis=1)
     if not np.any(usable):
         raise ReferenceUnavailable("the log has no finite duties to drive the smoother")
-    segments = _segments(rows["t_us"], usable, params.timing.control_dt_us)
+    segments = _segments(rows["t_us"], rows["seq"], usable, params.timing.control_dt_us)
     models = list(axis_models(params, calibrated=calibrated, settings=settings).values())
     system = _BlockSystem(models)
     z = np.column_stack([_measurements(rows, params, axis, rates, tilt) for axis in AXES])
     u = np.where(usable[:, None], duty, 0.0)
-    y = np.column_stack([_duty_filter(u[:, i], m.keep) for i, m in enumerate(models)])
+    # the motors' filtered duty at each row, from rest at the log's first row (the twin's
+    # own actuator low-pass; a motor without one passes the previous duty, unused)
+    y = duty_at_period_starts(u, params)
     x = np.full((n, system.dim), np.nan)
     sd = np.full((n, system.dim), np.nan)
     for seg in segments:
@@ -207,24 +210,17 @@ class _BlockSystem:
         return rts_smooth(self.F, self.Q, self.H, self.R, z, x0, self.P0, c, e, blocks)
 
 
-def _segments(t_us: np.ndarray, usable: np.ndarray, dt_us: int) -> list[slice]:
-    """Contiguous runs of rows with finite duties."""
+def _segments(t_us: np.ndarray, seq: np.ndarray, usable: np.ndarray, dt_us: int
+              ) -> list[slice]:
+    """Contiguous runs of rows (:func:`telemetry.replay.align.contiguous_segments`, as
+    the plant windows) with finite duties."""
     out: list[slice] = []
-    for seg in contiguous_segments(t_us, dt_us):
+    for seg in contiguous_segments(t_us, dt_us, seq):
         ok = usable[seg]
         edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(int), [0]])))
         for a, b in zip(edges[::2], edges[1::2], strict=True):
             out.append(slice(seg.start + int(a), seg.start + int(b)))
     return out
-
-
-def _duty_filter(u: np.ndarray, keep: float) -> np.ndarray:
-    """The duty low-pass output at each row, from 0 at the log's first row
-    (``y[k+1] = keep y[k] + (1 − keep) u[k]``; keep from the model's ZOH)."""
-    y = np.zeros(len(u))
-    for k in range(1, len(u)):
-        y[k] = keep * y[k - 1] + (1.0 - keep) * u[k - 1]
-    return y
 
 
 REFERENCES: tuple[str, ...] = ("auto", "true", "smoothed", "measured", "est")
