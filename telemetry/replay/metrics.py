@@ -84,7 +84,7 @@ SMOOTHED_PLANT_THRESHOLDS: dict[str, float | bool] = {
 """Defaults for logs without a true state whose reference is the smoothed state
 (:func:`telemetry.replay.reference.replay_reference`, the default when the log has raw
 readings), calibrated as :data:`MEASURED_PLANT_THRESHOLDS` by
-``python -m telemetry.replay.calibrate -n 25`` (its default reference): held out, 4 %
+``python -m telemetry.replay.calibrate -n 25`` (its default reference): held out, 8 %
 false alarms and 72 % detection (docs/replay.md)."""
 
 AT_LEAST_SUFFIXES = (".fit_pct", ".peak")

@@ -6,8 +6,9 @@ off by a good fraction of a degree. A replay sees the whole log, so it can do be
 per tilt axis, the raw gyro, accelerometer and encoder readings go through a Kalman
 filter and Rauch–Tung–Striebel smoother (:mod:`telemetry.replay.rts`) on the twin's
 own linearized model with the logged duties as known inputs
-(:mod:`telemetry.replay.axismodel`). Each contiguous segment of the log (no time step
-other than the control period, finite duties) is smoothed on its own.
+(:mod:`telemetry.replay.axismodel`). Each contiguous segment of the log (as the plant
+windows', :func:`telemetry.replay.align.contiguous_segments`) with finite duties is
+smoothed on its own.
 
 :func:`smooth_reference` returns the rebuilt states; :func:`replay_reference` picks plant
 replay's reference (the true state, the smoothed one, or the older rebuilds) and
