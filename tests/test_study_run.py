@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.terminal import run_with_stderr_on_a_terminal
 from twin.simulation import SimulationError
 from twin.study import JournalError, make_backend, parse_spec, run_study
 from twin.study.backends import InlineBackend
@@ -79,42 +80,9 @@ def test_inline_study_writes_every_output(reference):
     assert summary["success_ci_low"][0] == pytest.approx(0.3424, abs=1e-4)
 
 
-def _run_with_stderr_on_a_terminal(argv: list[str]) -> tuple[int, str, str]:
-    """Run ``argv`` with stdout a pipe and stderr a real pseudo-terminal; (code, out, err)."""
-    import fcntl
-    import os
-    import struct
-    import termios
-    import threading
-
-    master, slave = os.openpty()
-    # A terminal of 24 x 100 characters (a new pty has size 0 x 0: tqdm draws nothing).
-    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))
-    chunks: list[bytes] = []
-
-    def drain() -> None:  # read as it comes, so a full pty buffer never blocks the child
-        while True:
-            try:
-                data = os.read(master, 4096)
-            except OSError:  # EIO: the child closed its end
-                return
-            if not data:
-                return
-            chunks.append(data)
-
-    reader = threading.Thread(target=drain, daemon=True)
-    reader.start()
-    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=slave, text=True)
-    os.close(slave)
-    out, _ = proc.communicate(timeout=120)
-    reader.join(timeout=10)
-    os.close(master)
-    return proc.returncode, out, b"".join(chunks).decode("utf-8", "replace")
-
-
 def test_cli_with_two_workers_gives_the_same_table(reference, spec_file, tmp_path):
     out = tmp_path / "two"
-    code, stdout, stderr = _run_with_stderr_on_a_terminal(
+    code, stdout, stderr = run_with_stderr_on_a_terminal(
         [sys.executable, "-m", "twin", "study", str(spec_file), "--out", str(out),
          "--workers", "2", "--json", "--no-plot"])
     assert code == 0, stderr

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -154,7 +155,8 @@ def replay(log: ReplayLog, mode: str, params: Params | None = None,
            thresholds: Thresholds | None = None, *, apply_lag: bool = False,
            max_windows: int | None = None, controller: str = "lqr",
            start_s: float | None = None, end_s: float | None = None,
-           reference: str = "auto") -> ReplayResult:
+           reference: str = "auto",
+           on_window: Callable[[int, int], None] | None = None) -> ReplayResult:
     """Replay ``log`` against the twin built from ``params`` (module docstring).
 
     Parameters
@@ -223,7 +225,7 @@ def replay(log: ReplayLog, mode: str, params: Params | None = None,
                                               max_windows=max_windows,
                                               calibration=prep.rebuilt.calibration,
                                               rebuilt=prep.rebuilt, events=found,
-                                              reference=reference)
+                                              reference=reference, on_window=on_window)
         except (plantmode.NoWindows, ReferenceUnavailable) as exc:
             raise ReplayError(str(exc)) from None
         extra["prediction"] = pred

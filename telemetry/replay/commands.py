@@ -51,13 +51,22 @@ def cmd_replay(args: argparse.Namespace) -> int:
         raise CliError(str(exc)) from None
     params = _params(args.params)
     log = _log(args.log, args.columns)
+    from twin.progressbar import progress_bar
+
     try:
-        with warnings.catch_warnings():  # non-finite values are reported as metrics
-            warnings.simplefilter("ignore", RuntimeWarning)
+        with progress_bar(None, desc="replay", unit="window",
+                          enabled=not args.no_progress) as bar, warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # non-finite: reported as metrics
+
+            def advance(done: int, total: int) -> None:
+                bar.total = total
+                bar.update(done - bar.n)
+
             result = replay(log, args.mode, params, thresholds=thresholds,
                             apply_lag=args.apply_lag, max_windows=args.max_windows,
                             controller=args.controller, start_s=args.start, end_s=args.end,
-                            reference=args.reference)
+                            reference=args.reference,
+                            on_window=None if bar.disable else advance)
     except ReplayError as exc:
         raise CliError(str(exc)) from None
     result.write_report(args.out)
@@ -119,6 +128,8 @@ def add_commands(sub: Any) -> None:
     rp = sub.add_parser("replay", help="replay a log against the twin and compare")
     rp.add_argument("log", help="journal, raw stream, run-log CSV or Parquet")
     rp.add_argument("--mode", choices=MODES, required=True)
+    rp.add_argument("--no-progress", action="store_true",
+                    help="no progress bar on stderr (there is none unless it is a terminal)")
     rp.add_argument("--out", required=True, help="report directory")
     rp.add_argument("--columns", help="TOML column map for a printf-CSV log (its [sensors] "
                     "facts apply to any log)")

@@ -33,6 +33,7 @@ A window that starts where one of the twin's own runs started reproduces that ru
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -168,7 +169,8 @@ def window_starts(rows: np.ndarray, params: Params, steps: int, stride: int,
 def predict(rows: np.ndarray, params: Params, *, horizon_ms: int = max(HORIZONS_MS),
             stride: int | None = None, max_windows: int | None = None,
             delay_us: float = 0.0, sim: Simulation | None = None,
-            reference: tuple[np.ndarray, str] | None = None) -> PlantPrediction:
+            reference: tuple[np.ndarray, str] | None = None,
+            on_window: Callable[[int, int], None] | None = None) -> PlantPrediction:
     """Run the k-step-ahead plant replay (module docstring).
 
     Parameters
@@ -190,6 +192,8 @@ def predict(rows: np.ndarray, params: Params, *, horizon_ms: int = max(HORIZONS_
     reference
         States (n, 6) and their kind to restart from and score against, instead of
         :func:`reference_states`.
+    on_window
+        Called with (windows done, windows in all) after each window (a progress bar).
     """
     dt_us = params.timing.control_dt_us
     steps = max(1, round(horizon_ms * 1000 / dt_us))
@@ -200,15 +204,16 @@ def predict(rows: np.ndarray, params: Params, *, horizon_ms: int = max(HORIZONS_
         skipped["thinned"] = len(starts) - max_windows
         starts = starts[np.unique(pick)]
     return predict_windows(rows, params, starts, steps, delay_us=delay_us, sim=sim,
-                           skipped=skipped, reference=reference)
+                           skipped=skipped, reference=reference, on_window=on_window)
 
 
 def predict_windows(rows: np.ndarray, params: Params, starts: np.ndarray, steps: int, *,
                     delay_us: float = 0.0, sim: Simulation | None = None,
                     skipped: dict[str, int] | None = None,
-                    reference: tuple[np.ndarray, str] | None = None) -> PlantPrediction:
+                    reference: tuple[np.ndarray, str] | None = None,
+                    on_window: Callable[[int, int], None] | None = None) -> PlantPrediction:
     """Plant prediction of ``steps`` control periods from each row in ``starts``
-    (``reference`` as in :func:`predict`)."""
+    (``reference`` and ``on_window`` as in :func:`predict`)."""
     import time
 
     skipped = dict(skipped or {})
@@ -266,6 +271,8 @@ def predict_windows(rows: np.ndarray, params: Params, starts: np.ndarray, steps:
                     sense(w, k + 1)
             except SimulationError:
                 skipped["sim_error"] = skipped.get("sim_error", 0) + 1
+            if on_window is not None:
+                on_window(w + 1, len(starts))
     finally:
         if own:
             sim.close()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 
@@ -127,7 +128,8 @@ def window_kinds(pred: plant.PlantPrediction, events: Events, n_rows: int
 def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarray, *,
         delay_us: float = 0.0, max_windows: int | None = None, stride: int | None = None,
         calibration: Calibration | None = None, rebuilt: Rebuilt | None = None,
-        events: Events | None = None, reference: str = "auto"
+        events: Events | None = None, reference: str = "auto",
+        on_window: Callable[[int, int], None] | None = None,
         ) -> tuple[list[Metric], dict[str, np.ndarray], list[str], plant.PlantPrediction]:
     """Plant replay of a whole log: metrics, aligned table, notes, the raw prediction.
 
@@ -138,7 +140,8 @@ def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarra
     that span a disturbance are scored apart (:data:`DISTURBED_PREFIX`), windows that
     reach the fall are left out of every metric. ``reference``: the state to restart
     from and score against (:func:`telemetry.replay.reference.replay_reference`;
-    ``"auto"``: the true state, else the smoothed one).
+    ``"auto"``: the true state, else the smoothed one). ``on_window``: called with
+    (windows done, windows in all) as the windows run (a progress bar).
 
     Raises
     ------
@@ -149,7 +152,8 @@ def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarra
     """
     ref = replay_reference(rows, params, reference, calibration)
     full = plant.predict(rows, params, delay_us=delay_us, max_windows=max_windows,
-                         stride=stride, reference=(ref.states, ref.kind))
+                         stride=stride, reference=(ref.states, ref.kind),
+                         on_window=on_window)
     if not len(full.starts):
         from telemetry.replay.rebuild import logged_columns
 
