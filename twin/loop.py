@@ -150,6 +150,11 @@ class ClosedLoop:
         self.actuator.reset(self.sim.joint_state())
         self.k = 0
         self.fell = False
+        self._sensed: tuple[list[float | int], JointState] | None = None
+        self.true_values: list[float] = []
+        """The true state at the last :meth:`sense` (paper's order)."""
+        self.reading: Reading | None = None
+        """The raw readings of the last :meth:`sense` (None with ``sensors="truth"``)."""
         self._limit = np.deg2rad(p.run.fall_angle_deg)
         self.sensors: SensorSuite | None = None
         self.estimator: Estimator | None = None
@@ -223,7 +228,19 @@ class ClosedLoop:
     # --- one control period --------------------------------------------------------
     def step(self) -> np.void:
         """Run one control period and return its log row."""
-        p, sim, act = self.params, self.sim, self.act
+        return self.actuate(self.controller(self.sense()))
+
+    def sense(self) -> np.ndarray:
+        """Sample the present step t_k: the truth, the readings and the estimate.
+
+        Returns the controller's input (the estimate, or the true state with
+        ``sensors="truth"``) as a fresh (6,) array; :attr:`true_values` and
+        :attr:`reading` hold the true state and the raw readings of t_k. :meth:`step` is
+        ``actuate(controller(sense()))``; a caller that chooses the duties itself (the
+        Gymnasium environment, :mod:`twin.envs`) calls the two halves, one ``sense`` per
+        ``actuate``. :attr:`fell` tells whether the robot is past the fall angle at t_k.
+        """
+        p, sim = self.params, self.sim
         body = sim.body_motion()
         joints = sim.joint_state()
         true_values = sim.true_state_values(body, joints)
@@ -237,24 +254,45 @@ class ClosedLoop:
             accel = [(v - v0) / dt for v, v0 in zip(v_point, self._v_prev, strict=True)]
             reading = self.sensors.read(body.rotation, body.omega, accel,
                                         *self.actuator.motor_angles(joints))
+            self.reading = reading
             if self._observer is not None:
-                self._observer.observe("run", reading, act.voltage)
+                self._observer.observe("run", reading, self.act.voltage)
             x_ctrl = self.estimator.update(reading.imu, reading.enc_rw, reading.enc_wheel)
             row[_EST] = x_ctrl.tolist()
             row[_IMU] = [int(c) for c in reading.imu.tolist()]
             row[_COL["enc_rw"]] = reading.enc_rw
             row[_COL["enc_wheel"]] = reading.enc_wheel
-        duty_cmd = np.asarray(self.controller(x_ctrl), dtype=float)
-        duty = act.command(duty_cmd)
-        torque_rw, torque_wheel = self._run_physics(float(duty[0]), float(duty[1]), joints)
+        self.true_values = true_values
+        if abs(true_values[_ROLL]) > self._limit or abs(true_values[_PITCH]) > self._limit:
+            self.fell = True
+        self._sensed = (row, joints)
+        return x_ctrl
+
+    def actuate(self, duty: np.ndarray) -> np.void:
+        """Set the duties (2,) for the period from the last :meth:`sense` and run it.
+
+        Returns the period's log row (the duties as commanded, before the actuator's
+        clipping, delay, PWM steps and dead-zone).
+
+        Raises
+        ------
+        RuntimeError
+            No :meth:`sense` since the last ``actuate``.
+        """
+        if self._sensed is None:
+            raise RuntimeError("actuate() needs a sense() of the present step first")
+        (row, joints), self._sensed = self._sensed, None
+        p, act = self.params, self.act
+        duty_cmd = np.asarray(duty, dtype=float)
+        applied = act.command(duty_cmd)
+        torque_rw, torque_wheel = self._run_physics(float(applied[0]), float(applied[1]),
+                                                    joints)
         row[_COL["t_us"]] = self.k * p.timing.control_dt_us
         row[_COL["seq"]] = self.k
         row[_COL["duty_rw"]], row[_COL["duty_wheel"]] = duty_cmd.tolist()
         row[_COL["torque_rw"]], row[_COL["torque_wheel"]] = torque_rw, torque_wheel
         row[_COL["battery_v"]] = act.voltage
         self.k += 1
-        if abs(true_values[_ROLL]) > self._limit or abs(true_values[_PITCH]) > self._limit:
-            self.fell = True
         return runlog.row_from_values(row)
 
     def _run_physics(self, duty_rw: float, duty_wheel: float,

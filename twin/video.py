@@ -102,7 +102,7 @@ def _state_prefix(table: np.ndarray) -> str:
     raise VideoError("the run log has neither a true state nor an estimate to show")
 
 
-class _Scene:
+class Scene:
     """The robot and a checkerboard floor in a DIRECT client, posed frame by frame."""
 
     def __init__(self, params: Params, settings: VideoSettings) -> None:
@@ -224,7 +224,7 @@ def render_frames(table: np.ndarray, params: Params,
     x = states(table, prefix)
     travel, rw_angle, wheel_angle = travel_and_joint_angles(table, params, prefix)
     traces = _Traces(table, params, settings.height)
-    scene = _Scene(params, settings)
+    scene = Scene(params, settings)
     frames = []
     t0 = table["t_us"][0]
     try:

@@ -343,7 +343,7 @@ def _axes(data: Mapping[str, Any], defaults: Mapping[str, Any],
         else:
             if samples <= 0:
                 raise SpecError(f"{where}: a random range needs study.samples > 0")
-            draws = _random(_table(entry["random"], f"{where}.random"), rng, samples,
+            draws = draw_random(_table(entry["random"], f"{where}.random"), rng, samples,
                             f"{where}.random")
             random_names.append(name)
             random_draws.append([_coerce(name, v, default, f"{where}.random")
@@ -454,7 +454,18 @@ def _grid(g: Mapping[str, Any], where: str) -> list[float]:
     return np.linspace(start, stop, num).tolist()
 
 
-def _random(r: Mapping[str, Any], rng: np.random.Generator, n: int, where: str) -> list[float]:
+def draw_random(r: Mapping[str, Any], rng: np.random.Generator, n: int,
+                where: str) -> list[float]:
+    """``n`` draws from a random range ``{ low, high, dist }`` (``[[vary]] random``).
+
+    ``dist`` is ``"uniform"`` (the default) or ``"loguniform"`` (uniform in log). Also
+    the domain randomization of the Gymnasium environment (:mod:`twin.envs`).
+
+    Raises
+    ------
+    SpecError
+        The table is wrong; the message starts with ``where``.
+    """
     extra = set(r) - {"low", "high", "dist"}
     if extra:
         raise SpecError(f"{where}: unknown key {sorted(extra)[0]!r}")
