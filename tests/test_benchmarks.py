@@ -50,3 +50,19 @@ def test_bench_hil_runs_the_firmware_and_simulate():
     result = json.loads(out.stdout.strip().splitlines()[-1])
     assert result["frames"] == 330  # 300 start-up frames + 30 run frames, all answered
     assert result["hil_rt_factor"] > 0 and result["simulate_rt_factor"] > 0
+
+
+def test_bench_env_runs_and_its_episodes_are_simulates_runs():
+    # the script raises if an episode's log is not the bytes of simulate's run with the
+    # same run seed (the two sides would not be the same work); timings are not asserted
+    import pytest
+
+    pytest.importorskip("gymnasium")
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "bench_env.py"),
+         "--episodes", "1", "--seconds", "0.3", "--repeat", "1"],
+        capture_output=True, text=True, timeout=300, check=True, cwd=ROOT,
+    )
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    assert result["control_steps"] == 30
+    assert result["env_over_simulate"] > 0

@@ -120,7 +120,8 @@ class UnicycleTwinEnv(gymnasium.Env[Any, np.ndarray]):
         self._loop: ClosedLoop | None = None
         self._x = np.zeros(6)
         self._rows: list[np.void] = []
-        self._episode_params = self.params
+        self.episode_params = self.params
+        """The present episode's parameters (randomized ones drawn at reset)."""
         self._scene: Any = None
 
     # --- Gymnasium's interface ------------------------------------------------------
@@ -138,7 +139,7 @@ class UnicycleTwinEnv(gymnasium.Env[Any, np.ndarray]):
         drawn = {name: float(draw_random(table, self.np_random, 1, name)[0])
                  for name, table in self.randomize.items()}
         overrides = {k: v for k, v in drawn.items() if k not in INITIAL_SETTINGS}
-        self._episode_params = self.params.replace(overrides) if overrides else self.params
+        self.episode_params = self.params.replace(overrides) if overrides else self.params
         scenario = self.scenario
         if set(drawn) & set(INITIAL_SETTINGS):
             initial = scenario.initial
@@ -148,7 +149,7 @@ class UnicycleTwinEnv(gymnasium.Env[Any, np.ndarray]):
             scenario = dataclasses.replace(scenario, initial=initial)
         if self._loop is not None:
             self._loop.close()
-        self._loop = ClosedLoop(self._episode_params, controller=_env_sets_the_duties,
+        self._loop = ClosedLoop(self.episode_params, controller=_env_sets_the_duties,
                                 sensors=self.sensors, seed=run_seed, scenario=scenario,
                                 pool=self._pool)
         self._rows = []
@@ -170,7 +171,7 @@ class UnicycleTwinEnv(gymnasium.Env[Any, np.ndarray]):
         self._rows.append(loop.actuate(duty))
         self._x = loop.sense()
         return (self._observation(), self._reward(duty), loop.fell, False,
-                {"t": loop.k * self._episode_params.timing.control_dt})
+                {"t": loop.k * self.episode_params.timing.control_dt})
 
     def render(self) -> np.ndarray | None:
         """The robot at the present step as a (height, width, 3) uint8 image."""
@@ -180,16 +181,16 @@ class UnicycleTwinEnv(gymnasium.Env[Any, np.ndarray]):
             raise RuntimeError("call reset() before render()")
         from twin.video import Scene, VideoSettings, travel_and_joint_angles
 
-        if self._scene is None or self._scene.sim.params != self._episode_params:
+        if self._scene is None or self._scene.sim.params != self.episode_params:
             if self._scene is not None:
                 self._scene.close()
             width, height = self._size
-            self._scene = Scene(self._episode_params, VideoSettings(width=width, height=height))
+            self._scene = Scene(self.episode_params, VideoSettings(width=width, height=height))
         present = runlog.blank_values()
         for name, value in zip(runlog.STATE_NAMES, self._loop.true_values, strict=True):
             present[runlog.column_index(f"true_{name}")] = value
         table = np.array([*self._rows, runlog.row_from_values(present)], dtype=runlog.DTYPE)
-        travel, rw_angle, wheel_angle = travel_and_joint_angles(table, self._episode_params,
+        travel, rw_angle, wheel_angle = travel_and_joint_angles(table, self.episode_params,
                                                                 "true")
         state = np.asarray(self._loop.true_values)
         return self._scene.render(state, float(travel[-1]),
@@ -204,6 +205,11 @@ class UnicycleTwinEnv(gymnasium.Env[Any, np.ndarray]):
         if self._scene is not None:
             self._scene.close()
             self._scene = None
+
+    @property
+    def loop(self) -> ClosedLoop | None:
+        """The present episode's closed loop (None before the first reset)."""
+        return self._loop
 
     # --- what the agent gets --------------------------------------------------------
     def episode_log(self) -> np.ndarray:
@@ -230,7 +236,7 @@ class UnicycleTwinEnv(gymnasium.Env[Any, np.ndarray]):
         assert self._loop is not None
         x = self._loop.true_values
         roll, pitch = x[runlog.STATE_NAMES.index("roll")], x[runlog.STATE_NAMES.index("pitch")]
-        limit = np.deg2rad(self._episode_params.run.fall_angle_deg)
+        limit = np.deg2rad(self.episode_params.run.fall_angle_deg)
         u = np.clip(duty, -1.0, 1.0)
         return float(1.0 - TILT_WEIGHT * (roll**2 + pitch**2) / limit**2
                      - DUTY_WEIGHT * float(u @ u))
