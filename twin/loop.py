@@ -48,7 +48,7 @@ from twin.controllers import make_controller
 from twin.estimator import Estimator
 from twin.motor import Actuator
 from twin.params import Params
-from twin.scenario import Initial, Scenario
+from twin.scenario import Impulse, Initial, Scenario
 from twin.sensing import ActuatorChain, Reading, SensorSuite, spawn_generators
 from twin.simulation import JointState, Simulation, SimulationPool, body_point_velocity
 
@@ -329,6 +329,13 @@ class ClosedLoop:
             self._v_prev = self._point_velocity()
         return sum_rw / n, sum_wheel / n
 
+    def add_impulse(self, impulse: Impulse) -> None:
+        """Add a push decided during the run (a key in ``--gui``, :mod:`twin.gui`) to the
+        scenario's impulses; it acts from the next control period that reaches its
+        ``t`` [s], through the same path as the scenario file's pushes."""
+        self.scenario = dataclasses.replace(self.scenario,
+                                            impulses=(*self.scenario.impulses, impulse))
+
     def _apply_impulses(self, t: float) -> None:
         p, sim = self.params, self.sim
         for imp in self.scenario.active(t):
@@ -368,7 +375,8 @@ def stream(params: Params | None = None, *, seconds: float, seed: int = 0,
 
     Stops early (after yielding the row that crossed the limit) when the robot falls.
     ``scenario`` replaces ``roll0_deg``/``pitch0_deg`` when given; ``gui`` opens
-    PyBullet's window instead of the headless DIRECT mode (it needs a display);
+    PyBullet's window instead of the headless DIRECT mode (it needs a display), on the
+    robot, with its tilt and duties and the arrow keys to push it (:mod:`twin.gui`);
     ``pool`` lends the headless world (:class:`ClosedLoop`).
     """
     params = params or Params()
@@ -378,8 +386,16 @@ def stream(params: Params | None = None, *, seconds: float, seed: int = 0,
         loop = stack.enter_context(ClosedLoop(params, controller=controller, sensors=sensors,
                                               seed=seed, scenario=scenario, sim=sim,
                                               pool=pool))
+        viewer = None
+        if gui:
+            from twin.gui import Viewer
+
+            viewer = Viewer(loop)
         for _ in range(round(seconds * 1e6 / params.timing.control_dt_us)):
-            yield loop.step()
+            row = loop.step()
+            if viewer is not None:
+                viewer.update(row)
+            yield row
             if loop.fell:
                 return
 

@@ -73,6 +73,14 @@ class VideoSettings:
     camera: Camera = Camera()
 
 
+def robot_height(params: Params) -> float:
+    """The robot's height [m], floor to the reaction wheel's top: wheel radius +
+    reaction wheel offset + reaction wheel radius (0.42 m for Table I): the unit of
+    :attr:`Camera.distance`."""
+    rb = params.robot
+    return rb.wheel_radius + rb.rw_offset + rb.reaction_wheel_radius
+
+
 def frame_rows(t_us: np.ndarray, fps: int) -> np.ndarray:
     """Index of the run-log row shown in each frame: the last row at or before the
     frame's time ``k / fps`` since the first row."""
@@ -123,8 +131,7 @@ class Scene:
                        for i in range(n) for j in range(n) if (i + j) % 2 == parity]
             c.createMultiBody(baseMass=0.0, baseVisualShapeIndex=shape,
                               batchPositions=centres)
-        rb = params.robot
-        self._height = rb.wheel_radius + rb.rw_offset + rb.reaction_wheel_radius
+        self._height = robot_height(params)
         """The robot's height [m]: the camera's scale."""
         self._projection = c.computeProjectionMatrixFOV(
             fov=settings.camera.fov_deg, aspect=settings.width / settings.height,
