@@ -79,7 +79,7 @@ def test_a_push_added_during_the_run_is_the_scenarios_push():
 
     live, scripted, unpushed = run(base, add_at=50), run(planned), run(base)
     assert live.tobytes() == scripted.tobytes()
-    assert live[:51].tobytes() == unpushed[:51].tobytes()  # nothing before the push
+    assert live[:50].tobytes() == unpushed[:50].tobytes()  # nothing before the push
     # the 4 N, 50 ms sideways push tilts the robot visibly: 1.7 deg more roll at most
     # within the next second on this seed (measured); a push that did not act gives 0
     deviation = np.rad2deg(np.abs(live["true_roll"] - unpushed["true_roll"])).max()
