@@ -219,7 +219,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="also render the run headless to FILE (.gif, or .mp4 with the "
                      "'video' extra): the robot from a following camera beside its tilt")
     sim.add_argument("--gui", action="store_true",
-                     help="watch in PyBullet's window, in real time (needs a display)")
+                     help="watch in PyBullet's window, in real time (needs a display): the "
+                     "camera on the robot, its tilt and duties shown, the arrow keys push it")
     sim.set_defaults(func=cmd_simulate)
 
     mod = sub.add_parser("model", parents=[common],

@@ -50,8 +50,10 @@ PUSH_KEYS: dict[int, tuple[float, float, float]] = {
 }
 """Arrow keys to push directions (world axes): left/right push sideways (roll),
 up/down along the travel direction (pitch)."""
-TEXT_EVERY = 10
-"""Control steps between updates of the text (10 Hz at the 100 Hz control rate)."""
+POLL_EVERY = 10
+"""Control steps between updates of the text and looks at the keys (10 Hz at the 100 Hz
+control rate; a key press waits in PyBullet until it is looked at, and a look costs as
+much as a physics step in the window)."""
 TEXT_HEIGHT = 1.5
 """Height of the text's first line above the floor, in robot heights: clear of the
 reaction wheel seen from the camera."""
@@ -126,9 +128,6 @@ class Viewer:
     def update(self, row: np.void) -> None:
         """After a control step (``row``, its log row): follow, write, take the keys."""
         c = self.sim.client
-        t = self.loop.k * self.loop.params.timing.control_dt
-        for push in pushes_for_keys(c.getKeyboardEvents(), t):
-            self.loop.add_impulse(push)
         if c.getMouseEvents():  # the user may have orbited or zoomed: keep their view
             view = c.getDebugVisualizerCamera()
             self._view = (view[10], view[8], view[9])
@@ -138,7 +137,10 @@ class Viewer:
                                      cameraPitch=pitch,
                                      cameraTargetPosition=[axle[0], axle[1],
                                                            self._height / 2])
-        if self.loop.k % TEXT_EVERY == 1 or not self._text_ids:
+        if self.loop.k % POLL_EVERY == 1 or not self._text_ids:
+            t = self.loop.k * self.loop.params.timing.control_dt
+            for push in pushes_for_keys(c.getKeyboardEvents(), t):
+                self.loop.add_impulse(push)
             self._write([status_text(row), "arrow keys: push"], axle)
 
     def _write(self, lines: list[str], axle: Sequence[float]) -> None:
