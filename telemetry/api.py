@@ -104,12 +104,15 @@ class Replay:
         """What ``telemetry replay --json`` prints."""
         return self.result.to_json()
 
-    def write_report(self, out: str | Path) -> list[Path]:
+    def write_report(self, out: str | Path, *, ghost: tuple[float, float] | None = None,
+                     params: Params | None = None) -> list[Path]:
         """Write ``report.html``, ``metrics.json`` and the aligned table into folder ``out``
-        (created); the paths written."""
+        (created); the paths written. ``ghost=(start, end)`` [s] adds ``ghost.gif``: that
+        window animated, the logged robot as a ghost beside the twin of ``params``
+        (:func:`telemetry.replay.report.write_ghost`)."""
         from telemetry.replay.report import write_report
 
-        return write_report(self.result, out)
+        return write_report(self.result, out, ghost=ghost, params=params)
 
 
 def _as_log(log: ReplayLog | str | Path) -> ReplayLog:

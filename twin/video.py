@@ -111,9 +111,11 @@ def _state_prefix(table: np.ndarray) -> str:
 
 
 class Scene:
-    """The robot and a checkerboard floor in a DIRECT client, posed frame by frame."""
+    """The robot and a checkerboard floor in a DIRECT client, posed frame by frame
+    (``colour``: RGBA [0-1] of every link instead of the URDF's colours)."""
 
-    def __init__(self, params: Params, settings: VideoSettings) -> None:
+    def __init__(self, params: Params, settings: VideoSettings,
+                 colour: tuple[float, float, float, float] | None = None) -> None:
         import pybullet
 
         from twin.simulation import Simulation
@@ -121,6 +123,9 @@ class Scene:
         self.sim = Simulation(params)
         self.settings = settings
         c = self.sim.client
+        if colour is not None:  # every link of the robot in one colour (a ghost)
+            for link in range(-1, c.getNumJoints(self.sim.robot)):
+                c.changeVisualShape(self.sim.robot, link, rgbaColor=list(colour))
         tile = 0.25  # m: the floor's squares, about the robot's height
         n = 24
         for parity, rgba in ((0, [0.85, 0.85, 0.85, 1.0]), (1, [0.35, 0.4, 0.45, 1.0])):
@@ -273,19 +278,76 @@ def write_video(table: np.ndarray, path: str | Path, params: Params | None = Non
         Unknown file type, the ``.mp4`` writer not installed, or an unusable run log.
     """
     path = check_video_path(path)
-    params = params or Params()
     settings = settings or VideoSettings()
+    return save_frames(render_frames(table, params or Params(), settings), path, settings.fps)
+
+
+GHOST_RGBA = (0.78, 0.84, 0.95, 1.0)
+"""The ghost's colour: every link pale blue-grey."""
+
+
+def ghost_frames(ghost: np.ndarray, robot: np.ndarray, params: Params,
+                 settings: VideoSettings | None = None,
+                 labels: tuple[str, str] = ("log", "twin")) -> list[np.ndarray]:
+    """Frames (uint8, height × 2 width × 3) of two run logs of the same rows side by
+    side: ``ghost``'s robot pale (:data:`GHOST_RGBA`) on the left, ``robot``'s in its
+    own colours on the right, each from the following camera, each labelled.
+
+    Each table's pose is its true state, else its estimate (as :func:`render_frames`).
+
+    Raises
+    ------
+    VideoError
+        Fewer than two rows, tables of different lengths, or a table without a state.
+    """
+    from PIL import Image, ImageDraw
+
+    settings = settings or VideoSettings()
+    if len(robot) < 2 or len(ghost) != len(robot):
+        raise VideoError("a ghost needs two run logs of the same rows (two or more)")
+    scenes = [Scene(params, settings, GHOST_RGBA), Scene(params, settings)]
+    poses = []
+    for table in (ghost, robot):
+        prefix = _state_prefix(table)
+        poses.append((np.nan_to_num(states(table, prefix)),
+                      *travel_and_joint_angles(table, params, prefix)))
+    frames = []
+    try:
+        for i in frame_rows(robot["t_us"], settings.fps):
+            views = []
+            for scene, label, (x, travel, rw_angle, wheel_angle) in zip(
+                    scenes, labels, poses, strict=True):
+                image = Image.fromarray(scene.render(
+                    x[i], float(travel[i]), (float(rw_angle[i]), float(wheel_angle[i]))))
+                ImageDraw.Draw(image).text((6, 4), label, fill=(20, 20, 20))
+                views.append(np.asarray(image))
+            frames.append(np.concatenate(views, axis=1))
+    finally:
+        for scene in scenes:
+            scene.close()
+    return frames
+
+
+def save_frames(frames: list[np.ndarray], path: str | Path, fps: int) -> Path:
+    """Write frames to ``path`` (``.gif`` with Pillow, ``.mp4`` with the ``video``
+    extra) at ``fps`` frames per second; returns the path.
+
+    Raises
+    ------
+    VideoError
+        Unknown file type, or the ``.mp4`` writer not installed.
+    """
+    path = check_video_path(path)
     writer = _mp4_writer() if path.suffix.lower() == ".mp4" else None
-    frames = render_frames(table, params, settings)
     path.parent.mkdir(parents=True, exist_ok=True)
     if writer is not None:
-        writer(path, frames, fps=settings.fps, macro_block_size=1)
+        writer(path, frames, fps=fps, macro_block_size=1)
     else:
         from PIL import Image
 
         images = [Image.fromarray(f) for f in frames]
         images[0].save(path, save_all=True, append_images=images[1:],
-                       duration=round(1000 / settings.fps), loop=0)
+                       duration=round(1000 / fps), loop=0)
     return path
 
 

@@ -60,7 +60,10 @@ def cmd_replay(args: argparse.Namespace) -> int:
                             reference=args.reference)
     except ReplayError as exc:
         raise CliError(str(exc)) from None
-    result.write_report(args.out)
+    try:
+        result.write_report(args.out, ghost=args.ghost, params=params)
+    except ValueError as exc:  # a ghost window without rows: checked before writing
+        raise CliError(str(exc)) from None
     if args.json:
         print(json.dumps(result.to_json()))
     else:
@@ -136,6 +139,9 @@ def add_commands(sub: Any) -> None:
     rp.add_argument("--reference", choices=REFERENCES, default="auto",
                     help="plant: state to restart from and score against (auto: the true "
                     "state, else the smoothed one)")
+    rp.add_argument("--ghost", nargs=2, type=float, default=None, metavar=("START", "END"),
+                    help="also animate this window [s] as ghost.gif: the logged robot's "
+                    "rebuilt attitude as a ghost beside the twin")
     rp.add_argument("--json", action="store_true", help="print the result as one JSON object")
     rp.set_defaults(func=cmd_replay)
 

@@ -1,5 +1,11 @@
 """Write a replay's outputs: ``metrics.json``, the aligned table, PNGs, ``report.html``.
 
+With a ghost window (``telemetry replay --ghost START END``), ``ghost.gif`` animates that
+window of the aligned table: the logged robot at its rebuilt attitude (the ``real.*``
+state: the onboard estimate, or what :mod:`telemetry.replay.rebuild` rebuilt) as a pale
+ghost beside the twin (``twin.*``), both from the following camera of
+``twin simulate --video`` (:func:`twin.video.ghost_frames`).
+
 ``report.html`` is self-contained (every PNG inline as base64) so it can be attached to a
 CI run. The aligned table is ``aligned.csv`` (``real.*`` and ``twin.*`` columns that
 pandas and PlotJuggler open) and, when pyarrow is installed, ``aligned.parquet`` too.
@@ -19,6 +25,12 @@ import numpy as np
 
 from telemetry.replay.result import ReplayResult
 from twin import runlog
+from twin.params import Params
+
+GHOST_FPS = 20
+"""Frames per second of ``ghost.gif`` (of log time)."""
+GHOST_SIZE = (240, 180)
+"""Width and height of each robot's view in ``ghost.gif`` [px]."""
 
 
 def write_table(table: dict[str, np.ndarray], out: Path) -> list[Path]:
@@ -111,6 +123,60 @@ def _figures(result: ReplayResult, out: Path) -> list[Path]:
     return paths
 
 
+def _run_log(table: dict[str, np.ndarray], side: str, rows: np.ndarray) -> np.ndarray:
+    """The ``side`` (``"real"`` or ``"twin"``) state of the aligned table's ``rows`` as a
+    run log's true state (a state the side lacks is 0: drawn at rest)."""
+    out = runlog.empty(len(rows))
+    out["t_us"] = table["t_us"][rows]
+    for s in runlog.STATE_NAMES:
+        column = table.get(f"{side}.{s}")
+        out[f"true_{s}"] = 0.0 if column is None else np.nan_to_num(column[rows])
+    return out
+
+
+def ghost_rows(result: ReplayResult, window: tuple[float, float]) -> np.ndarray:
+    """The aligned table's rows with ``start <= t_s <= end`` [s], for ``ghost.gif``.
+
+    Raises
+    ------
+    ValueError
+        START is not before END, the window holds fewer than two rows, or the table has
+        no logged and twin attitude to draw.
+    """
+    t = result.table
+    start, end = window
+    if not start < end:
+        raise ValueError(f"ghost: expected START < END, got {start:g} and {end:g}")
+    for side in ("real", "twin"):
+        if not all(f"{side}.{a}" in t for a in ("roll", "pitch")):
+            raise ValueError(f"ghost: the {result.mode} replay has no {side} attitude")
+    rows = np.flatnonzero((t["t_s"] >= start) & (t["t_s"] <= end))
+    if len(rows) < 2:
+        raise ValueError(f"ghost: the window {start:g}-{end:g} s holds fewer than two rows "
+                         f"(the log spans {t['t_s'][0]:.3g}-{t['t_s'][-1]:.3g} s)")
+    return rows
+
+
+def write_ghost(result: ReplayResult, out: Path, window: tuple[float, float],
+                params: Params) -> Path:
+    """``ghost.gif`` of the aligned table's rows with ``start <= t_s <= end`` [s].
+
+    Raises
+    ------
+    ValueError
+        The window is not one :func:`ghost_rows` accepts.
+    """
+    from twin.video import VideoSettings, ghost_frames, save_frames
+
+    rows = ghost_rows(result, window)
+    width, height = GHOST_SIZE
+    settings = VideoSettings(fps=GHOST_FPS, width=width, height=height)
+    t = result.table
+    frames = ghost_frames(_run_log(t, "real", rows), _run_log(t, "twin", rows), params,
+                          settings, labels=("log (rebuilt attitude)", "twin"))
+    return save_frames(frames, out / "ghost.gif", GHOST_FPS)
+
+
 def _html(result: ReplayResult, pngs: list[Path]) -> str:
     verdict = "PASSED" if result.passed else f"FAILED ({len(result.failed)} thresholds)"
     colour = "#1a7f37" if result.passed else "#cf222e"
@@ -123,7 +189,7 @@ def _html(result: ReplayResult, pngs: list[Path]) -> str:
         rows.append(f"<tr><td>{html.escape(m.name)}</td><td>{val}</td><td>{m.unit}</td>"
                     f"<td>{thr}</td><td>{status}</td></tr>")
     imgs = "".join(
-        f'<h3>{p.stem}</h3><img alt="{p.stem}" src="data:image/png;base64,'
+        f'<h3>{p.stem}</h3><img alt="{p.stem}" src="data:image/{p.suffix[1:]};base64,'
         f'{base64.b64encode(p.read_bytes()).decode()}"/>' for p in pngs)
     notes = "".join(f"<li>{html.escape(n)}</li>" for n in result.notes)
     info = html.escape(json.dumps(result.log_info.get("path", "")))
@@ -143,8 +209,17 @@ img{{max-width:100%}}</style></head><body>
 """
 
 
-def write_report(result: ReplayResult, out: str | Path) -> list[Path]:
-    """Write every output into directory ``out`` (created); the paths written."""
+def write_report(result: ReplayResult, out: str | Path, *,
+                 ghost: tuple[float, float] | None = None,
+                 params: Params | None = None) -> list[Path]:
+    """Write every output into directory ``out`` (created); the paths written.
+
+    ``ghost``: the window (start, end) [s, the table's ``t_s``] of ``ghost.gif``
+    (:func:`write_ghost`, the robot of ``params``, default Table I), checked
+    (:func:`ghost_rows`) before anything is written.
+    """
+    if ghost is not None:
+        ghost_rows(result, ghost)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
@@ -153,6 +228,8 @@ def write_report(result: ReplayResult, out: str | Path) -> list[Path]:
     written.append(mj)
     written += write_table(result.table, out)
     pngs = _figures(result, out)
+    if ghost is not None:
+        pngs.append(write_ghost(result, out, ghost, params or Params()))
     written += pngs
     rep = out / "report.html"
     rep.write_text(_html(result, pngs), encoding="utf-8")
