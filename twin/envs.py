@@ -181,7 +181,8 @@ class UnicycleTwinEnv(gymnasium.Env[Any, np.ndarray]):
             raise RuntimeError("call reset() before render()")
         from twin.video import Scene, VideoSettings, travel_and_joint_angles
 
-        if self._scene is None or self._scene.sim.params != self.episode_params:
+        world = SimulationPool.world(self.episode_params)
+        if self._scene is None or SimulationPool.world(self._scene.sim.params) != world:
             if self._scene is not None:
                 self._scene.close()
             width, height = self._size
