@@ -2,7 +2,8 @@
 
 With a ghost window (``telemetry replay --ghost START END``), ``ghost.gif`` animates that
 window of the aligned table: the logged robot at its rebuilt attitude (the ``real.*``
-state: the onboard estimate, or what :mod:`telemetry.replay.rebuild` rebuilt) as a pale
+state the replay compares against: the onboard estimate, what
+:mod:`telemetry.replay.rebuild` rebuilt, or plant mode's reference state) as a pale
 ghost beside the twin (``twin.*``), both from the following camera of
 ``twin simulate --video`` (:func:`twin.video.ghost_frames`).
 
