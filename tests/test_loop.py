@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from twin import runlog
-from twin.loop import simulate
+from twin.loop import ClosedLoop, simulate
 from twin.metrics import settling_time, summarize
 from twin.params import Params
 from twin.study.runmetrics import METRICS
@@ -135,3 +135,16 @@ def test_non_positive_duration_is_a_usage_error():
     res = _twin("simulate", "--seconds", "-1")
     assert res.returncode == 2
     assert "positive number of seconds" in res.stderr
+
+
+def test_sense_and_actuate_alternate():
+    # step() is actuate(controller(sense())); calling the halves out of turn would sample
+    # a step twice (the estimator updated twice) or run a period on no sample
+    with ClosedLoop(sensors="truth") as loop:
+        with pytest.raises(RuntimeError, match="sense"):
+            loop.actuate(np.zeros(2))
+        loop.sense()
+        with pytest.raises(RuntimeError, match="actuate"):
+            loop.sense()
+        row = loop.actuate(np.zeros(2))
+    assert row["seq"] == 0

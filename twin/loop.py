@@ -239,7 +239,15 @@ class ClosedLoop:
         ``actuate(controller(sense()))``; a caller that chooses the duties itself (the
         Gymnasium environment, :mod:`twin.envs`) calls the two halves, one ``sense`` per
         ``actuate``. :attr:`fell` tells whether the robot is past the fall angle at t_k.
+
+        Raises
+        ------
+        RuntimeError
+            The last ``sense`` has not been answered by an :meth:`actuate` (a second
+            sample of the same step would run the estimator twice on it).
         """
+        if self._sensed is not None:
+            raise RuntimeError("sense() again before actuate(): the step is sampled once")
         p, sim = self.params, self.sim
         body = sim.body_motion()
         joints = sim.joint_state()
