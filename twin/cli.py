@@ -1,10 +1,11 @@
 """``twin`` command line: simulate, model, urdf, study, check, hil; each parses and calls the
 library.
 
-Exit codes: 0 success (and, for ``simulate``, balanced); 1 the robot fell; 2 bad input
-(arguments, parameter or scenario files); 3 the simulation failed (non-finite state);
-4 (``check``) an expectation failed (:mod:`twin.check.cli`); 5 (``hil``) the firmware in
-the loop failed.
+Exit codes (:data:`EXIT_CODES`, the README's table): 0 success (and, for ``simulate``,
+balanced); 1 the robot fell; 2 bad input (arguments, parameter or scenario files); 3 the
+simulation failed (non-finite state); 4 (``check``) an expectation failed
+(:mod:`twin.check.cli`); 5 (``hil``) the firmware in the loop failed; 70 an unexpected
+error (a bug: one line, and ``--debug`` shows the traceback).
 
 ``twin hil`` is the ``telemetry`` package's ``hil`` command: firmware in the loop speaks
 the telemetry wire format and writes its journal, and ``twin`` never imports
@@ -16,11 +17,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from twin.params import ParameterError, Params, load_params
 from twin.progressbar import progress_bar
@@ -28,6 +30,20 @@ from twin.simulation import DisplayError, SimulationError
 from twin.video import VideoError
 
 EXIT_OK, EXIT_FELL, EXIT_INPUT, EXIT_SIM = 0, 1, 2, 3
+EXIT_CHECK_FAILED, EXIT_FIRMWARE, EXIT_INTERNAL, EXIT_INTERRUPTED = 4, 5, 70, 130
+EXIT_CODES: dict[int, str] = {
+    EXIT_OK: "success; for simulate and hil, the robot balanced",
+    EXIT_FELL: "the robot fell",
+    EXIT_INPUT: "bad input: an argument, a parameter, scenario or study file, a path",
+    EXIT_SIM: "the simulation failed (non-finite state)",
+    EXIT_CHECK_FAILED: "check: an expectation failed or regressed",
+    EXIT_FIRMWARE: "hil: the firmware in the loop failed",
+    EXIT_INTERRUPTED: "interrupted (Ctrl-C)",
+    EXIT_INTERNAL: "an unexpected error (a bug): one line; rerun with --debug for the "
+                   "traceback",
+}
+"""Every exit code of ``twin`` and its meaning (kept equal to the README's table by a
+test)."""
 CONTROLLERS = ("lqr", "pid", "survey-lqr")
 SENSOR_MODES = ("gy86", "ideal", "truth")
 
@@ -73,6 +89,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.scenario:
         scenario = load_scenario(args.scenario)
     else:
+        from twin.limits import check_angle
+
+        check_angle(args.roll0, params, "--roll0")
+        check_angle(args.pitch0, params, "--pitch0")
         scenario = paper_scenario(args.roll0, args.pitch0)
     seconds = scenario.duration if scenario.duration is not None else args.seconds
     steps = round(seconds * 1e6 / params.timing.control_dt_us)
@@ -173,21 +193,40 @@ def exec_hil(rest: Sequence[str]) -> int:
 
 
 def _positive_seconds(text: str) -> float:
-    """An argparse type: a finite duration > 0 [s]."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
-    if not value > 0 or value == float("inf"):
+    """An argparse type: a finite duration > 0 [s] (its upper bound is the run's:
+    :func:`twin.limits.check_seconds`)."""
+    value = finite_float(text)
+    if not value > 0:
         raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text}")
     return value
 
 
+def finite_float(text: str) -> float:
+    """An argparse type: a finite number (``inf`` and ``nan`` are named as such)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text}")
+    return value
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line on stderr, exit 2."""
+
+    def error(self, message: str) -> NoReturn:
+        """Print ``PROG: error: MESSAGE`` (``--help`` shows the usage) and exit 2."""
+        self.exit(EXIT_INPUT, f"{self.prog}: error: {message}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``twin`` argument parser."""
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="twin", description="PyBullet digital twin of a reaction-wheel unicycle."
     )
+    parser.add_argument("--debug", action="store_true",
+                        help="show the traceback of an unexpected error")
     sub = parser.add_subparsers(dest="command", required=True)
 
     common = argparse.ArgumentParser(add_help=False)
@@ -198,9 +237,12 @@ def build_parser() -> argparse.ArgumentParser:
                          help="run the closed loop (default: the paper's scenario)")
     sim.add_argument("--seconds", type=_positive_seconds, default=10.0,
                      help="simulated time [s]")
-    sim.add_argument("--roll0", type=float, default=-5.0, help="initial roll φ0 [deg]")
-    sim.add_argument("--pitch0", type=float, default=5.0, help="initial pitch ψ0 [deg]")
-    sim.add_argument("--seed", type=int, default=0, help="run seed (stochastic parts)")
+    sim.add_argument("--roll0", type=finite_float, default=-5.0,
+                     help="initial roll φ0 [deg], inside the fall angle")
+    sim.add_argument("--pitch0", type=finite_float, default=5.0,
+                     help="initial pitch ψ0 [deg], inside the fall angle")
+    sim.add_argument("--seed", type=int, default=0,
+                     help="run seed (stochastic parts), 0 to 2^63 - 1")
     sim.add_argument("--controller", choices=CONTROLLERS, default="lqr",
                      help="lqr: the paper's DLQR (default); pid, survey-lqr: the survey's")
     sim.add_argument("--sensors", choices=SENSOR_MODES, default="gy86",
@@ -270,7 +312,10 @@ def run(argv: Sequence[str] | None = None) -> int:
     if argv[:1] == ["hil"]:  # every option belongs to telemetry hil, --help included
         return exec_hil(argv[1:])
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a usage error (2, already printed)
+        return int(exc.code or 0)
     try:
         return args.func(args)
     except SimulationError as exc:
@@ -279,6 +324,21 @@ def run(argv: Sequence[str] | None = None) -> int:
     except (ParameterError, DisplayError, OSError, VideoError) as exc:
         print(f"twin: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("twin: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception as exc:
+        if args.debug:
+            raise
+        print(unexpected_error_line("twin", exc), file=sys.stderr)
+        return EXIT_INTERNAL
+
+
+def unexpected_error_line(prog: str, exc: BaseException) -> str:
+    """The one line an unexpected exception prints: what it was, and how to see more."""
+    text = " ".join(str(exc).split())[:300]
+    return (f"{prog}: unexpected error: {type(exc).__name__}: {text} (a bug; rerun with "
+            f"--debug for the traceback)")
 
 
 def main(argv: Sequence[str] | None = None) -> None:

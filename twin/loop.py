@@ -46,8 +46,9 @@ import numpy as np
 from twin import runlog
 from twin.controllers import make_controller
 from twin.estimator import Estimator
+from twin.limits import check_scenario, check_seconds, check_seed
 from twin.motor import Actuator
-from twin.params import Params
+from twin.params import ParameterError, Params
 from twin.scenario import Impulse, Initial, Scenario
 from twin.sensing import ActuatorChain, Reading, SensorSuite, spawn_generators
 from twin.simulation import JointState, Simulation, SimulationPool, body_point_velocity
@@ -126,6 +127,11 @@ class ClosedLoop:
                              f"got {sensors!r}")
         self.params = p = params or Params()
         self.scenario = scenario if scenario is not None else paper_scenario()
+        check_seed(seed)
+        if x0 is None:
+            check_scenario(self.scenario, p)
+        elif not np.all(np.isfinite(x0)):
+            raise ParameterError(f"x0: the initial state must be finite, got {list(x0)}")
         self.sensor_mode = sensors
         self.controller = (make_controller(controller, p) if isinstance(controller, str)
                            else controller)
@@ -389,6 +395,8 @@ def stream(params: Params | None = None, *, seconds: float, seed: int = 0,
     """
     params = params or Params()
     scenario = scenario if scenario is not None else paper_scenario(roll0_deg, pitch0_deg)
+    seconds = check_seconds(seconds, params)
+    check_scenario(scenario, params, seconds)
     with contextlib.ExitStack() as stack:
         sim = stack.enter_context(Simulation(params, gui=True)) if gui else None
         loop = stack.enter_context(ClosedLoop(params, controller=controller, sensors=sensors,

@@ -63,14 +63,34 @@ def param(
     )
 
 
-def positive(default: float, unit: str, doc: str, source: str = "Table I") -> Any:
-    """A strictly positive parameter."""
-    return param(default, unit, doc, source, low=0.0)
+def positive(default: float, unit: str, doc: str, source: str = "Table I", *,
+             low: float | None = None, high: float | None = None) -> Any:
+    """A strictly positive parameter; ``low`` (inclusive) and ``high`` narrow it to a
+    physically plausible range."""
+    if low is None:
+        return param(default, unit, doc, source, low=0.0, high=high)
+    return param(default, unit, doc, source, low=low, low_inclusive=True, high=high)
 
 
-def nonnegative(default: float, unit: str, doc: str, source: str = "Table I") -> Any:
-    """A parameter that may be zero but not negative."""
-    return param(default, unit, doc, source, low=0.0, low_inclusive=True)
+def nonnegative(default: float, unit: str, doc: str, source: str = "Table I", *,
+                high: float | None = None) -> Any:
+    """A parameter that may be zero but not negative (and at most ``high``)."""
+    return param(default, unit, doc, source, low=0.0, low_inclusive=True, high=high)
+
+
+def valid_range(f: dataclasses.Field[Any]) -> str:
+    """A field's valid range as text, e.g. ``(0, 100] kg`` or ``>= 0 m``."""
+    low, high = f.metadata.get("low"), f.metadata.get("high")
+    unit = f.metadata.get("unit", "")
+    unit = "" if unit in ("", "-") else f" {unit}"
+    if low is None and high is None:
+        return "any finite number"
+    if high is None:
+        return f"{'>=' if f.metadata.get('low_inclusive') else '>'} {low:g}{unit}"
+    if low is None:
+        return f"<= {high:g}{unit}"
+    left = "[" if f.metadata.get("low_inclusive") else "("
+    return f"{left}{low:g}, {high:g}]{unit}"
 
 
 class Section:
@@ -96,16 +116,18 @@ def _check_field(f: dataclasses.Field[Any], value: Any) -> None:
         ):
             raise ParameterError(f"{name}: expected an integer, got {value!r}")
         if not math.isfinite(value):
-            raise ParameterError(f"{name}: must be finite, got {value!r}")
+            raise ParameterError(f"{name}: must be finite ({valid_range(f)}), got {value!r}")
         low, high = f.metadata.get("low"), f.metadata.get("high")
         unit = f.metadata.get("unit", "")
-        if low is not None:
-            if f.metadata.get("low_inclusive") and value < low:
-                raise ParameterError(f"{name}: must be >= {low} {unit}, got {value!r}")
-            if not f.metadata.get("low_inclusive") and value <= low:
-                raise ParameterError(f"{name}: must be > {low} {unit}, got {value!r}")
+        below = low is not None and (value < low if f.metadata.get("low_inclusive")
+                                     else value <= low)
+        if below:
+            op = ">=" if f.metadata.get("low_inclusive") else ">"
+            raise ParameterError(f"{name}: must be {op} {low:g} {unit} (valid range "
+                                 f"{valid_range(f)}), got {value!r}")
         if high is not None and value > high:
-            raise ParameterError(f"{name}: must be <= {high} {unit}, got {value!r}")
+            raise ParameterError(f"{name}: must be <= {high:g} {unit} (valid range "
+                                 f"{valid_range(f)}), got {value!r}")
         return
     if isinstance(default, str) and not isinstance(value, str):
         raise ParameterError(f"{name}: expected a string, got {value!r}")
@@ -120,44 +142,59 @@ class Robot(Section):
     the Lagrangian (eq. 10) adds them to the point-mass translational energy (eq. 6).
     """
 
-    reaction_wheel_radius: float = positive(0.2, "m", "R_r, reaction wheel radius")
-    wheel_radius: float = positive(0.071, "m", "R_w, travel wheel radius (to the contact)")
+    reaction_wheel_radius: float = positive(0.2, "m", "R_r, reaction wheel radius",
+                                            low=0.01, high=2.0)
+    wheel_radius: float = positive(0.071, "m", "R_w, travel wheel radius (to the contact)",
+                                   low=0.005, high=1.0)
     body_com_height: float = positive(
-        0.18632, "m", "L, travel-wheel axle to body centre of mass"
+        0.18632, "m", "L, travel-wheel axle to body centre of mass",
+        low=0.01, high=2.0,
     )
     rw_offset: float = positive(
-        0.1503, "m", "d, body centre of mass to reaction wheel centre"
+        0.1503, "m", "d, body centre of mass to reaction wheel centre",
+        low=0.01, high=2.0,
     )
-    rw_mass: float = positive(0.47568, "kg", "M_r, reaction wheel mass")
-    body_mass: float = positive(1.23913, "kg", "M_b, body mass")
-    wheel_mass: float = positive(0.30220, "kg", "M_w, travel wheel mass")
-    gravity: float = positive(9.8, "m/s^2", "g, acceleration of gravity")
+    rw_mass: float = positive(0.47568, "kg", "M_r, reaction wheel mass",
+                              low=1e-3, high=100.0)
+    body_mass: float = positive(1.23913, "kg", "M_b, body mass",
+                                low=1e-3, high=100.0)
+    wheel_mass: float = positive(0.30220, "kg", "M_w, travel wheel mass",
+                                 low=1e-3, high=100.0)
+    gravity: float = positive(9.8, "m/s^2", "g, acceleration of gravity",
+                              low=0.1, high=100.0)
     rw_inertia: float = positive(
-        0.013472, "kg m^2", "J_r, reaction wheel moment about its spin (roll) axis"
+        0.013472, "kg m^2", "J_r, reaction wheel moment about its spin (roll) axis",
+        low=1e-6, high=10.0,
     )
     wheel_inertia: float = positive(
-        0.00077, "kg m^2", "J_w, travel wheel moment about its spin (pitch) axis"
+        0.00077, "kg m^2", "J_w, travel wheel moment about its spin (pitch) axis",
+        low=1e-7, high=10.0,
     )
     body_rw_pitch_inertia: float = positive(
-        0.03937, "kg m^2", "J_br, body plus reaction wheel about the pitch axis"
+        0.03937, "kg m^2", "J_br, body plus reaction wheel about the pitch axis",
+        low=1e-6, high=10.0,
     )
     body_wheel_roll_inertia: float = positive(
-        0.03458, "kg m^2", "J_bw, body plus travel wheel about the roll axis"
+        0.03458, "kg m^2", "J_bw, body plus travel wheel about the roll axis",
+        low=1e-6, high=10.0,
     )
     rim_radius: float = positive(
         0.005,
         "m",
         "r, radius of curvature of the convex rim in the roll plane",
         "assumption: the paper says 'convex wheel' (point contact) without a radius",
+        low=1e-4, high=1.0,
     )
     body_yaw_inertia: float = positive(
         0.00207,
         "kg m^2",
         "body moment about its vertical axis (not in the paper's planar model)",
         "assumption: a 1.24 kg box with a 10 cm x 10 cm footprint, m(a^2+b^2)/12",
+        low=1e-6, high=10.0,
     )
     rw_thickness: float = positive(
-        0.005, "m", "reaction wheel plate thickness (visual only)", "paper, Sec. II: 5 mm plate"
+        0.005, "m", "reaction wheel plate thickness (visual only)", "paper, Sec. II: 5 mm plate",
+        low=1e-4, high=0.5,
     )
 
     def __post_init__(self) -> None:
@@ -233,19 +270,26 @@ class Motor(Section):
     where omega is the joint (gearbox output) speed relative to the body.
     """
 
-    torque_constant: float = positive(0.3383, "N m/A", "K_t at the gearbox shaft")
-    emf_constant: float = positive(0.9454, "V s/rad", "K_e at the gearbox shaft")
-    resistance: float = positive(0.6, "ohm", "armature resistance")
-    viscous_friction: float = nonnegative(0.1, "N m s/rad", "B_v, joint viscous friction")
-    supply_voltage: float = positive(12.0, "V", "H-bridge supply", "eqs. 15-16: 12 PWM")
+    torque_constant: float = positive(0.3383, "N m/A", "K_t at the gearbox shaft",
+                                      low=1e-3, high=100.0)
+    emf_constant: float = positive(0.9454, "V s/rad", "K_e at the gearbox shaft",
+                                   low=1e-3, high=100.0)
+    resistance: float = positive(0.6, "ohm", "armature resistance",
+                                 low=1e-3, high=1000.0)
+    viscous_friction: float = nonnegative(0.1, "N m s/rad", "B_v, joint viscous friction",
+                                          high=100.0)
+    supply_voltage: float = positive(12.0, "V", "H-bridge supply", "eqs. 15-16: 12 PWM",
+                                     low=0.1, high=100.0)
     max_torque: float = positive(
-        6.0, "N m", "gearbox torque limit", "Sec. II-A: stall torque 6 N m"
+        6.0, "N m", "gearbox torque limit", "Sec. II-A: stall torque 6 N m",
+        low=1e-3, high=1000.0,
     )
     lpf_cutoff: float = nonnegative(
         30.0,
         "rad/s",
         "first-order low-pass on the duty command, 0 disables it",
         "eq. 1: G_lpf = 30/(s+30), reaction wheel only",
+        high=1e4,
     )
 
     @property
@@ -280,13 +324,16 @@ class Contact(Section):
     """Ground contact between the convex rim and the floor (PyBullet dynamics)."""
 
     lateral_friction: float = nonnegative(
-        1.0, "-", "Coulomb friction coefficient", "assumption: rubber on a hard floor"
+        1.0, "-", "Coulomb friction coefficient", "assumption: rubber on a hard floor",
+        high=10.0,
     )
     rolling_friction: float = nonnegative(
-        0.0, "m", "rolling resistance", "assumption: the paper models none"
+        0.0, "m", "rolling resistance", "assumption: the paper models none",
+        high=1.0,
     )
     spinning_friction: float = nonnegative(
-        0.001, "m", "torsional friction about the contact normal", "assumption: small"
+        0.001, "m", "torsional friction about the contact normal", "assumption: small",
+        high=1.0,
     )
     restitution: float = param(0.0, "-", "coefficient of restitution", "assumption",
                                low=0.0, low_inclusive=True, high=1.0)
@@ -297,11 +344,12 @@ class Timing(Section):
     """Physics and control rates. Times are integers in microseconds."""
 
     physics_dt_us: int = param(1000, "us", "physics step (1 kHz)", "design: 1 kHz physics",
-                               low=0)
+                               low=50, low_inclusive=True, high=10_000)
     control_dt_us: int = param(10000, "us", "control period (100 Hz)", "Sec. III: Ts = 0.01 s",
-                               low=0)
+                               low=100, low_inclusive=True, high=1_000_000)
     solver_iterations: int = param(50, "-", "PyBullet constraint solver iterations",
-                                   "PyBullet default", low=0)
+                                   "PyBullet default",
+                                   low=1, low_inclusive=True, high=10_000)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -334,10 +382,14 @@ GAIN_SOURCES = ("printed", "paper-model", "derived")
 class Lqr(Section):
     """Bryson's rule for the paper's DLQR (eqs. 34–37): maximum accepted variations."""
 
-    max_angle_deg: float = positive(15.0, "deg", "roll and pitch", "Sec. IV")
-    max_rate: float = positive(10.0, "rad/s", "roll and pitch rates", "Sec. IV")
-    max_motor_speed_rpm: float = positive(118.0, "rpm", "both wheels' speeds", "Sec. IV")
-    max_duty: float = positive(1.0, "-", "both PWM duties (100 %)", "Sec. IV")
+    max_angle_deg: float = positive(15.0, "deg", "roll and pitch", "Sec. IV",
+                                    high=90.0)
+    max_rate: float = positive(10.0, "rad/s", "roll and pitch rates", "Sec. IV",
+                               high=1000.0)
+    max_motor_speed_rpm: float = positive(118.0, "rpm", "both wheels' speeds", "Sec. IV",
+                                          high=1e5)
+    max_duty: float = positive(1.0, "-", "both PWM duties (100 %)", "Sec. IV",
+                               high=1.0)
     gain_source: str = param(
         "derived",
         "-",
@@ -364,6 +416,7 @@ class Run(Section):
     fall_angle_deg: float = positive(
         30.0, "deg", "|roll| or |pitch| beyond this ends a run as fallen",
         "assumption: the body box touches the floor near 40 deg",
+        high=85.0,
     )
 
 

@@ -116,6 +116,13 @@ class Scenario:
                          self.initial.pitch, self.initial.pitch_rate])
 
 
+_LARGEST = 1e6
+"""No scenario number is larger (an integer of 1e30 would overflow later); the physical
+ranges, which depend on the parameters, are checked by :func:`twin.limits.check_scenario`."""
+
+MAX_DURATION = 3600.0
+"""Longest scenario duration [s] (:data:`twin.limits.MAX_SECONDS`)."""
+
 _TOP = {"name", "description", "duration", "initial", "impulse", "expect"}
 _INITIAL = {"roll_deg", "pitch_deg", "roll_rate", "pitch_rate"}
 _IMPULSE = {"kind", "t", "duration", "magnitude", "direction", "height"}
@@ -127,6 +134,8 @@ def _number(table: dict[str, Any], key: str, where: str, default: float | None =
         raise ScenarioError(f"{where}.{key}: missing")
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         raise ScenarioError(f"{where}.{key}: expected a finite number, got {value!r}")
+    if not -_LARGEST <= value <= _LARGEST:
+        raise ScenarioError(f"{where}.{key}: must be within ±{_LARGEST:g}, got {value!r}")
     return float(value)
 
 
@@ -149,8 +158,11 @@ def parse_scenario(data: dict[str, Any]) -> Scenario:
         roll_rate=_number(init, "roll_rate", "initial", 0.0),
         pitch_rate=_number(init, "pitch_rate", "initial", 0.0),
     )
+    listed = data.get("impulse", [])
+    if not isinstance(listed, list):
+        raise ScenarioError(f"impulse: expected a list of tables ([[impulse]]), got {listed!r}")
     impulses = []
-    for n, imp in enumerate(data.get("impulse", [])):
+    for n, imp in enumerate(listed):
         where = f"impulse[{n}]"
         if not isinstance(imp, dict):
             raise ScenarioError(f"{where}: expected a table")
@@ -160,8 +172,9 @@ def parse_scenario(data: dict[str, Any]) -> Scenario:
             raise ScenarioError(f"{where}.kind: expected 'force' or 'torque', got {kind!r}")
         direction = imp.get("direction")
         if (not isinstance(direction, list) or len(direction) != 3
-                or not all(isinstance(v, int | float) for v in direction)
-                or math.hypot(*direction) == 0.0):
+                or not all(isinstance(v, int | float) and not isinstance(v, bool)
+                           and math.isfinite(v) for v in direction)
+                or not 0.0 < math.hypot(*direction) < math.inf):
             raise ScenarioError(f"{where}.direction: expected three numbers, not all zero")
         duration = _number(imp, "duration", where)
         if duration <= 0:
@@ -177,10 +190,18 @@ def parse_scenario(data: dict[str, Any]) -> Scenario:
     if not isinstance(expect, dict):
         raise ScenarioError("expect: expected a table")
     duration = data.get("duration")
+    if duration is not None:
+        duration = _number(data, "duration", "scenario")
+        if not 0 < duration <= MAX_DURATION:
+            raise ScenarioError(f"scenario.duration: must be in (0, {MAX_DURATION:g}] s, "
+                                f"got {duration!r}")
+    for key in ("name", "description"):
+        if not isinstance(data.get(key, ""), str):
+            raise ScenarioError(f"scenario.{key}: expected a string, got {data[key]!r}")
     return Scenario(
         name=str(data.get("name", "scenario")),
         description=str(data.get("description", "")),
-        duration=None if duration is None else _number(data, "duration", "scenario"),
+        duration=duration,
         initial=initial,
         impulses=tuple(impulses),
         expect=expect,

@@ -74,35 +74,43 @@ class Imu(Section):
         low=0, low_inclusive=True, high=6,
     )
     gyro_noise_density: float = nonnegative(
-        0.005, "deg/s/sqrt(Hz)", "gyro rate noise density", "PS 6.1: 0.005 deg/s/rtHz"
+        0.005, "deg/s/sqrt(Hz)", "gyro rate noise density", "PS 6.1: 0.005 deg/s/rtHz",
+        high=10.0,
     )
     accel_noise_density: float = nonnegative(
-        400.0, "ug/sqrt(Hz)", "accelerometer noise density", "PS 6.2: 400 ug/rtHz"
+        400.0, "ug/sqrt(Hz)", "accelerometer noise density", "PS 6.2: 400 ug/rtHz",
+        high=1e6,
     )
     gyro_bias_sigma: float = nonnegative(
         0.5, "deg/s",
         "std of the residual constant gyro bias after start-up calibration",
         "assumption; PS 6.1 gives +-20 deg/s initial ZRO before calibration",
+        high=100.0,
     )
     gyro_bias_walk: float = nonnegative(
         0.002, "deg/s/sqrt(s)", "gyro bias random walk",
         "assumption: not in PS; order of consumer-MEMS Allan-variance figures",
+        high=10.0,
     )
     accel_bias_sigma: float = nonnegative(
         5.0, "mg", "std of the residual constant accelerometer bias after calibration",
         "assumption; PS 6.2 gives +-50 mg (x, y), +-80 mg (z) initial zero-g offset",
+        high=1000.0,
     )
     accel_bias_walk: float = nonnegative(
         0.05, "mg/sqrt(s)", "accelerometer bias random walk",
         "assumption: not in PS; order of consumer-MEMS figures",
+        high=100.0,
     )
     gyro_scale_tolerance: float = nonnegative(
         0.03, "-", "gyro scale error, drawn uniform in +-tolerance per axis",
         "PS 6.1: sensitivity scale factor tolerance +-3 %",
+        high=0.5,
     )
     accel_scale_tolerance: float = nonnegative(
         0.03, "-", "accelerometer scale error, drawn uniform in +-tolerance per axis",
         "PS 6.2: initial calibration tolerance +-3 %",
+        high=0.5,
     )
     dlpf_lag: bool = param(
         True, "-", "model the DLPF's signal delay as a first-order lag", "RM reg. 26 delays"
@@ -112,22 +120,28 @@ class Imu(Section):
     latency_samples: int = param(
         0, "samples", "transport latency in whole read periods (after the DLPF delay)",
         "assumption: the I2C read completes within the control period",
-        low=0, low_inclusive=True,
+        low=0, low_inclusive=True, high=100,
     )
     mount_x: float = param(0.0, "m", "IMU position in the body frame, x (travel)",
-                           "assumption: on the body's centreline")
+                           "assumption: on the body's centreline",
+                           low=-1.0, low_inclusive=True, high=1.0)
     mount_y: float = param(0.0, "m", "IMU position in the body frame, y (axle)",
-                           "assumption: on the body's centreline")
+                           "assumption: on the body's centreline",
+                           low=-1.0, low_inclusive=True, high=1.0)
     mount_z: float = param(
         0.18632, "m", "IMU height above the travel-wheel axle in the body frame",
         "assumption: at the body's centre-of-mass height L (Table I)",
+        low=-1.0, low_inclusive=True, high=2.0,
     )
     mount_roll_deg: float = param(0.0, "deg", "sensor frame roll relative to the body",
-                                  "assumption: axes aligned with the body")
+                                  "assumption: axes aligned with the body",
+                                  low=-180.0, low_inclusive=True, high=180.0)
     mount_pitch_deg: float = param(0.0, "deg", "sensor frame pitch relative to the body",
-                                   "assumption: axes aligned with the body")
+                                   "assumption: axes aligned with the body",
+                                   low=-180.0, low_inclusive=True, high=180.0)
     mount_yaw_deg: float = param(0.0, "deg", "sensor frame yaw relative to the body",
-                                 "assumption: axes aligned with the body")
+                                 "assumption: axes aligned with the body",
+                                 low=-180.0, low_inclusive=True, high=180.0)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -199,15 +213,17 @@ class Encoders(Section):
         1320, "count/rev", "reaction wheel encoder counts per gearbox output revolution",
         "assumption: 11-pulse hall encoder in quadrature (44 counts per motor turn) "
         "through a 30:1 gearbox; 12 V / K_e = 121 rpm matches the paper's 118 rpm",
-        low=0,
+        low=0, high=1 << 24,
     )
     wheel_counts_per_rev: int = param(
         1320, "count/rev", "travel wheel encoder counts per gearbox output revolution",
-        "assumption: same motor type as the reaction wheel", low=0,
+        "assumption: same motor type as the reaction wheel",
+        low=0, high=1 << 24,
     )
     speed_lpf_cutoff_hz: float = nonnegative(
         10.0, "Hz", "first-order low-pass on the backward-Euler speed, 0 disables it",
         "paper Sec. II names the filter, not its cutoff; assumption 10 Hz",
+        high=1e4,
     )
 
     def ideal(self) -> Encoders:
@@ -231,11 +247,13 @@ class Estimator(Section):
         "gives the accelerometer's zero tilt and the gyro's zero-rate offset; 0 disables",
         "assumption: the firmware calibrates on a level jig at power-up (docs/paper-check.md: the "
         "gyro offset is calibrated at start-up on a real robot)",
+        high=60.0,
     )
     warmup_s: float = nonnegative(
         2.0, "s", "time the filter runs on the robot held still at its initial pose "
         "before release (not logged)",
         "assumption: the robot is held at the initial condition, then let go (Sec. V)",
+        high=60.0,
     )
 
 
@@ -244,22 +262,27 @@ class Actuation(Section):
     """Actuator non-idealities, all off by default."""
 
     backlash_rw_deg: float = nonnegative(
-        0.0, "deg", "reaction wheel gearbox backlash (full band)", "off by default"
+        0.0, "deg", "reaction wheel gearbox backlash (full band)", "off by default",
+        high=180.0,
     )
     backlash_wheel_deg: float = nonnegative(
-        0.0, "deg", "travel wheel gearbox backlash (full band)", "off by default"
+        0.0, "deg", "travel wheel gearbox backlash (full band)", "off by default",
+        high=180.0,
     )
     backlash_stiffness: float = positive(
         300.0, "N m/rad", "gear mesh stiffness outside the backlash band",
         "assumption: 1 N m winds the mesh up by 0.2 deg",
+        low=1e-3, high=1e6,
     )
     backlash_damping: float = nonnegative(
         0.5, "N m s/rad", "gear mesh damping outside the backlash band",
         "assumption: damping ratio about 0.5 with the default rotor inertia",
+        high=1000.0,
     )
     rotor_inertia: float = positive(
         1e-3, "kg m^2", "motor rotor inertia reflected to the gearbox output",
         "assumption: ~1e-6 kg m^2 rotor times 30^2; used only when backlash > 0",
+        low=1e-8, high=1.0,
     )
     deadzone_duty: float = param(
         0.0, "-", "duty magnitude below which the motor gives no torque", "off by default",
@@ -267,7 +290,8 @@ class Actuation(Section):
     )
     delay_samples: int = param(
         0, "samples", "computation delay between estimate and applied duty",
-        "off by default", low=0, low_inclusive=True,
+        "off by default",
+        low=0, low_inclusive=True, high=100,
     )
     pwm_bits: int = param(
         0, "bit", "PWM resolution, 0 = continuous duty", "off by default",
@@ -278,10 +302,12 @@ class Actuation(Section):
         "paper Sec. II: 3-cell LiPo battery",
     )
     battery_capacity_mah: float = positive(
-        2200.0, "mAh", "LiPo capacity", "assumption: a common 3S 2200 mAh pack"
+        2200.0, "mAh", "LiPo capacity", "assumption: a common 3S 2200 mAh pack",
+        low=1.0, high=1e6,
     )
     battery_resistance: float = nonnegative(
-        0.05, "ohm", "pack internal resistance", "assumption: 3 cells of ~15 mOhm plus wiring"
+        0.05, "ohm", "pack internal resistance", "assumption: 3 cells of ~15 mOhm plus wiring",
+        high=10.0,
     )
     battery_soc: float = param(
         0.9, "-", "initial state of charge", "assumption: a freshly charged pack",

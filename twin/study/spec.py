@@ -61,6 +61,7 @@ from typing import Any
 
 import numpy as np
 
+from twin.limits import MAX_SECONDS, MAX_SEED
 from twin.params import ParameterError, load_params
 from twin.study.gains import GAINS, check_gain
 from twin.study.runmetrics import METRICS
@@ -428,8 +429,11 @@ def _setting(key: str, value: Any, where: str) -> Any:
     if isinstance(value, bool) or not isinstance(value, kind):
         raise SpecError(f"{where}: expected {'a string' if kind is str else 'a number'}, "
                         f"got {value!r}")
-    if key == "seconds" and not (math.isfinite(value) and value > 0):
-        raise SpecError(f"{where}: must be > 0 s, got {value!r}")
+    if key == "seconds" and not (math.isfinite(value) and 0 < value <= MAX_SECONDS):
+        raise SpecError(f"{where}: must be > 0 s and at most {MAX_SECONDS:g} s, got {value!r}")
+    if key in ("roll0_deg", "pitch0_deg") and not (math.isfinite(value) and abs(value) < 90):
+        raise SpecError(f"{where}: must be within (-90, 90) deg (and, when run, inside the "
+                        f"fall angle run.fall_angle_deg), got {value!r}")
     if key == "sensors" and value not in SENSORS:
         raise SpecError(f"{where}: expected one of {', '.join(SENSORS)}, got {value!r}")
     return float(value) if kind is not str else value
@@ -487,14 +491,17 @@ def draw_random(r: Mapping[str, Any], rng: np.random.Generator, n: int,
 
 def _seeds(value: Any) -> tuple[int, ...]:
     if _is_int(value):
-        if value < 1:
-            raise SpecError(f"study.seeds: expected at least 1, got {value!r}")
+        if not 1 <= value <= MAX_RUNS:  # refused before the seeds are listed
+            raise SpecError(f"study.seeds: expected a count in [1, {MAX_RUNS}], got {value!r}")
         return tuple(range(value))
-    if isinstance(value, list) and value and all(_is_int(v) and v >= 0 for v in value):
+    if isinstance(value, list) and len(value) > MAX_RUNS:
+        raise SpecError(f"study.seeds: {len(value)} seeds is more than {MAX_RUNS} runs")
+    if isinstance(value, list) and value and all(_is_int(v) and 0 <= v <= MAX_SEED
+                                                 for v in value):
         if len(set(value)) != len(value):
             raise SpecError("study.seeds: seeds must be distinct")
         return tuple(value)
-    raise SpecError(f"study.seeds: expected a count or a list of non-negative integers, "
+    raise SpecError(f"study.seeds: expected a count or a list of integers in [0, 2^63 - 1], "
                     f"got {value!r}")
 
 
