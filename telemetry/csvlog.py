@@ -206,6 +206,10 @@ def load_column_map(path: str | Path) -> ColumnMap:
     return parse_column_map(doc, str(path))
 
 
+_INT_LIMIT = 2.0**62
+"""Largest magnitude an integer column takes from a text log; beyond it is a bad value."""
+
+
 @dataclass
 class CsvStats:
     """What a printf-CSV reader saw.
@@ -421,7 +425,8 @@ class CsvRows:
         for j, c in enumerate(self.cmap.columns):
             v = table[:, j] * c.factor
             if _COLUMN[c.target].dtype.startswith("i"):
-                bad = ~np.isfinite(v)
+                # non-finite, or beyond what the integer column holds (an int64)
+                bad = ~(np.abs(v) < _INT_LIMIT)
                 if bad.any():
                     for k in np.flatnonzero(bad):
                         self.stats.bad_values.add(row0 + int(k))

@@ -51,6 +51,7 @@ never seen is counted in ``commands_unmatched``.
 from __future__ import annotations
 
 import zlib
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -98,6 +99,47 @@ class HeaderRecord:
     seq: int
     t_us: int
     info: wire.HeaderInfo
+
+
+class HeaderRecords:
+    """The header messages a decoder saw, in bounded memory: the first
+    :data:`FIRST_HEADERS`, the last, and how many there were.
+
+    ``len()`` is the count; iteration gives the kept records in stream order; index 0 ..
+    ``FIRST_HEADERS - 1`` and -1 (the last, which replay uses) are available.
+    """
+
+    def __init__(self) -> None:
+        self.first: list[HeaderRecord] = []
+        self.last: HeaderRecord | None = None
+        self.count = 0
+
+    def append(self, record: HeaderRecord) -> None:
+        """Count one header message, keeping it if it is among the first or is the last."""
+        self.count += 1
+        if len(self.first) < FIRST_HEADERS:
+            self.first.append(record)
+        self.last = record
+
+    def __len__(self) -> int:
+        return self.count
+
+    def __iter__(self) -> Iterator[HeaderRecord]:
+        yield from self.first
+        if self.count > len(self.first) and self.last is not None:
+            yield self.last
+
+    def __getitem__(self, index: int) -> HeaderRecord:
+        if index == -1 and self.last is not None:
+            return self.last
+        if 0 <= index < len(self.first):
+            return self.first[index]
+        raise IndexError(f"header {index}: only the first {FIRST_HEADERS} and the last of "
+                         f"{self.count} are kept")
+
+
+FIRST_HEADERS = 8
+"""Header messages a decoder keeps from the start of a stream (then only the last)."""
 
 
 @dataclass
@@ -201,7 +243,7 @@ class StreamDecoder:
 
     def __init__(self, keep_rows: bool = True) -> None:
         self.stats = DecodeStats()
-        self.headers: list[HeaderRecord] = []
+        self.headers = HeaderRecords()
         self.keep_rows = keep_rows
         self._rows: list[np.ndarray] = []
         self._keep: list[np.ndarray] = []  # per row of self._rows: not a boot-phase row

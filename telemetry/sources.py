@@ -27,7 +27,7 @@ import numpy as np
 
 from telemetry import textlog
 from telemetry.csvlog import ColumnMap, CsvMapError, CsvRows, CsvStats
-from telemetry.decoder import DecodeStats, HeaderRecord, StreamDecoder
+from telemetry.decoder import DecodeStats, HeaderRecords, StreamDecoder
 from telemetry.journal import (
     EVENT,
     MAGIC,
@@ -58,7 +58,7 @@ class DecodeResult:
     kind: str
     stats: DecodeStats | CsvStats
     rows: np.ndarray = field(default_factory=lambda: runlog.empty(0))
-    headers: list[HeaderRecord] = field(default_factory=list)
+    headers: HeaderRecords = field(default_factory=HeaderRecords)
     journal: JournalSummary | None = None
 
     @property
@@ -218,22 +218,26 @@ def _decode_csv(
         first = fh.readline().strip()
     if column_map is None:
         if first.split(",") == list(runlog.COLUMN_NAMES):
+            # read in batches: memory stays flat in the file's length (telemetry info)
+            stats = CsvStats(lines=1)
+            kept_tables: list[np.ndarray] = []
             try:
-                rows = runlog.read_csv(path)
+                for table in runlog.iter_csv(path):
+                    stats.add_times(table["t_us"], stats.rows)
+                    stats.rows += len(table)
+                    stats.lines += len(table)
+                    if on_rows is not None:
+                        on_rows(table)
+                    elif keep_rows:
+                        kept_tables.append(table)
             except ValueError as exc:
                 raise InputError(str(exc)) from None
-            stats = CsvStats(lines=len(rows) + 1, rows=len(rows))
-            stats.measure(rows)
+            rows = np.concatenate(kept_tables) if kept_tables else runlog.empty(0)
         else:
             raise InputError(
                 f"{path}: a text log needs a column map (--columns MAP.toml); "
                 "see docs/telemetry-format.md"
             )
-        if on_rows is not None:
-            on_rows(rows)
-            rows = runlog.empty(0)
-        elif not keep_rows:
-            rows = runlog.empty(0)
         return DecodeResult(str(path), "csv", stats, rows)
     reader = CsvRows(column_map, str(path))
     kept: list[np.ndarray] = []

@@ -31,9 +31,11 @@ from __future__ import annotations
 
 import csv
 import io
-from collections.abc import Sequence
+import itertools
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TextIO
 
 import numpy as np
 
@@ -170,30 +172,79 @@ def to_csv_text(rows: np.ndarray) -> str:
     return buf.getvalue()
 
 
+CSV_BATCH = 8192
+"""Rows parsed per batch by :func:`iter_csv` [rows] (about 2 MB of text at a time)."""
+
+MAX_CSV_FIELD = 1 << 10
+"""Longest field of a run-log CSV [characters]: a number is never longer."""
+
+
 def read_csv(path: str | Path) -> np.ndarray:
     """Read a run-log CSV written by :func:`write_csv` into a structured array.
 
     Raises
     ------
     ValueError
-        A column is missing or a value does not parse.
+        A column is missing, a value does not parse or is out of its column's range.
+    """
+    parts = list(iter_csv(path))
+    return np.concatenate(parts) if parts else empty(0)
+
+
+def iter_csv(path: str | Path, batch: int = CSV_BATCH) -> Iterator[np.ndarray]:
+    """The rows of a run-log CSV in tables of at most ``batch`` rows, so memory stays flat
+    in the file's length.
+
+    Raises
+    ------
+    ValueError
+        As :func:`read_csv`, naming the line.
     """
     path = Path(path)
-    with path.open(newline="", encoding="utf-8") as fh:
-        reader = csv.reader(fh)
-        header = next(reader, None)
-        if header is None:
-            raise ValueError(f"{path}: empty file")
-        missing = [n for n in COLUMN_NAMES if n not in header]
-        if missing:
-            raise ValueError(f"{path}: not a run log, missing columns {', '.join(missing)}")
-        index = [header.index(n) for n in COLUMN_NAMES]
-        records: list[Sequence[str]] = list(reader)
+    with path.open(newline="", encoding="utf-8", errors="replace") as fh:
+        reader = csv.reader(_bounded_lines(fh, path))
+        try:
+            header = next(reader, None)
+            if header is None:
+                raise ValueError(f"{path}: empty file")
+            missing = [n for n in COLUMN_NAMES if n not in header]
+            if missing:
+                raise ValueError(f"{path}: not a run log, missing columns {', '.join(missing)}")
+            index = [header.index(n) for n in COLUMN_NAMES]
+            while True:
+                records = list(itertools.islice(reader, batch))
+                if not records:
+                    return
+                yield _table(records, index, path, reader.line_num - len(records) + 1)
+        except csv.Error as exc:
+            raise ValueError(f"{path}: line {reader.line_num}: {exc}") from None
+
+
+def _bounded_lines(fh: TextIO, path: Path) -> Iterator[str]:
+    """The file's lines, refusing one longer than a row of numbers can be (a line with a
+    huge field is not a run log; it is never read whole)."""
+    longest = (len(COLUMNS) + 1) * MAX_CSV_FIELD
+    for n in itertools.count(1):
+        line = fh.readline(longest + 1)
+        if not line:
+            return
+        if len(line) > longest:
+            raise ValueError(f"{path}: line {n}: longer than {longest} characters, not a "
+                             "run-log row")
+        yield line
+
+
+def _table(records: list[list[str]], index: list[int], path: Path, line0: int) -> np.ndarray:
     rows = empty(len(records))
     for c, i in zip(COLUMNS, index, strict=True):
         cast = int if c.dtype.startswith("i") else float
         try:
             rows[c.name] = [cast(r[i]) for r in records]
         except (ValueError, IndexError) as exc:
-            raise ValueError(f"{path}: column {c.name}: {exc}") from None
+            raise ValueError(f"{path}: column {c.name} (lines {line0}-"
+                             f"{line0 + len(records) - 1}): {exc}") from None
+        except OverflowError:
+            raise ValueError(f"{path}: column {c.name} (lines {line0}-"
+                             f"{line0 + len(records) - 1}): a value is out of the range of "
+                             f"{np.dtype(c.dtype)}") from None
     return rows

@@ -11,6 +11,7 @@ parameters (:data:`telemetry.wire.CALIBRATION_KEYS`); a twin-made table does not
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -40,10 +41,21 @@ class Calibration:
 
 
 def from_header(header: HeaderInfo | None) -> Calibration | None:
-    """The calibration in a header's parameters, or None when it has none (or a part)."""
+    """The calibration in a header's parameters, or None when it has none (or a part).
+
+    Raises
+    ------
+    ValueError
+        A calibration value in the header is NaN or infinite (a firmware that sent one
+        did not calibrate; replaying with it would compare nothing).
+    """
     if header is None or not all(k in header.params for k in CALIBRATION_KEYS):
         return None
     v = [float(header.params[k]) for k in CALIBRATION_KEYS]
+    bad = [f"{k} = {x!r}" for k, x in zip(CALIBRATION_KEYS, v, strict=True)
+           if not math.isfinite(x)]
+    if bad:
+        raise ValueError(f"the header's level calibration is non-finite: {', '.join(bad)}")
     return Calibration(np.array(v[:2]), np.array(v[2:]), "header")
 
 

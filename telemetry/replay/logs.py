@@ -13,6 +13,7 @@ survived.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -75,7 +76,11 @@ class ReplayLog:
             for key, name in (("enc_cpr_rw", "encoders.rw_counts_per_rev"),
                               ("enc_cpr_whl", "encoders.wheel_counts_per_rev")):
                 if key in self.header.params and name not in self.sensors:
-                    self.sensors[name] = int(self.header.params[key])
+                    value = self.header.params[key]
+                    if not math.isfinite(value) or value != round(value):
+                        raise ValueError(f"the header's {key} is not a whole number of "
+                                         f"counts: {value!r}")
+                    self.sensors[name] = int(value)
 
     def sensor_params(self, params: Params) -> tuple[Params, list[str]]:
         """``params`` with this log's sensor facts applied, and one note per fact.
