@@ -1,9 +1,11 @@
 """The ``telemetry`` command: emulate, record, decode, info, export, ports, replay, fit.
 
-Each subcommand parses its arguments and calls one library function. Exit codes:
-0 success, 1 the input held no usable frame, 2 usage error or unusable input file,
-3 a serial port or device problem, 4 a replay threshold failed
-(:mod:`telemetry.replay.commands`), 130 interrupted before anything was recorded.
+Each subcommand parses its arguments and calls one library function. Exit codes
+(:data:`EXIT_CODES`, the README's table): 0 success, 1 the input held no usable frame,
+2 usage error or unusable input file, 3 a serial port or device problem, 4 a replay
+threshold failed (:mod:`telemetry.replay.commands`), 5 the firmware in the loop failed
+(``hil``, whose 1 and 3 are ``twin simulate``'s: fell, simulation failed), 70 an
+unexpected error (a bug: one line; ``--debug`` shows the traceback), 130 interrupted.
 """
 
 from __future__ import annotations
@@ -18,10 +20,30 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from twin.argtypes import OneLineParser, float_in, int_in, unexpected_error_line
+from twin.limits import MAX_SECONDS, MAX_SEED
+
 if TYPE_CHECKING:
     from telemetry.csvlog import ColumnMap
 
 EXIT_OK, EXIT_NO_FRAMES, EXIT_INPUT, EXIT_PORT = 0, 1, 2, 3
+EXIT_THRESHOLD, EXIT_FIRMWARE, EXIT_INTERNAL, EXIT_INTERRUPTED = 4, 5, 70, 130
+EXIT_CODES: dict[int, str] = {
+    EXIT_OK: "success; for hil, the robot balanced",
+    EXIT_NO_FRAMES: "the input held no decodable frame; for hil, the robot fell",
+    EXIT_INPUT: "bad input: an argument, an unusable file, a column map or parameter file",
+    EXIT_PORT: "a serial port or device problem; for hil, the simulation failed",
+    EXIT_THRESHOLD: "replay: a threshold failed",
+    EXIT_FIRMWARE: "hil: the firmware in the loop failed",
+    EXIT_INTERNAL: "an unexpected error (a bug): one line; rerun with --debug for the "
+                   "traceback",
+    EXIT_INTERRUPTED: "interrupted (Ctrl-C) before anything was recorded",
+}
+"""Every exit code of ``telemetry`` and its meaning (kept equal to the README's table by a
+test)."""
+
+MAX_RECORD_SECONDS = 7 * 24 * 3600.0
+"""Longest ``record --seconds`` [s]: a week (without it, a recording runs until stopped)."""
 
 
 class CliError(Exception):
@@ -211,7 +233,9 @@ def cmd_ports(args: argparse.Namespace) -> int:
 
 
 def parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="telemetry", description=__doc__.splitlines()[0])
+    ap = OneLineParser(prog="telemetry", description=__doc__.splitlines()[0])
+    ap.add_argument("--debug", action="store_true",
+                    help="show the traceback of an unexpected error")
     sub = ap.add_subparsers(dest="command", required=True)
 
     em = sub.add_parser("emulate", help="stream the twin as the robot would")
@@ -219,28 +243,33 @@ def parser() -> argparse.ArgumentParser:
     where.add_argument("--out", help="write the byte stream to FILE as fast as possible")
     where.add_argument("--port", help="write to this serial device (default: a new pty)")
     em.add_argument("--link", help="keep this symlink pointing at the pty (survives disconnects)")
-    em.add_argument("--seconds", type=float, required=True, help="simulated seconds")
-    em.add_argument("--seed", type=int, default=0)
-    em.add_argument("--baud", type=int, default=115200)
-    em.add_argument("--speed", type=float, default=1.0,
+    em.add_argument("--seconds", type=float_in(0.0, MAX_SECONDS, low_inclusive=False),
+                    required=True, help=f"simulated seconds (at most {MAX_SECONDS:g})")
+    em.add_argument("--seed", type=int_in(0, MAX_SEED), default=0)
+    em.add_argument("--baud", type=int_in(1, 100_000_000), default=115200)
+    em.add_argument("--speed", type=float_in(0.0, 1e6), default=1.0,
                     help="stream time per wall time; 0 = as fast as the baud allows")
-    em.add_argument("--wait", type=float, default=0.0,
+    em.add_argument("--wait", type=float_in(0.0, 3600.0), default=0.0,
                     help="seconds to wait after opening the port before streaming")
-    em.add_argument("--tx-buffer", type=int, default=1024, help="firmware TX buffer [bytes]")
+    em.add_argument("--tx-buffer", type=int_in(1, 1 << 24), default=1024,
+                    help="firmware TX buffer [bytes]")
     em.add_argument("--source", choices=("twin", "synthetic"), default="twin",
                     help="rows from the PyBullet twin (default) or synthetic test data")
-    em.add_argument("--corrupt-rate", type=float, default=0.0, help="bit flips per byte")
-    em.add_argument("--drop-rate", type=float, default=0.0, help="lost bytes per byte")
-    em.add_argument("--disconnect-every", type=float, default=0.0,
+    em.add_argument("--corrupt-rate", type=float_in(0.0, 1.0), default=0.0,
+                    help="bit flips per byte")
+    em.add_argument("--drop-rate", type=float_in(0.0, 1.0), default=0.0, help="lost bytes per byte")
+    em.add_argument("--disconnect-every", type=float_in(0.0, 1e6), default=0.0,
                     help="mean seconds between disconnects (0: none)")
-    em.add_argument("--disconnect-for", type=float, default=0.5, help="disconnect length [s]")
+    em.add_argument("--disconnect-for", type=float_in(0.0, 3600.0), default=0.5,
+                    help="disconnect length [s]")
     em.set_defaults(func=cmd_emulate)
 
     rec = sub.add_parser("record", help="record a serial port into a raw journal")
     rec.add_argument("--port", required=True, help="device path or pyserial URL")
-    rec.add_argument("--baud", type=int, default=115200)
+    rec.add_argument("--baud", type=int_in(1, 100_000_000), default=115200)
     rec.add_argument("--out", required=True, help="journal file (appended if it exists)")
-    rec.add_argument("--seconds", type=float, default=None, help="stop after this long")
+    rec.add_argument("--seconds", type=float_in(0.0, MAX_RECORD_SECONDS, low_inclusive=False),
+                     default=None, help="stop after this long (at most a week)")
     rec.add_argument("--quiet", action="store_true", help="no status line")
     rec.set_defaults(func=cmd_record)
 
@@ -282,7 +311,10 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``telemetry`` console script."""
-    args = parser().parse_args(argv)
+    try:
+        args = parser().parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a usage error (2, already printed)
+        return int(exc.code or 0)
     try:
         return int(args.func(args))
     except CliError as exc:
@@ -290,12 +322,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         return exc.code
     except KeyboardInterrupt:
         print(f"telemetry {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except BrokenPipeError:
         return EXIT_OK
     except (OSError, ValueError) as exc:  # bad files, bad option values: one line
         print(f"telemetry {args.command}: {exc}", file=sys.stderr)
         return EXIT_INPUT
+    except Exception as exc:
+        if args.debug:
+            raise
+        print(unexpected_error_line(f"telemetry {args.command}", exc), file=sys.stderr)
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":

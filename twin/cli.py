@@ -17,13 +17,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
+from twin.argtypes import OneLineParser, finite_float, int_in, unexpected_error_line
+from twin.limits import MAX_SEED
 from twin.params import ParameterError, Params, load_params
 from twin.progressbar import progress_bar
 from twin.simulation import DisplayError, SimulationError
@@ -201,25 +202,6 @@ def _positive_seconds(text: str) -> float:
     return value
 
 
-def finite_float(text: str) -> float:
-    """An argparse type: a finite number (``inf`` and ``nan`` are named as such)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be a finite number, got {text}")
-    return value
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """An argument parser whose usage errors are one line on stderr, exit 2."""
-
-    def error(self, message: str) -> NoReturn:
-        """Print ``PROG: error: MESSAGE`` (``--help`` shows the usage) and exit 2."""
-        self.exit(EXIT_INPUT, f"{self.prog}: error: {message}\n")
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The ``twin`` argument parser."""
     parser = OneLineParser(
@@ -241,7 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="initial roll φ0 [deg], inside the fall angle")
     sim.add_argument("--pitch0", type=finite_float, default=5.0,
                      help="initial pitch ψ0 [deg], inside the fall angle")
-    sim.add_argument("--seed", type=int, default=0,
+    sim.add_argument("--seed", type=int_in(0, MAX_SEED), default=0,
                      help="run seed (stochastic parts), 0 to 2^63 - 1")
     sim.add_argument("--controller", choices=CONTROLLERS, default="lqr",
                      help="lqr: the paper's DLQR (default); pid, survey-lqr: the survey's")
@@ -283,7 +265,7 @@ def build_parser() -> argparse.ArgumentParser:
     st = sub.add_parser("study", help="what-if sweeps and Monte Carlo (docs/studies.md)")
     st.add_argument("spec", metavar="SPEC.toml", help="study spec")
     st.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    st.add_argument("--workers", type=int, metavar="N",
+    st.add_argument("--workers", type=int_in(1, 1024), metavar="N",
                     help="worker processes (default: all cores; 2 with --dask local)")
     st.add_argument("--dask", metavar="ADDRESS|local",
                     help="run on a Dask scheduler, or 'local' for a LocalCluster")
@@ -332,13 +314,6 @@ def run(argv: Sequence[str] | None = None) -> int:
             raise
         print(unexpected_error_line("twin", exc), file=sys.stderr)
         return EXIT_INTERNAL
-
-
-def unexpected_error_line(prog: str, exc: BaseException) -> str:
-    """The one line an unexpected exception prints: what it was, and how to see more."""
-    text = " ".join(str(exc).split())[:300]
-    return (f"{prog}: unexpected error: {type(exc).__name__}: {text} (a bug; rerun with "
-            f"--debug for the traceback)")
 
 
 def main(argv: Sequence[str] | None = None) -> None:

@@ -13,9 +13,10 @@ firmware in the loop refuse the same things with the same one-line message:
   released beyond it has fallen before it starts; initial rates within
   :data:`MAX_INITIAL_RATE`;
 * impulses: starting inside the run (``0 <= t <`` the scenario's duration, or the run's
-  ``seconds`` when it sets none; a run cut shorter on purpose keeps them), lasting at least one physics
-  step (a shorter one is never applied), a magnitude of at most :data:`MAX_IMPULSE`, and a
-  force's height on the robot (between the floor and the top of the reaction wheel).
+  ``seconds`` when it sets none; a run cut shorter on purpose keeps them), lasting at
+  least one physics step (a shorter one is never applied), a magnitude of at most
+  :data:`MAX_IMPULSE`, and a force's height on the robot (between the floor and the top
+  of the reaction wheel).
 
 Every check raises :class:`twin.params.ParameterError` (or its subclass
 :class:`twin.scenario.ScenarioError`) naming the field, the value and the valid range.

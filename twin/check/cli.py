@@ -25,6 +25,7 @@ SENSOR_MODES = ("gy86", "ideal", "truth")
 
 def add_parser(sub: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:
     """Add the ``check`` subcommand to the ``twin`` parser's subparsers."""
+    from twin.argtypes import float_in, int_in
     from twin.check.settings import (
         DEFAULT_HIGH,
         DEFAULT_LOW,
@@ -32,6 +33,7 @@ def add_parser(sub: argparse._SubParsersAction, common: argparse.ArgumentParser)
         DEFAULT_RESOLUTION,
         RESULTS,
     )
+    from twin.limits import MAX_IMPULSE, MAX_SECONDS
 
     ck = sub.add_parser("check", parents=[common],
                         help="run scenario files' [expect] bounds; exit 4 if one fails "
@@ -44,9 +46,10 @@ def add_parser(sub: argparse._SubParsersAction, common: argparse.ArgumentParser)
     ck.add_argument("--sensors", action="append", choices=SENSOR_MODES,
                     help="sensor mode where a file's [expect] names none (default gy86); "
                          "with --max-push, repeat for several (default all)")
-    ck.add_argument("--seconds", type=float, default=10.0,
+    ck.add_argument("--seconds", type=float_in(0.0, MAX_SECONDS, low_inclusive=False),
+                    default=10.0,
                     help="simulated time of a scenario without a duration [s] (default 10)")
-    ck.add_argument("--workers", type=int, metavar="N",
+    ck.add_argument("--workers", type=int_in(1, 1024), metavar="N",
                     help="worker processes (default: all cores; 2 with --dask local)")
     ck.add_argument("--dask", metavar="ADDRESS|local",
                     help="run on a Dask scheduler, or 'local' for a LocalCluster")
@@ -56,21 +59,23 @@ def add_parser(sub: argparse._SubParsersAction, common: argparse.ArgumentParser)
     ck.add_argument("--junit", metavar="FILE", help="write JUnit XML for CI systems")
     ck.add_argument("--baseline", metavar="DIR",
                     help=f"fail on a regression against DIR/{RESULTS} (a previous --out)")
-    ck.add_argument("--margin", type=float, default=DEFAULT_MARGIN, metavar="FRAC",
+    ck.add_argument("--margin", type=float_in(0.0, 100.0), default=DEFAULT_MARGIN, metavar="FRAC",
                     help="allowed worsening against the baseline, as a fraction of each "
                          f"bound's size (default {DEFAULT_MARGIN:g})")
     ck.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     ck.add_argument("--max-push", action="store_true",
                     help="instead: bisect the largest magnitude of the (one) scenario's "
                          "impulses that every seed survives, per controller and sensors")
-    ck.add_argument("--push-range", type=float, nargs=2, metavar=("LOW", "HIGH"),
+    ck.add_argument("--push-range", type=float_in(0.0, MAX_IMPULSE), nargs=2,
+                    metavar=("LOW", "HIGH"),
                     default=(DEFAULT_LOW, DEFAULT_HIGH),
                     help=f"--max-push search bounds [N] (default {DEFAULT_LOW:g} "
                          f"{DEFAULT_HIGH:g})")
-    ck.add_argument("--push-resolution", type=float, default=DEFAULT_RESOLUTION,
+    ck.add_argument("--push-resolution", type=float_in(0.0, MAX_IMPULSE, low_inclusive=False),
+                    default=DEFAULT_RESOLUTION,
                     metavar="N", help=f"--max-push resolution [N] (default "
                                       f"{DEFAULT_RESOLUTION:g})")
-    ck.add_argument("--seeds", type=int, default=4, metavar="N",
+    ck.add_argument("--seeds", type=int_in(1, 10_000), default=4, metavar="N",
                     help="--max-push: seeds 0..N-1 that must all survive (default 4)")
     ck.set_defaults(func=cmd_check)
 
