@@ -57,7 +57,8 @@ def test_out_of_range_parameters_are_one_line_exit_2(tmp_path, capsys, text, mes
     code, line = _twin(["simulate", "--params", str(f), "--out", str(tmp_path), *SHORT],
                        capsys)
     assert code == twin_cli.EXIT_INPUT
-    assert message in line and "valid range" in line or "finite" in line
+    assert message in line
+    assert "valid range" in line or "must be finite (" in line  # the range is named
 
 
 CLI = [  # twin simulate options: what the line names
