@@ -432,6 +432,10 @@ class RunResult:
         return self.seconds / self.wall_seconds if self.wall_seconds > 0 else float("inf")
 
 
+_BLOCK = 4096
+"""Rows a run's table grows by at least [rows] (one table, not one object per row)."""
+
+
 def simulate(params: Params | None = None, *, seconds: float = 10.0, seed: int = 0,
              roll0_deg: float = -5.0, pitch0_deg: float = 5.0,
              controller: str | Controller = "lqr", sensors: str = "gy86",
@@ -447,15 +451,19 @@ def simulate(params: Params | None = None, *, seconds: float = 10.0, seed: int =
     """
     params = params or Params()
     start = time.perf_counter()
-    rows = []
+    table = runlog.empty(min(_BLOCK, round(seconds * 1e6 / params.timing.control_dt_us)))
+    n = 0
     for row in stream(params, seconds=seconds, seed=seed, roll0_deg=roll0_deg,
                       pitch0_deg=pitch0_deg, controller=controller, sensors=sensors,
                       scenario=scenario, gui=gui, pool=pool):
-        rows.append(row)
+        if n == len(table):  # grow by half: rows are stored as a table, never as objects
+            table = np.concatenate([table, runlog.empty(max(_BLOCK, n // 2))])
+        table[n] = row
+        n += 1
         if on_row is not None:
             on_row(row)
     wall = time.perf_counter() - start
-    table = np.array(rows, dtype=runlog.DTYPE) if rows else runlog.empty(0)
+    table = table[:n].copy()
     limit = np.deg2rad(params.run.fall_angle_deg)
     fell = bool(len(table)) and bool(
         np.any(np.abs(table["true_roll"]) > limit) or np.any(np.abs(table["true_pitch"]) > limit)

@@ -152,20 +152,25 @@ def states(rows: np.ndarray, prefix: str) -> np.ndarray:
 def write_csv(rows: np.ndarray, path: str | Path) -> None:
     """Write a run-log table as CSV with a header line of column names.
 
-    Floats use ``repr`` precision so a CSV round trip is exact.
+    Floats use ``repr`` precision so a CSV round trip is exact. Written in batches of
+    :data:`CSV_BATCH` rows, so the text of a long run is never held whole.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("w", newline="", encoding="utf-8") as fh:
-        fh.write(to_csv_text(rows))
+        fh.write(to_csv_text(rows[:CSV_BATCH]))
+        for start in range(CSV_BATCH, len(rows), CSV_BATCH):
+            fh.write(to_csv_text(rows[start:start + CSV_BATCH], header=False))
 
 
-def to_csv_text(rows: np.ndarray) -> str:
-    """The CSV text of a run-log table (exact float round trip)."""
+def to_csv_text(rows: np.ndarray, header: bool = True) -> str:
+    """The CSV text of a run-log table (exact float round trip), with its header line
+    unless ``header`` is False."""
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     names = rows.dtype.names or ()
-    writer.writerow(names)
+    if header:
+        writer.writerow(names)
     columns = [rows[n].tolist() for n in names]
     for values in zip(*columns, strict=True):
         writer.writerow([repr(v) if isinstance(v, float) else v for v in values])
@@ -173,7 +178,8 @@ def to_csv_text(rows: np.ndarray) -> str:
 
 
 CSV_BATCH = 8192
-"""Rows parsed per batch by :func:`iter_csv` [rows] (about 2 MB of text at a time)."""
+"""Rows written or parsed per batch by :func:`write_csv` and :func:`iter_csv` [rows]
+(about 2 MB of text at a time)."""
 
 MAX_CSV_FIELD = 1 << 10
 """Longest field of a run-log CSV [characters]: a number is never longer."""
