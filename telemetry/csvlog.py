@@ -241,7 +241,8 @@ class CsvStats:
 
     def add_times(self, t_us: np.ndarray, row0: int) -> None:
         """Extend the time statistics by the times of rows ``row0, row0 + 1, ...`` [us]."""
-        t = np.asarray(t_us, dtype=np.int64)
+        # a copy: a view of a table's column would keep the whole table alive
+        t = np.array(t_us, dtype=np.int64, copy=True)
         if not len(t):
             return
         full = t if self._t_last is None else np.concatenate([[self._t_last], t])

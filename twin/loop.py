@@ -432,10 +432,6 @@ class RunResult:
         return self.seconds / self.wall_seconds if self.wall_seconds > 0 else float("inf")
 
 
-_BLOCK = 4096
-"""Rows a run's table grows by at least [rows] (one table, not one object per row)."""
-
-
 def simulate(params: Params | None = None, *, seconds: float = 10.0, seed: int = 0,
              roll0_deg: float = -5.0, pitch0_deg: float = 5.0,
              controller: str | Controller = "lqr", sensors: str = "gy86",
@@ -451,19 +447,20 @@ def simulate(params: Params | None = None, *, seconds: float = 10.0, seed: int =
     """
     params = params or Params()
     start = time.perf_counter()
-    table = runlog.empty(min(_BLOCK, round(seconds * 1e6 / params.timing.control_dt_us)))
+    seconds = check_seconds(seconds, params)  # before the table is made
+    # one table of the run's length, filled in place: 208 bytes per control step
+    # (twin.limits.MAX_SECONDS bounds it), never an object per row
+    table = runlog.empty(round(seconds * 1e6 / params.timing.control_dt_us))
     n = 0
     for row in stream(params, seconds=seconds, seed=seed, roll0_deg=roll0_deg,
                       pitch0_deg=pitch0_deg, controller=controller, sensors=sensors,
                       scenario=scenario, gui=gui, pool=pool):
-        if n == len(table):  # grow by half: rows are stored as a table, never as objects
-            table = np.concatenate([table, runlog.empty(max(_BLOCK, n // 2))])
         table[n] = row
         n += 1
         if on_row is not None:
             on_row(row)
     wall = time.perf_counter() - start
-    table = table[:n].copy()
+    table = table if n == len(table) else table[:n].copy()  # a fall ends it early
     limit = np.deg2rad(params.run.fall_angle_deg)
     fell = bool(len(table)) and bool(
         np.any(np.abs(table["true_roll"]) > limit) or np.any(np.abs(table["true_pitch"]) > limit)
