@@ -224,3 +224,24 @@ def test_the_cli_constants_are_in_their_tables():
     assert replay.EXIT_THRESHOLD == tcli.EXIT_THRESHOLD
     assert (hil.EXIT_FELL, hil.EXIT_SIM, hil.EXIT_FIRMWARE) == (
         twin_cli.EXIT_FELL, twin_cli.EXIT_SIM, twin_cli.EXIT_FIRMWARE)
+
+
+def test_every_numeric_parameter_has_a_stated_range_around_its_default():
+    """Item 1 of the validation work: a number without a range is how 1e300 got in. The
+    two full-scale settings are discrete sets instead (checked in ``Imu``)."""
+    import dataclasses
+
+    from twin.params import Params
+
+    params = Params()
+    discrete = {"imu.gyro_range_dps", "imu.accel_range_g"}
+    for s in dataclasses.fields(params):
+        section = getattr(params, s.name)
+        for f in dataclasses.fields(section):
+            name = f"{s.name}.{f.name}"
+            if isinstance(f.default, bool) or not isinstance(f.default, int | float) \
+                    or name in discrete:
+                continue
+            low, high = f.metadata.get("low"), f.metadata.get("high")
+            assert low is not None and high is not None, name
+            assert low <= getattr(section, f.name) <= high, name

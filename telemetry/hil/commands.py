@@ -58,6 +58,7 @@ def cmd_hil(args: argparse.Namespace) -> int:
     """Run one firmware-in-the-loop run; write run.csv, summary.json and hil.tlmj."""
     from telemetry.hil.link import ExecLink, LinkError, SerialLink
     from telemetry.hil.runner import run_hil
+    from twin.limits import check_scenario, check_seconds, check_seed
     from twin.loop import paper_scenario
     from twin.metrics import format_summary, summarize
     from twin.params import ParameterError, load_params
@@ -71,9 +72,12 @@ def cmd_hil(args: argparse.Namespace) -> int:
     try:
         params = load_params(args.params)
         scenario = load_scenario(args.scenario) if args.scenario else paper_scenario()
+        seconds = check_seconds(
+            scenario.duration if scenario.duration is not None else args.seconds, params)
+        check_scenario(scenario, params, seconds)
+        check_seed(args.seed)
     except (ParameterError, OSError) as exc:
         return _fail(f"error: {exc}", EXIT_INPUT)
-    seconds = scenario.duration if scenario.duration is not None else args.seconds
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     try:
