@@ -47,8 +47,10 @@ def test_toml_round_trip(tmp_path):
 @pytest.mark.parametrize(
     ("text", "message"),
     [
-        ("[robot]\nwheel_mass = -1.0\n", "robot.wheel_mass: must be >= 0.001 kg (valid range [0.001, 100] kg), got -1.0"),
-        ("[robot]\nwheel_radius = 0\n", "robot.wheel_radius: must be >= 0.005 m (valid range [0.005, 1] m), got 0"),
+        ("[robot]\nwheel_mass = -1.0\n",
+         "robot.wheel_mass: must be >= 0.001 kg (valid range [0.001, 100] kg), got -1.0"),
+        ("[robot]\nwheel_radius = 0\n",
+         "robot.wheel_radius: must be >= 0.005 m (valid range [0.005, 1] m), got 0"),
         ("[robot]\nmass = 1.0\n", "robot.mass: unknown parameter"),
         ("[robt]\nmass = 1.0\n", "robt: unknown parameter section"),
         ('[motor_rw]\nresistance = "low"\n', "motor_rw.resistance: expected a number"),

@@ -182,8 +182,9 @@ class Robot(Section):
         0.005,
         "m",
         "r, radius of curvature of the convex rim in the roll plane",
-        "assumption: the paper says 'convex wheel' (point contact) without a radius",
-        low=1e-4, high=1.0,
+        "assumption: the paper says 'convex wheel' (point contact) without a radius; "
+        "down to 1e-12 m, the knife edge the analytic model is compared at",
+        low=1e-12, high=1.0,
     )
     body_yaw_inertia: float = positive(
         0.00207,
