@@ -162,7 +162,9 @@ def simulate(params: Params | str | Path | None = None, *,
     Raises
     ------
     twin.params.ParameterError
-        A bad parameter or scenario file (one line naming the field).
+        A bad parameter or scenario file, or a setting outside its range
+        (:mod:`twin.limits`: ``seconds`` up to 3,600 s, the seed, the initial tilt inside
+        the fall angle, impulses inside the run); one line naming the field.
     twin.simulation.SimulationError
         The simulation produced a non-finite state.
     """
