@@ -245,3 +245,43 @@ def test_every_numeric_parameter_has_a_stated_range_around_its_default():
             low, high = f.metadata.get("low"), f.metadata.get("high")
             assert low is not None and high is not None, name
             assert low <= getattr(section, f.name) <= high, name
+
+
+def test_a_huge_integer_in_a_printf_csv_is_a_bad_value(tmp_path, capsys):
+    """1e30 counts do not fit the run log's int64 encoder column: counted as a bad value
+    (stored as 0, like a non-finite one), the rest of the log decodes."""
+    import json
+
+    src = (ROOT / "examples/logs/firmware-nominal.csv").read_text().splitlines()
+    fields = src[4].split(",")
+    fields[9] = "1" + "0" * 30  # enc_r
+    src[4] = ",".join(fields)
+    f = tmp_path / "fw.csv"
+    f.write_text("\n".join(src) + "\n")
+    code = tcli.main(["info", str(f), "--json", "--columns",
+                      str(ROOT / "examples/logs/firmware.columns.toml")])
+    report = json.loads(capsys.readouterr().out)
+    assert code == tcli.EXIT_OK
+    assert report["bad_values"] == {"count": 1, "first_rows": [1]}  # the second data row
+
+
+@pytest.mark.parametrize("bad", ["nan", "inf"])
+def test_estimator_replay_with_a_non_finite_header_calibration_is_exit_2(tmp_path, capsys,
+                                                                         bad):
+    """The issue's case end to end: a raw stream whose header's level calibration is not
+    finite, replayed in estimator mode, is refused instead of compared."""
+    from telemetry import emulator
+    from telemetry.replay.calibration import twin_calibration
+    from twin.loop import stream
+    from twin.params import Params
+
+    cal = twin_calibration(Params(), 0)
+    level = np.array([float(bad), cal.level_offset[1]])
+    header = emulator.header_from_twin(calibration=(level, cal.gyro_offset))
+    f = tmp_path / "log.bin"
+    emulator.emulate(stream(None, seconds=0.3, seed=0), emulator.FileSink(f), header=header,
+                     speed=0.0, start_delay=0.0, seed=0)
+    code = tcli.main(["replay", str(f), "--mode", "estimator", "--out", str(tmp_path / "r")])
+    line = _one_line(capsys)
+    assert code == tcli.EXIT_INPUT
+    assert f"the header's level calibration is non-finite: cal_roll = {bad}" in line
