@@ -22,12 +22,27 @@ fills which run-log column and in which unit it was printed::
     "encoders.rw_counts_per_rev" = 1000
     "imu.gyro_range_dps" = 250
 
+    [calibration]             # the level calibration the firmware's estimator applies
+    banner = 'gyro (?P<cal_gyro_x>\\S+) (?P<cal_gyro_y>\\S+) level (?P<cal_roll>\\S+)'
+    cal_gyro_x = { unit = "count" }
+    cal_gyro_y = { unit = "count", sign = -1 }
+    cal_roll   = { unit = "deg" }
+    cal_pitch  = { value = -0.097, unit = "deg" }   # or a literal value
+
 A value becomes ``raw * sign * scale * factor(unit -> run-log unit)``; integer columns are
 rounded. ``sign`` is +1 or -1 (an axis mounted or wired the other way round); ``to`` is
 one run-log column or a list of them (each gets the same value). ``[sensors]`` holds
 dotted names of the :mod:`twin.sensor_params` sections :data:`SENSOR_SECTIONS`, checked
 by the parameters' own validation; replay and fit apply them to the twin's parameters.
 A map of ``[sensors]`` alone gives those facts to a binary log.
+``[calibration]`` gives the four level-calibration values of a binary header's
+``cal_*`` keys (:data:`CALIBRATION_KEYS`) as literal values or as named groups of
+a ``banner`` regular expression searched in the lines before the header (the firmware's
+boot print, new at every boot): :class:`CalibrationSpec`; the values read are in
+:attr:`CsvStats.calibration`, in printed units (converted to SI by
+:func:`telemetry.replay.calibration.from_text`, which needs the gyro scale). A column's
+``resolution`` is its print step in printed units (``0.001`` for ``%.3f``, ``1`` for an
+integer): replay widens its parity gates by half of it (:attr:`ColumnMap.resolutions`).
 The header line is the first line that holds every mapped column; lines before it (a
 firmware's boot banner) are skipped and counted. ``key=value`` lines (``t=10 roll=-4.5``)
 are read by key, without a header line. Map mistakes (unknown run-log column, a
@@ -40,6 +55,7 @@ row's index.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -49,6 +65,7 @@ import numpy as np
 
 from telemetry.decoder import FIRST_OFFSETS, Tally
 from telemetry.timing import timestamp_report
+from telemetry.wire import CALIBRATION_KEYS
 from twin import runlog
 from twin.tomlfile import read_toml
 
@@ -70,8 +87,111 @@ SENSOR_SECTIONS: tuple[str, ...] = ("imu", "encoders", "estimator")
 sensors and onboard estimator are (ranges, counts per revolution, mounting, precision)."""
 
 
+CALIBRATION_UNITS: dict[str, tuple[str, ...]] = {
+    "cal_roll": ("rad", "deg", "mrad"),
+    "cal_pitch": ("rad", "deg", "mrad"),
+    "cal_gyro_x": ("count", "counts", "rad/s", "deg/s"),
+    "cal_gyro_y": ("count", "counts", "rad/s", "deg/s"),
+}
+"""Units a ``[calibration]`` key may be given in: level angles as angles, gyro zero-rate
+offsets as angular rates (body frame) or as raw counts of the printed sensor axis."""
+
+
 class CsvMapError(ValueError):
     """A column map that is invalid or does not fit the CSV's header line."""
+
+
+@dataclass(frozen=True)
+class CalibrationKey:
+    """How one ``cal_*`` value is given: its unit, sign, and a literal value or None
+    (then a named group of the banner pattern)."""
+
+    unit: str
+    sign: int = 1
+    value: float | None = None
+
+
+@dataclass(frozen=True)
+class CalibrationSpec:
+    """A column map's ``[calibration]``: the banner pattern (or None) and per key
+    (:data:`CALIBRATION_KEYS`, all four) its unit, sign and literal value."""
+
+    keys: dict[str, CalibrationKey]
+    banner: re.Pattern[str] | None = None
+
+    def literal(self) -> dict[str, float] | None:
+        """The printed values when every key is literal, else None."""
+        if any(k.value is None for k in self.keys.values()):
+            return None
+        return {name: float(k.value) for name, k in self.keys.items()}  # type: ignore[arg-type]
+
+    def match(self, text: str) -> dict[str, float] | None:
+        """The printed values from a banner line matching the pattern (literal values
+        filled in), or None when it does not match or a group is not a number."""
+        if self.banner is None:
+            return None
+        found = self.banner.search(text)
+        if found is None:
+            return None
+        out: dict[str, float] = {}
+        for name, key in self.keys.items():
+            try:
+                out[name] = float(key.value if key.value is not None else found.group(name))
+            except (TypeError, ValueError):
+                return None
+        return out
+
+
+def parse_calibration(table: Any, where: str = "column map") -> CalibrationSpec:
+    """Validate a ``[calibration]`` table (module docstring).
+
+    Raises
+    ------
+    CsvMapError
+        A key missing or unknown, a unit that does not fit, a sign other than +-1, a
+        banner that is not a regular expression or lacks a group for a non-literal key.
+    """
+    if not isinstance(table, Mapping):
+        raise CsvMapError(f"{where}: [calibration] must be a table")
+    unknown = sorted(set(table) - {"banner", *CALIBRATION_KEYS})
+    if unknown:
+        raise CsvMapError(f"{where}: [calibration]: unknown key(s) {', '.join(unknown)} "
+                          f"(expected banner, {', '.join(CALIBRATION_KEYS)})")
+    banner = None
+    if "banner" in table:
+        try:
+            banner = re.compile(str(table["banner"]))
+        except re.error as exc:
+            raise CsvMapError(f"{where}: [calibration] banner: not a regular expression "
+                              f"({exc})") from None
+    keys: dict[str, CalibrationKey] = {}
+    for name in CALIBRATION_KEYS:
+        spec = table.get(name)
+        if not isinstance(spec, Mapping) or "unit" not in spec:
+            raise CsvMapError(f"{where}: [calibration] needs all of "
+                              f"{', '.join(CALIBRATION_KEYS)}, each with a 'unit'; "
+                              f"{name} is missing or has none")
+        extra = sorted(set(spec) - {"unit", "sign", "value"})
+        if extra:
+            raise CsvMapError(f"{where}: [calibration] {name}: unknown key(s) "
+                              f"{', '.join(extra)} (expected unit, sign, value)")
+        unit = str(spec["unit"])
+        if unit not in CALIBRATION_UNITS[name]:
+            raise CsvMapError(f"{where}: [calibration] {name}: unit {unit!r} does not fit "
+                              f"(use one of {', '.join(CALIBRATION_UNITS[name])})")
+        sign = spec.get("sign", 1)
+        if isinstance(sign, bool) or sign not in (1, -1):
+            raise CsvMapError(f"{where}: [calibration] {name}: sign must be 1 or -1, "
+                              f"got {sign!r}")
+        value = spec.get("value")
+        if value is not None and (isinstance(value, bool) or not isinstance(
+                value, int | float) or not math.isfinite(value)):
+            raise CsvMapError(f"{where}: [calibration] {name}: value must be a finite number")
+        if value is None and (banner is None or name not in banner.groupindex):
+            raise CsvMapError(f"{where}: [calibration] {name}: give a 'value' or a group "
+                              f"(?P<{name}>...) in the banner pattern")
+        keys[name] = CalibrationKey(unit, int(sign), None if value is None else float(value))
+    return CalibrationSpec(keys, banner)
 
 
 @dataclass(frozen=True)
@@ -82,6 +202,8 @@ class MappedColumn:
     factor: float
     """raw value times factor = run-log value (sign, scale and unit included)"""
     sign: int = 1
+    resolution: float | None = None
+    """The print step in printed units (``0.001`` for ``%.3f``), or None: not stated."""
 
 
 @dataclass(frozen=True)
@@ -96,6 +218,8 @@ class ColumnMap:
     sensors
         ``[sensors]``: dotted sensor-parameter names and values, e.g.
         ``(("encoders.rw_counts_per_rev", 1000),)``, in file order.
+    calibration
+        ``[calibration]``: how the log gives its level calibration, or None.
     """
 
     columns: tuple[MappedColumn, ...]
@@ -103,6 +227,14 @@ class ColumnMap:
     comment: str = "#"
     ignore: frozenset[str] = frozenset()
     sensors: tuple[tuple[str, Any], ...] = ()
+    calibration: CalibrationSpec | None = None
+
+    @property
+    def resolutions(self) -> dict[str, float]:
+        """Run-log column -> its print step in run-log units, for the columns whose
+        ``resolution`` the map states."""
+        return {c.target: abs(c.factor) * c.resolution for c in self.columns
+                if c.resolution is not None}
 
     @property
     def targets(self) -> tuple[str, ...]:
@@ -148,7 +280,7 @@ def parse_column_map(doc: Mapping[str, Any], where: str = "column map") -> Colum
     """A :class:`ColumnMap` from a parsed TOML document."""
     csv_opts = doc.get("csv", {})
     cols = doc.get("columns")
-    if cols is None and "sensors" in doc:
+    if cols is None and ("sensors" in doc or "calibration" in doc):
         cols = {}  # sensor facts only, for a binary log (a CSV then has nothing mapped)
     elif not isinstance(cols, Mapping) or not cols:
         raise CsvMapError(f"{where}: needs a [columns] table")
@@ -157,10 +289,10 @@ def parse_column_map(doc: Mapping[str, Any], where: str = "column map") -> Colum
     for source, spec in cols.items():
         if not isinstance(spec, Mapping) or "to" not in spec or "unit" not in spec:
             raise CsvMapError(f"{where}: column {source!r} needs 'to' and 'unit'")
-        unknown = sorted(set(spec) - {"to", "unit", "scale", "sign"})
+        unknown = sorted(set(spec) - {"to", "unit", "scale", "sign", "resolution"})
         if unknown:
             raise CsvMapError(f"{where}: column {source!r}: unknown key(s) {', '.join(unknown)} "
-                              "(expected to, unit, scale, sign)")
+                              "(expected to, unit, scale, sign, resolution)")
         to = spec["to"]
         names = [str(t) for t in to] if isinstance(to, list) else [str(to)]
         if not names:
@@ -173,6 +305,11 @@ def parse_column_map(doc: Mapping[str, Any], where: str = "column map") -> Colum
         sign = spec.get("sign", 1)
         if isinstance(sign, bool) or sign not in (1, -1):
             raise CsvMapError(f"{where}: column {source!r}: sign must be 1 or -1, got {sign!r}")
+        resolution = spec.get("resolution")
+        if resolution is not None and (isinstance(resolution, bool) or not isinstance(
+                resolution, int | float) or not math.isfinite(resolution) or resolution <= 0):
+            raise CsvMapError(f"{where}: column {source!r}: resolution must be a positive "
+                              "number (the print step in printed units)")
         for target in names:
             col = _COLUMN.get(target)
             if col is None:
@@ -189,13 +326,16 @@ def parse_column_map(doc: Mapping[str, Any], where: str = "column map") -> Colum
                     f"{where}: {target} mapped twice ({targets[target]!r}, {source!r})")
             targets[target] = source
             out.append(MappedColumn(source, target, unit,
-                                    int(sign) * float(scale) * accepted[unit], int(sign)))
+                                    int(sign) * float(scale) * accepted[unit], int(sign),
+                                    None if resolution is None else float(resolution)))
     return ColumnMap(
         tuple(out),
         delimiter=str(csv_opts.get("delimiter", ",")),
         comment=str(csv_opts.get("comment", "#")),
         ignore=frozenset(csv_opts.get("ignore", ())),
         sensors=parse_sensors(doc.get("sensors", {}), where),
+        calibration=(parse_calibration(doc["calibration"], where)
+                     if "calibration" in doc else None),
     )
 
 
@@ -217,6 +357,9 @@ class CsvStats:
     ``bad_lines`` offsets are 1-based line numbers; ``bad_values`` (a non-finite value for
     an integer column, stored as 0) and ``time_backwards`` offsets are row indices.
     ``banner_lines`` counts the lines before the header line (a firmware's boot banner).
+    ``calibration``: the map's ``[calibration]`` values in printed units (the first
+    banner line its pattern matched, and the literal values), or None;
+    ``calibration_line`` the 1-based number of the line they came from (0: literal).
     """
 
     lines: int = 0
@@ -226,6 +369,8 @@ class CsvStats:
     bad_values: Tally = field(default_factory=Tally)
     time_backwards: Tally = field(default_factory=Tally)
     duration_s: float = 0.0
+    calibration: dict[str, float] | None = None
+    calibration_line: int | None = None
     _t_min: int | None = field(default=None, repr=False)
     _t_max: int | None = field(default=None, repr=False)
     _t_last: int | None = field(default=None, repr=False)
@@ -276,6 +421,8 @@ class CsvStats:
             "time_backwards": self.time_backwards.count,
             "time_backwards_rows": self.time_backwards.first_offsets,
             "timestamps": self.timestamps,
+            "calibration": None if self.calibration is None else {
+                "printed": dict(self.calibration), "line": self.calibration_line},
         }
 
 
@@ -340,6 +487,10 @@ class CsvRows:
         self._pending: list[list[float]] = []
         self._likeliest: tuple[int, list[str]] | None = None
         """The banner line with the most fields (named if no header turns up)."""
+        spec = cmap.calibration
+        literal = spec.literal() if spec is not None else None
+        if literal is not None and (spec is None or spec.banner is None):
+            self.stats.calibration, self.stats.calibration_line = literal, 0
 
     @property
     def header_found(self) -> bool:
@@ -387,6 +538,12 @@ class CsvRows:
         fields = list(kv) if kv is not None else header_fields(text, self.cmap)
         if kind is None:
             self.stats.banner_lines += 1
+            spec = self.cmap.calibration
+            if spec is not None and self.stats.calibration is None:
+                found = spec.match(text)
+                if found is not None:
+                    self.stats.calibration = found
+                    self.stats.calibration_line = self.stats.lines
             if self._likeliest is None or len(fields) > len(self._likeliest[1]):
                 self._likeliest = (self.stats.lines, fields)
             return False

@@ -120,12 +120,15 @@ def prepare(log: ReplayLog, params: Params, mode: str = "plant") -> Prepared:
     problem = checks.time_problem(log.rows)
     if problem:
         raise ReplayError(problem)
+    calibration = log.calibration_for(params)
     if mode == "estimator" or not log.has_truth:
-        rb = rebuild(log.rows, params, logged=log.logged, calibration=log.calibration)
+        rb = rebuild(log.rows, params, logged=log.logged, calibration=calibration)
     else:  # restarted from and scored on the logged true state: nothing to rebuild
-        rb = Rebuilt(log.rows, logged_columns(log.rows, log.logged), calibration=log.calibration)
+        rb = Rebuilt(log.rows, logged_columns(log.rows, log.logged), calibration=calibration)
     rows = rb.rows
     notes = [*notes, rb.columns_note(mode), *rb.notes]
+    if log.calibration_missing:
+        notes.append(log.calibration_missing)
     if mode == "estimator":
         need = [f"imu_{a}" for a in ("ax", "ay", "az", "gx", "gy")]
         lacking = [c for c in need if c not in rb.logged]
@@ -236,7 +239,8 @@ def replay(log: ReplayLog, mode: str, params: Params | None = None,
             m, table, n, ex = parity.run(
                 rows, params, thresholds, t_s, controller=controller,
                 calibration=prep.rebuilt.calibration,
-                compare=[s for s in runlog.STATE_NAMES if f"est_{s}" in prep.rebuilt.logged])
+                compare=[s for s in runlog.STATE_NAMES if f"est_{s}" in prep.rebuilt.logged],
+                resolutions=log.resolutions, fell_at_s=found.fell_at_s)
         except parity.ParityUnavailable as exc:
             raise ReplayError(str(exc)) from None
         extra.update(ex)

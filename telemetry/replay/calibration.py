@@ -5,8 +5,10 @@ before the run (``params.estimator.calibration_s``) and subtracts the result ins
 estimator: the accelerometer's (roll, pitch) as the level zero, the gyro's (x, y) as the
 zero-rate offsets. Replaying the estimator needs the same offsets, and the raw gyro
 counts compared in plant mode are corrected by them. A log carries them as header
-parameters (:data:`telemetry.wire.CALIBRATION_KEYS`); a twin-made table does not, so
-:func:`twin_calibration` recomputes the twin's own.
+parameters (:data:`telemetry.wire.CALIBRATION_KEYS`); a text log gives them through its
+column map's ``[calibration]`` (literal values, or read from the boot banner the firmware
+prints, :class:`telemetry.csvlog.CalibrationSpec`), converted by :func:`from_text`; a
+twin-made table carries none, so :func:`twin_calibration` recomputes the twin's own.
 """
 
 from __future__ import annotations
@@ -17,8 +19,12 @@ from typing import Any
 
 import numpy as np
 
+from telemetry.csvlog import UNITS, CalibrationSpec
 from telemetry.wire import CALIBRATION_KEYS, HeaderInfo
+from twin.imu import body_from_sensor
 from twin.params import Params
+
+_COUNTS = ("count", "counts")
 
 
 @dataclass(frozen=True)
@@ -57,6 +63,34 @@ def from_header(header: HeaderInfo | None) -> Calibration | None:
     if bad:
         raise ValueError(f"the header's level calibration is non-finite: {', '.join(bad)}")
     return Calibration(np.array(v[:2]), np.array(v[2:]), "header")
+
+
+def from_text(spec: CalibrationSpec, printed: dict[str, float], params: Params,
+              source: str = "column map") -> Calibration:
+    """The calibration a column map's ``[calibration]`` gives, in the estimator's units.
+
+    ``printed``: the four values as printed (:attr:`telemetry.csvlog.CsvStats.calibration`).
+    Level angles: ``printed * sign`` in their unit, to rad. Gyro offsets given as rates
+    are body-frame rates, to rad/s; given in counts, they are the printed sensor axes'
+    counts: times ``sign``, over ``imu.gyro_lsb_per_rad_s`` and rotated by the IMU
+    mounting into the body frame with the z offset taken as 0 (exact for the default
+    mounting, whose sensor axes are the body's).
+    """
+    def value(name: str) -> float:
+        return printed[name] * spec.keys[name].sign
+
+    level = np.array([value(k) * UNITS["rad"][spec.keys[k].unit]
+                      for k in ("cal_roll", "cal_pitch")])
+    gyro_keys = ("cal_gyro_x", "cal_gyro_y")
+    if all(spec.keys[k].unit in _COUNTS for k in gyro_keys):
+        counts = np.array([value("cal_gyro_x"), value("cal_gyro_y"), 0.0])
+        gyro = (body_from_sensor(params.imu) @ counts / params.imu.gyro_lsb_per_rad_s)[:2]
+    else:
+        gyro = np.array([value(k) / params.imu.gyro_lsb_per_rad_s
+                         if spec.keys[k].unit in _COUNTS
+                         else value(k) * UNITS["rad/s"][spec.keys[k].unit]
+                         for k in gyro_keys])
+    return Calibration(level, gyro, source)
 
 
 def from_estimator(estimator: Any) -> Calibration:

@@ -316,6 +316,11 @@ def make_log(kind: str, seconds: float, seed: int) -> tuple[FirmwareRun, list[st
     return run, firmware_lines(run, np.random.default_rng([seed, 0x5E71A1]))
 
 
+CALIBRATION_BANNER = (r"calib gyro_off (?P<cal_gyro_x>\S+) (?P<cal_gyro_y>\S+) "
+                      r"level (?P<cal_roll>\S+) (?P<cal_pitch>\S+) deg")
+"""The pattern of the banner line the firmware prints its level calibration in: gyro
+zero-rate offsets in counts of the printed axes, level angles in degrees."""
+
 COLUMN_MAP = f"""\
 # Column map of the firmware-style logs (docs/telemetry-format.md, printf CSV logs).
 # Printed: {", ".join(HEADER)}, after a two-line boot banner.
@@ -325,8 +330,8 @@ delimiter = ","
 
 [columns]
 ms        = {{ to = "t_us", unit = "ms" }}
-roll_deg  = {{ to = "est_roll", unit = "deg" }}
-pitch_deg = {{ to = "est_pitch", unit = "deg" }}
+roll_deg  = {{ to = "est_roll", unit = "deg", resolution = 0.001 }}   # printed %.3f
+pitch_deg = {{ to = "est_pitch", unit = "deg", resolution = 0.001 }}
 gx        = {{ to = "imu_gx", unit = "count" }}
 gy        = {{ to = "imu_gy", unit = "count", sign = -1 }}   # this board prints y reversed
 gz        = {{ to = "imu_gz", unit = "count" }}
@@ -335,13 +340,20 @@ ay        = {{ to = "imu_ay", unit = "count" }}
 az        = {{ to = "imu_az", unit = "count" }}
 enc_r     = {{ to = "enc_rw", unit = "count" }}
 enc_w     = {{ to = "enc_wheel", unit = "count" }}
-pwm_r     = {{ to = "duty_rw", unit = "-", scale = {1 / PWM_TOP!r} }}   # 1/{PWM_TOP}
-pwm_w     = {{ to = "duty_wheel", unit = "-", scale = {1 / PWM_TOP!r} }}
+pwm_r     = {{ to = "duty_rw", unit = "-", scale = {1 / PWM_TOP!r}, resolution = 1 }}  # 1/{PWM_TOP}
+pwm_w     = {{ to = "duty_wheel", unit = "-", scale = {1 / PWM_TOP!r}, resolution = 1 }}
 vbat_mv   = {{ to = "battery_v", unit = "mV" }}
 
 [sensors]
 "encoders.rw_counts_per_rev" = {ENCODER_CPR}
 "encoders.wheel_counts_per_rev" = {ENCODER_CPR}
+
+[calibration]   # the boot banner's second line, new at every boot
+banner = '{CALIBRATION_BANNER}'
+cal_gyro_x = {{ unit = "count" }}
+cal_gyro_y = {{ unit = "count", sign = -1 }}   # printed in the board's reversed y, as gy
+cal_roll   = {{ unit = "deg" }}
+cal_pitch  = {{ unit = "deg" }}
 """
 """The column map a user writes for these logs (``firmware.columns.toml``)."""
 
@@ -373,7 +385,7 @@ def field_log(kind: str, seconds: float, run: int, schema: str = "firmware"):
     estimate (:func:`firmware_table`) and the run's level calibration.
     """
     from telemetry.replay.calibration import Calibration
-    from telemetry.replay.logs import ReplayLog, from_table
+    from telemetry.replay.logs import ReplayLog, apply_column_map, from_table
 
     fw_run, lines = make_log(kind, seconds, run)
     if schema == "run-log":
@@ -386,7 +398,8 @@ def field_log(kind: str, seconds: float, run: int, schema: str = "firmware"):
     cmap = parse_column_map(tomllib.loads(COLUMN_MAP), "firmware column map")
     rows, stats = read_csv_log(lines, cmap, f"<firmware {kind} {run}>")
     log = ReplayLog(rows, path=f"<firmware {kind} {run}>", decode=stats.to_json(),
-                    sensors=dict(cmap.sensor_overrides), logged=frozenset(cmap.targets))
+                    logged=frozenset(cmap.targets))
+    apply_column_map(log, cmap)
     return log, fw_run
 
 

@@ -21,10 +21,10 @@ from typing import Any
 import numpy as np
 
 from telemetry import textlog
-from telemetry.csvlog import ColumnMap, CsvMapError, load_column_map
+from telemetry.csvlog import CalibrationSpec, ColumnMap, CsvMapError, load_column_map
 from telemetry.decoder import StreamDecoder
 from telemetry.journal import EVENT, JournalSummary, is_journal, read_journal
-from telemetry.replay.calibration import Calibration, from_header
+from telemetry.replay.calibration import Calibration, from_header, from_text
 from telemetry.sources import InputError, decode_file
 from telemetry.wire import HeaderInfo
 from twin import runlog
@@ -58,6 +58,12 @@ class ReplayLog:
         The run-log columns the source actually carried (a column map's targets), or
         None when every column of the source's schema may hold data
         (:func:`telemetry.replay.rebuild.logged_columns` then looks at the values).
+    printed_calibration
+        A column map's ``[calibration]`` and the values it read (printed units), or
+        None; converted with the replay's parameters by :meth:`calibration_for`.
+    resolutions
+        Run-log column -> its print step in run-log units (a column map's
+        ``resolution``), for the parity gates.
     """
 
     rows: np.ndarray
@@ -68,6 +74,20 @@ class ReplayLog:
     calibration: Calibration | None = None
     sensors: dict[str, Any] = field(default_factory=dict)
     logged: frozenset[str] | None = None
+    printed_calibration: tuple[CalibrationSpec, dict[str, float], str] | None = None
+    resolutions: dict[str, float] = field(default_factory=dict)
+    calibration_missing: str | None = None
+    """Why a column map's ``[calibration]`` gave no values (its banner did not match)."""
+
+    def calibration_for(self, params: Params) -> Calibration | None:
+        """The level calibration the log's estimator used, in SI, for ``params`` (the
+        gyro scale and mounting convert printed counts): a column map's
+        ``[calibration]`` when it gave values (the map wins over a header, as for the
+        sensor facts), else :attr:`calibration`."""
+        if self.printed_calibration is not None:
+            spec, printed, source = self.printed_calibration
+            return from_text(spec, printed, params, source)
+        return self.calibration
 
     def __post_init__(self) -> None:
         if self.calibration is None:
@@ -138,10 +158,32 @@ def load_log(path: str | Path, columns: ColumnMap | str | Path | None = None) ->
     cmap = _column_map(columns)
     log = _load(path, cmap)
     if cmap is not None:
-        log.sensors.update(cmap.sensor_overrides)
+        apply_column_map(log, cmap)
     if not len(log.rows):
         raise InputError(f"{path}: no decodable sample rows")
     return log
+
+
+def apply_column_map(log: ReplayLog, cmap: ColumnMap) -> None:
+    """Give ``log`` what its column map says beyond the columns: the ``[sensors]``
+    facts, the print resolutions, and the level calibration ``[calibration]`` read
+    (from ``log.decode["calibration"]``, the decoder's statistics), or why none."""
+    log.sensors.update(cmap.sensor_overrides)
+    log.resolutions.update(cmap.resolutions)
+    spec = cmap.calibration
+    if spec is None:
+        return
+    got = log.decode.get("calibration")
+    if got is not None:
+        line = got.get("line")
+        source = f"banner line {line}" if line else "column map"
+        log.printed_calibration = (spec, dict(got["printed"]), source)
+    elif spec.literal() is not None and spec.banner is None:  # a binary log
+        log.printed_calibration = (spec, spec.literal() or {}, "column map")
+    else:
+        log.calibration_missing = (
+            "calibration: the column map's [calibration] banner pattern matched no line "
+            "before the header")
 
 
 def _column_map(columns: ColumnMap | str | Path | None) -> ColumnMap | None:

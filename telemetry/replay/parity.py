@@ -30,8 +30,10 @@ that blew up never passes.
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -49,14 +51,27 @@ class ParityUnavailable(RuntimeError):
     """The log lacks what the estimator replay needs."""
 
 
+SEED_FIT_STEP = 1e-3
+"""Probe of the seeded rates [rad/s] for the seed fit's sensitivity (the filter is linear
+in its state, so any step gives the same slope)."""
+
+
 def replay_estimator(rows: np.ndarray, params: Params, controller: str = "lqr",
-                     init: str = "auto", calibration: Calibration | None = None
+                     init: str = "auto", calibration: Calibration | None = None,
+                     fit_seed_rates: bool = False
                      ) -> tuple[np.ndarray, np.ndarray, str]:
     """``(estimates (n, 6), duties (n, 2), init used)`` from the logged readings.
 
     ``init``: ``"reset"``, ``"log"`` (seed from the first row) or ``"auto"`` (reset when
     ``estimator.warmup_s`` is 0, else log). ``calibration``: the level calibration the
-    log's estimator applied (None: no offsets).
+    log's estimator applied (None: no offsets). ``fit_seed_rates``: the log has no rate
+    estimate (the seed's rates were rebuilt from the gyro), so the filter's gyro biases
+    at a seed are unknown: they are fitted to the logged angles (:func:`fit_seeds`).
+
+    After lost rows (a time step of two control periods or more: the firmware's filter
+    ran on readings that were not logged) the filter is re-seeded from the logged row,
+    as at row 0: the lost readings cannot be recovered (interpolating them fails on the
+    period-two chatter of a balancing robot's readings).
 
     Raises
     ------
@@ -64,8 +79,8 @@ def replay_estimator(rows: np.ndarray, params: Params, controller: str = "lqr",
         The twin has no estimator, or the log has no readings or estimates.
     """
     try:
+        import twin.estimator  # noqa: F401 (a twin without one cannot replay)
         from twin.controllers import make_controller
-        from twin.estimator import Estimator
     except ImportError as exc:
         raise ParityUnavailable(f"the twin has no estimator ({exc})") from None
     if not len(rows):
@@ -79,46 +94,160 @@ def replay_estimator(rows: np.ndarray, params: Params, controller: str = "lqr",
                                 "estimator replay needs it to seed the filter")
     if init == "auto":
         init = "reset" if params.estimator.warmup_s == 0 else "log"
+    ctrl = make_controller(controller, params)
+    if fit_seed_rates:
+        x_log = fit_seeds(rows, params, calibration, x_log, init, ctrl)
+    x, u = _run(rows, params, ctrl, calibration, x_log, init)
+    return x, u, init
+
+
+def lost_rows(rows: np.ndarray, params: Params) -> np.ndarray:
+    """Per row, how many rows were lost just before it (0 for row 0): the time step in
+    control periods, rounded, minus one."""
+    dt = np.diff(rows["t_us"].astype(np.int64)) / params.timing.control_dt_us
+    return np.concatenate([[0], np.maximum(0, np.rint(dt).astype(np.int64) - 1)])
+
+
+def seed_rows(rows: np.ndarray, params: Params, init: str) -> np.ndarray:
+    """Rows the filter is seeded at from the logged estimate: row 0 (``init="log"``)
+    and every row after lost rows."""
+    seeds = lost_rows(rows, params) > 0
+    seeds[0] = init == "log"
+    return np.flatnonzero(seeds)
+
+
+def _run(rows: np.ndarray, params: Params, ctrl: Any, calibration: Calibration | None,
+         x_seed: np.ndarray, init: str) -> tuple[np.ndarray, np.ndarray]:
+    """One pass of the estimator and controller over the rows, seeded from
+    ``x_seed``'s rows at :func:`seed_rows` (the covariances of the updates until then)."""
+    from twin.estimator import Estimator
+
     est = Estimator(params)
     if calibration is not None:
         calibration.apply(est)
-    ctrl = make_controller(controller, params)
     n = len(rows)
     x = np.full((n, 6), np.nan)
     u = np.full((n, 2), np.nan)
     imu = np.column_stack([rows[f"imu_{a}"] for a in runlog.IMU_AXES])
     enc_rw, enc_wh = rows["enc_rw"], rows["enc_wheel"]
-    first = 0
-    if init == "log":
-        n_warm = round(params.estimator.warmup_s / params.timing.control_dt)
-        est.seed(x_log[0], imu[0], int(enc_rw[0]), int(enc_wh[0]), updates=n_warm + 1)
-        x[0] = x_log[0]
-        u[0] = np.asarray(ctrl(x_log[0]), dtype=float)
-        first = 1
-    for i in range(first, n):
-        x[i] = est.update(imu[i], int(enc_rw[i]), int(enc_wh[i]))
+    n_warm = round(params.estimator.warmup_s / params.timing.control_dt)
+    updates = n_warm + 1 + np.arange(n) + np.cumsum(lost_rows(rows, params))
+    seeds = set(seed_rows(rows, params, init).tolist())
+    for i in range(n):
+        if i in seeds:
+            est.seed(x_seed[i], imu[i], int(enc_rw[i]), int(enc_wh[i]),
+                     updates=int(updates[i]))
+            x[i] = x_seed[i]
+        else:
+            x[i] = est.update(imu[i], int(enc_rw[i]), int(enc_wh[i]))
         u[i] = np.asarray(ctrl(x[i]), dtype=float)
-    return x, u, init
+    return x, u
+
+
+def fit_seeds(rows: np.ndarray, params: Params, calibration: Calibration | None,
+              x_log: np.ndarray, init: str, ctrl: Any = None) -> np.ndarray:
+    """The estimate with the roll and pitch rates at each seed row (so the filter's
+    gyro biases there) fitted to the logged angles.
+
+    A log without rate estimates does not say where the onboard filter's bias states
+    were, and a bias error decays slowly (the bias is a random walk). With its gains
+    fixed by the data-independent Riccati recursion the filter is linear in its state,
+    so between two seeds the replayed angle is ``a0 + s * d`` in the seed's rate change
+    ``d``: one probe replay per axis (every seed moved at once: seeds are independent)
+    gives the slopes ``s``, and each seed's ``d`` is the least-squares fit of the
+    replayed angle to the logged one up to the next seed. With a controller ``ctrl``
+    and logged duties, the wheel speeds at each seed (rebuilt from encoder differences,
+    not the onboard speed filters' state) are then fitted the same way to the logged
+    duties, which are linear in them (``u = -K x``, the speed filters linear).
+    """
+    def zero(_x: np.ndarray) -> np.ndarray:  # the duties play no part in the angle fit
+        return np.zeros(2)
+
+    seeds = seed_rows(rows, params, init)
+    if not len(seeds):
+        return x_log
+    base, _ = _run(rows, params, zero, calibration, x_log, init)
+    out = x_log.copy()
+    bounds = [*seeds.tolist(), len(rows)]
+    for angle, rate in (("roll", "roll_rate"), ("pitch", "pitch_rate")):
+        a, r = runlog.STATE_NAMES.index(angle), runlog.STATE_NAMES.index(rate)
+        probe = x_log.copy()
+        probe[seeds, r] += SEED_FIT_STEP
+        moved, _ = _run(rows, params, zero, calibration, probe, init)
+        slope = (moved[:, a] - base[:, a]) / SEED_FIT_STEP
+        resid = x_log[:, a] - base[:, a]
+        for start, stop in itertools.pairwise(bounds):
+            s, e = slope[start + 1:stop], resid[start + 1:stop]
+            ok = np.isfinite(s) & np.isfinite(e)
+            denom = float(np.sum(s[ok] ** 2))
+            if denom > 0:
+                d = float(np.sum(s[ok] * e[ok]) / denom)
+                out[start, r] += d
+                if rate == "pitch_rate":  # the ground speed's joint part stays as seeded
+                    out[start, runlog.STATE_NAMES.index("wheel_speed")] += d
+    u_log = np.column_stack([rows[c] for c in runlog.INPUT_NAMES]).astype(float)
+    if ctrl is None or not np.isfinite(u_log).any():
+        return out
+    return _fit_speed_seeds(rows, params, calibration, out, init, ctrl, u_log, bounds)
+
+
+def _fit_speed_seeds(rows: np.ndarray, params: Params, calibration: Calibration | None,
+                     x_seed: np.ndarray, init: str, ctrl: Any, u_log: np.ndarray,
+                     bounds: list[int]) -> np.ndarray:
+    """:func:`fit_seeds`' second stage: both wheel speeds at each seed, jointly, to the
+    logged duties (a 2-unknown least-squares fit per segment)."""
+    _, base = _run(rows, params, ctrl, calibration, x_seed, init)
+    speeds = [runlog.STATE_NAMES.index(n) for n in ("rw_speed", "wheel_speed")]
+    slopes = []
+    for j in speeds:
+        probe = x_seed.copy()
+        probe[bounds[:-1], j] += SEED_FIT_STEP
+        _, moved = _run(rows, params, ctrl, calibration, probe, init)
+        slopes.append((moved - base) / SEED_FIT_STEP)
+    out = x_seed.copy()
+    resid = u_log - base
+    for start, stop in itertools.pairwise(bounds):
+        seg = slice(start, stop)
+        a = np.column_stack([sl[seg].ravel() for sl in slopes])
+        b = resid[seg].ravel()
+        ok = np.all(np.isfinite(a), axis=1) & np.isfinite(b)
+        if ok.sum() < 2 or np.linalg.matrix_rank(a[ok]) < 2:
+            continue
+        d = np.linalg.lstsq(a[ok], b[ok], rcond=None)[0]
+        for j, dj in zip(speeds, d, strict=True):
+            out[start, j] += float(dj)
+    return out
 
 
 def parity_metrics(x_twin: np.ndarray, u_twin: np.ndarray, rows: np.ndarray,
-                   thresholds: Thresholds, compare: Sequence[str] | None = None
+                   thresholds: Thresholds, compare: Sequence[str] | None = None,
+                   resolutions: Mapping[str, float] | None = None,
+                   duties_until: int | None = None
                    ) -> tuple[list[Metric], list[str]]:
     """max_abs, rms and first_divergence (row index, -1 none) per channel.
 
     ``compare``: the state names whose logged estimate is compared (default all); the
-    duties are compared when logged (any finite value).
+    duties are compared when logged (any finite value). ``resolutions``: run-log column
+    -> its print step in run-log units (a column map's ``resolution``); a channel's
+    gates are widened by half of it, the most a printed value differs from the value
+    the firmware computed (printf rounds to nearest). ``duties_until``: compare the
+    duties only before this row (the log's fall: a firmware then stops its motors, which
+    is not its controller).
     """
+    resolutions = resolutions or {}
     out: list[Metric] = []
     notes: list[str] = []
     x_log = runlog.states(rows, "est")
-    u_log = np.column_stack([rows[n] for n in runlog.INPUT_NAMES])
+    u_log = np.column_stack([rows[n] for n in runlog.INPUT_NAMES]).astype(float)
+    if duties_until is not None:
+        u_log[duties_until:] = np.nan
     compare = runlog.STATE_NAMES if compare is None else tuple(compare)
-    chans = [(f"estimator.{s}", x_twin[:, j], x_log[:, j], UNITS[s])
+    chans = [(f"estimator.{s}", x_twin[:, j], x_log[:, j], UNITS[s], f"est_{s}")
              for j, s in enumerate(runlog.STATE_NAMES) if s in compare]
-    chans += [(f"controller.{s}", u_twin[:, j], u_log[:, j], "-")
+    chans += [(f"controller.{s}", u_twin[:, j], u_log[:, j], "-", s)
               for j, s in enumerate(runlog.INPUT_NAMES) if np.isfinite(u_log[:, j]).any()]
-    for name, a, b, unit in chans:
+    widened = []
+    for name, a, b, unit, column in chans:
         logged = np.isfinite(b)
         blown = logged & ~np.isfinite(a)
         d = np.abs(a - b)
@@ -130,9 +259,12 @@ def parity_metrics(x_twin: np.ndarray, u_twin: np.ndarray, rows: np.ndarray,
         else:
             mx = float(np.max(d[ok])) if ok.any() else math.nan
             rms = float(np.sqrt(np.mean(d[ok] ** 2))) if ok.any() else math.nan
-        m = thresholds.metric(f"{name}.max_abs", mx, unit)
+        half_step = resolutions.get(column, 0.0) / 2.0
+        m = _widened(thresholds.metric(f"{name}.max_abs", mx, unit), half_step)
         out.append(m)
-        out.append(thresholds.metric(f"{name}.rms", rms, unit))
+        out.append(_widened(thresholds.metric(f"{name}.rms", rms, unit), half_step))
+        if half_step and m.threshold is not None:
+            widened.append(f"{name} {half_step:.3g} {unit}")
         tol = m.threshold
         first = -1
         if tol is not None:
@@ -142,7 +274,17 @@ def parity_metrics(x_twin: np.ndarray, u_twin: np.ndarray, rows: np.ndarray,
                 notes.append(f"{name}: first beyond {tol:g} {unit} at row {first} "
                              f"(t_us {int(rows['t_us'][first])})")
         out.append(Metric(f"{name}.first_divergence", float(first), "row"))
+    if widened:
+        notes.append("parity gates widened by half the log's print step: "
+                     + ", ".join(widened))
     return out, notes
+
+
+def _widened(metric: Metric, by: float) -> Metric:
+    """``metric`` with its (at most) threshold raised by ``by``."""
+    if not by or metric.threshold is None:
+        return metric
+    return dataclasses.replace(metric, threshold=metric.threshold + by)
 
 
 def calibration_note(calibration: Calibration | None, params: Params) -> str:
@@ -161,12 +303,24 @@ def calibration_note(calibration: Calibration | None, params: Params) -> str:
 
 def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarray, *,
         controller: str = "lqr", calibration: Calibration | None = None,
-        compare: Sequence[str] | None = None
+        compare: Sequence[str] | None = None, resolutions: Mapping[str, float] | None = None,
+        fell_at_s: float | None = None
         ) -> tuple[list[Metric], dict[str, np.ndarray], list[str], dict[str, Any]]:
-    """Estimator mode: metrics, aligned table, notes, extras (``compare``:
-    :func:`parity_metrics`)."""
-    x, u, init = replay_estimator(rows, params, controller, calibration=calibration)
-    metrics, notes = parity_metrics(x, u, rows, thresholds, compare)
+    """Estimator mode: metrics, aligned table, notes, extras (``compare``,
+    ``resolutions``: :func:`parity_metrics`; ``fell_at_s`` [s on ``t_s``]: the log's
+    fall, after which the duties are not compared)."""
+    unlogged_rates = compare is not None and not {"roll_rate", "pitch_rate"} <= set(compare)
+    x, u, init = replay_estimator(rows, params, controller, calibration=calibration,
+                                  fit_seed_rates=unlogged_rates)
+    fall_row = None if fell_at_s is None else int(np.searchsorted(t_s, fell_at_s))
+    metrics, notes = parity_metrics(x, u, rows, thresholds, compare, resolutions, fall_row)
+    if fall_row is not None:
+        notes.append(f"controller: duties compared before the fall only (rows 0-{fall_row - 1})")
+    seeds = seed_rows(rows, params, init)
+    if len(seeds) > 1 or unlogged_rates:
+        notes.append(f"estimator: seeded at {len(seeds)} row(s) (row 0 and after lost rows)"
+                     + ("; seed rates and wheel speeds fitted to the logged angles and duties"
+                        " (the log has no rate estimate)" if unlogged_rates else ""))
     if compare is not None and set(compare) != set(runlog.STATE_NAMES):
         skipped = [s for s in runlog.STATE_NAMES if s not in compare]
         notes.append("estimator: not compared (not in the log): " + ", ".join(skipped))
