@@ -149,3 +149,70 @@ def test_info_text_shows_what_its_json_counts(tmp_path: Path,
     text = capsys.readouterr().out
     assert "bad lines       2  at lines 6, 7" in text
     assert "time backwards  1  at rows 3" in text
+
+
+CAL_BANNER = (r"calib (?P<cal_gyro_x>\S+) (?P<cal_gyro_y>\S+) "
+              r"level (?P<cal_roll>\S+) (?P<cal_pitch>\S+)")
+CAL_KEYS = {"cal_gyro_x": {"unit": "count"}, "cal_gyro_y": {"unit": "count", "sign": -1},
+            "cal_roll": {"unit": "deg"}, "cal_pitch": {"unit": "mrad"}}
+CAL_TEXT = ["fw 1.0", "calib 131.0 -262.0 level 0.5 -2.0", "t,x", "0,1", "10,2"]
+"""A boot banner with a level calibration; the values below follow from it by hand."""
+T_X = {"t": {"to": "t_us", "unit": "ms"}, "x": {"to": "est_roll", "unit": "deg"}}
+
+
+def test_calibration_read_from_the_boot_banner() -> None:
+    from telemetry.replay.calibration import from_text
+    from twin.params import Params
+
+    cmap = parse_column_map({"columns": T_X, "calibration": {"banner": CAL_BANNER, **CAL_KEYS}})
+    rows, stats = read_csv_log(CAL_TEXT, cmap)
+    assert len(rows) == 2 and stats.calibration_line == 2
+    assert stats.calibration == {"cal_roll": 0.5, "cal_pitch": -2.0, "cal_gyro_x": 131.0,
+                                 "cal_gyro_y": -262.0}
+    params = Params()  # +-250 deg/s: 131 counts per deg/s; sensor axes = body axes
+    cal = from_text(cmap.calibration, stats.calibration, params)
+    # gyro: 131 counts = 1 deg/s; y printed reversed (sign -1): -262 counts -> +2 deg/s
+    assert params.imu.gyro_lsb_per_rad_s == pytest.approx(131.0 * 180.0 / np.pi, rel=1e-3)
+    assert np.degrees(cal.gyro_offset) == pytest.approx(
+        [131.0 / params.imu.gyro_lsb_per_rad_s * 180 / np.pi,
+         262.0 / params.imu.gyro_lsb_per_rad_s * 180 / np.pi], rel=1e-12)
+    assert cal.level_offset == pytest.approx([np.radians(0.5), -2e-3], rel=1e-12)
+
+
+def test_calibration_literal_values_and_a_banner_that_does_not_match() -> None:
+    literal = {k: {**v, "value": 1.0} for k, v in CAL_KEYS.items()}
+    cmap = parse_column_map({"columns": T_X, "calibration": literal})
+    _, stats = read_csv_log(CAL_TEXT, cmap)
+    assert stats.calibration == dict.fromkeys(CAL_KEYS, 1.0) and stats.calibration_line == 0
+    other = parse_column_map({"columns": T_X, "calibration": {
+        "banner": CAL_BANNER.replace("calib", "offsets"), **CAL_KEYS}})
+    _, stats = read_csv_log(CAL_TEXT, other)
+    assert stats.calibration is None
+
+
+@pytest.mark.parametrize(
+    ("calibration", "message"),
+    [
+        ({"banner": CAL_BANNER, **{k: v for k, v in CAL_KEYS.items() if k != "cal_roll"}},
+         "needs all of"),
+        ({"banner": CAL_BANNER, **CAL_KEYS, "cal_roll": {"unit": "count"}},
+         r"cal_roll: unit 'count' does not fit"),
+        ({"banner": "calib (?P<cal_roll>", **CAL_KEYS}, "not a regular expression"),
+        ({"banner": "calib (?P<cal_roll>\\S+)", **CAL_KEYS}, r"give a 'value' or a group"),
+        ({"banner": CAL_BANNER, **CAL_KEYS, "cal_pitch": {"unit": "deg", "sign": 2}},
+         "sign must be 1 or -1"),
+    ],
+)
+def test_bad_calibration_tables(calibration: dict, message: str) -> None:
+    with pytest.raises(CsvMapError, match=message):
+        parse_column_map({"columns": T_X, "calibration": calibration})
+
+
+def test_resolution_is_the_print_step_in_run_log_units() -> None:
+    cmap = parse_column_map({"columns": {
+        **T_X, "x": {**T_X["x"], "resolution": 0.001},
+        "pwm": {"to": "duty_rw", "unit": "-", "scale": 1 / 255, "resolution": 1}}})
+    assert cmap.resolutions == pytest.approx({"est_roll": np.radians(0.001),
+                                              "duty_rw": 1 / 255})
+    with pytest.raises(CsvMapError, match="resolution must be a positive"):
+        parse_column_map({"columns": {**T_X, "x": {**T_X["x"], "resolution": 0}}})
