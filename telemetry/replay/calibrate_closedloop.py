@@ -5,15 +5,21 @@ closed-loop sibling of :mod:`telemetry.replay.calibrate`, on the same population
 nominal firmware-style logs (robots as built) and N changed-robot logs (reaction wheel
 10–20 % heavier, wheel friction 30–60 % higher), each on a *calibration* set (runs
 ``0..N-1``) and a *held-out* set (runs ``N..2N-1``), every one replayed in closed-loop
-mode against the nominal twin (:func:`telemetry.replay.replay`, ungated). The
-candidates are the statistics' relative differences (:data:`CANDIDATES`); the gates are
-chosen as there (:func:`telemetry.replay.calibrate.choose_gates`: the threshold is the
-worst nominal calibration value plus a quarter of the nominal range, so every nominal
-calibration log passes; at most two gates, most detections first). Candidates whose
-threshold would exceed :data:`MAX_REL_DIFF` are left out: a statistic that differs by
-more than that between healthy robots and the twin says nothing a gate can use.
-``closed_loop.fall_mismatch`` gates on top (a log that fell and a twin that did not).
-The held-out set gives the false-alarm and detection rates docs/replay.md quotes.
+mode against the nominal twin (:func:`telemetry.replay.replay`, ungated).
+
+The statistics' relative differences ``|twin - log| / |log|`` (:data:`CANDIDATES`) do
+not separate changed robots from robots as built (the script prints each one's
+separation, as :func:`telemetry.replay.calibrate.separation`), and a push the event
+detector misses stays in the log's statistics, which moves a healthy robot's relative
+difference up to 1 (the log's statistic then dwarfs the undisturbed twin's). So they
+gate only gross differences: the amplitude statistics (:data:`GROSS`: RMS and peak
+angles, wheel-speed envelopes) share one threshold, the worst nominal calibration value
+among them plus :data:`~telemetry.replay.calibrate.MARGIN` of it, rounded up to a
+multiple of :data:`ROUND_TO`; a relative difference above 1 means a twin more than twice
+as agitated as the log, which no missed push explains. The spectral peak and the
+recovery time are reported only (an argmax over a flat spectrum, a time quantized by the
+band it is measured against). ``closed_loop.fall_mismatch`` gates as always. The
+held-out set gives the false-alarm and detection rates docs/replay.md quotes.
 """
 
 from __future__ import annotations
@@ -24,16 +30,7 @@ import math
 import sys
 from collections.abc import Callable, Sequence
 
-import numpy as np
-
-from telemetry.replay.calibrate import (
-    MARGIN,
-    Gate,
-    choose_gates,
-    rates,
-    rounded_outward,
-    separation,
-)
+from telemetry.replay.calibrate import MARGIN, Gate, rates, separation
 from telemetry.replay.metrics import Thresholds
 
 STATISTICS: tuple[str, ...] = (
@@ -42,9 +39,12 @@ STATISTICS: tuple[str, ...] = (
     "envelope_rw_speed", "envelope_wheel_speed")
 """The closed-loop statistics (:mod:`telemetry.replay.closedloop`)."""
 CANDIDATES: tuple[str, ...] = tuple(f"closed_loop.{s}.rel_diff" for s in STATISTICS)
-"""Metrics a closed-loop field-log threshold may gate."""
-MAX_REL_DIFF = 1.0
-"""A gate looser than this (the twin's statistic twice the log's, or half) is no gate."""
+"""The closed-loop relative differences."""
+GROSS: tuple[str, ...] = tuple(c for c in CANDIDATES
+                               if c.split(".")[1].startswith(("rms", "peak", "envelope")))
+"""The amplitude statistics that share the gross threshold."""
+ROUND_TO = 0.5
+"""The gross threshold is rounded up to a multiple of this."""
 
 
 def replay_metrics(kind: str, run: int, seconds: float) -> dict[str, float]:
@@ -67,13 +67,10 @@ def population(kind: str, runs: Sequence[int], seconds: float,
     return out
 
 
-def nominal_threshold(nominal: list[dict[str, float]], name: str) -> float:
-    """The threshold :func:`~telemetry.replay.calibrate.choose_gates` would give ``name``
-    (inf when a nominal value is missing or non-finite)."""
-    v = np.abs([m.get(name, math.nan) for m in nominal])
-    if not len(v) or not np.all(np.isfinite(v)):
-        return math.inf
-    return float(v.max() + MARGIN * np.ptp(v))
+def gross_threshold(nominal: list[dict[str, float]]) -> float:
+    """The shared gross threshold (module docstring) from nominal logs."""
+    worst = max(abs(m.get(name, math.nan)) for m in nominal for name in GROSS)
+    return math.ceil((1.0 + MARGIN) * worst / ROUND_TO) * ROUND_TO
 
 
 def calibrate(n: int, seconds: float, progress: Callable[[str], None] | None = None
@@ -82,35 +79,37 @@ def calibrate(n: int, seconds: float, progress: Callable[[str], None] | None = N
     cal, held = range(n), range(n, 2 * n)
     nom_c = population("nominal", cal, seconds, progress)
     chg_c = population("changed", cal, seconds, progress)
-    tight = [name for name in CANDIDATES
-             if nominal_threshold(nom_c, name) <= MAX_REL_DIFF]
-    gates = choose_gates(nom_c, chg_c, tight) if tight else []
+    thr = gross_threshold(nom_c)
+    gates = [Gate(name, thr, False, math.nan) for name in GROSS]
+    gates.append(Gate("closed_loop.fall_mismatch", 0.5, False, math.nan))
     nom_h = population("nominal", held, seconds, progress)
     chg_h = population("changed", held, seconds, progress)
-    fall = Gate("closed_loop.fall_mismatch", 0.5, False, math.nan)
+    pops = {"calibration": (nom_c, chg_c), "held_out": (nom_h, chg_h)}
     return {
-        "n": n, "seconds": seconds,
-        "profile": profile(gates),
-        "gates": [{"name": g.name, "threshold": g.threshold, "op": "<=|x|",
-                   "calibration_detection": g.detection} for g in gates],
-        "calibration": rates([*gates, fall], nom_c, chg_c),
-        "held_out": rates([*gates, fall], nom_h, chg_h),
+        "n": n, "seconds": seconds, "gross_threshold": thr,
+        "profile": profile(thr),
+        "calibration": rates(gates, nom_c, chg_c),
+        "held_out": rates(gates, nom_h, chg_h),
         "separation": separation([*nom_c, *nom_h], [*chg_c, *chg_h], CANDIDATES),
-        "nominal_worst": {name: max(m.get(name, math.nan) for m in [*nom_c, *nom_h])
-                          for name in CANDIDATES},
-        "populations": {"calibration": {"nominal": nom_c, "changed": chg_c},
-                        "held_out": {"nominal": nom_h, "changed": chg_h}},
+        "worst": {key: {kind: {name: max(m.get(name, math.nan) for m in logs)
+                               for name in CANDIDATES}
+                        for kind, logs in zip(("nominal", "changed"), sets, strict=True)}
+                  for key, sets in pops.items()},
+        "falls": {key: {"log": sum(m["closed_loop.log_fell"] for m in [*a, *b]),
+                        "twin": sum(m["closed_loop.twin_fell"] for m in [*a, *b])}
+                  for key, (a, b) in pops.items()},
+        "populations": {key: {"nominal": a, "changed": b} for key, (a, b) in pops.items()},
     }
 
 
-def profile(gates: Sequence[Gate]) -> dict[str, float | bool]:
+def profile(threshold: float) -> dict[str, float | bool]:
     """The closed-loop field-log profile (the form of
-    :data:`telemetry.replay.metrics.MEASURED_CLOSED_LOOP_THRESHOLDS`): every relative
-    difference off but the chosen gates, thresholds rounded outward; the fall mismatch
-    stays on."""
+    :data:`telemetry.replay.metrics.MEASURED_CLOSED_LOOP_THRESHOLDS`): the relative
+    differences off but the amplitude statistics at the gross threshold (the fall
+    mismatch keeps its default)."""
     out: dict[str, float | bool] = {"closed_loop.*.rel_diff": False}
-    for g in gates:
-        out[g.name] = rounded_outward(g.threshold, False)
+    for name in GROSS:
+        out[name] = threshold
     return out
 
 
@@ -137,20 +136,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     for name, value in out["profile"].items():  # type: ignore[union-attr]
         print(f"    {name!r}: {value!r},")
     print("}")
-    for g in out["gates"]:  # type: ignore[union-attr]
-        print(f'{g["name"]} <= {g["threshold"]:.4g}: calibration detection '
-              f'{100 * g["calibration_detection"]:.0f} %')
-    print("worst nominal value (both sets) and separation (0.5 chance, 1 perfect):")
-    worst = out["nominal_worst"]
+    worst = out["worst"]
+    print("worst value: nominal calibration / held out, changed calibration / held out; "
+          "separation over both sets (0.5 chance, 1 perfect):")
     for d in out["separation"]:  # type: ignore[union-attr]
-        print(f"  {d['name']}: worst nominal {worst[d['name']]:.3g}, separation "  # type: ignore[index]
-              f"{d['separation']:.2f} (median nominal {d['nominal_median']:.3g}, "
-              f"changed {d['changed_median']:.3g})")
+        name = d["name"]
+        w = [worst[k][kind][name] for kind in ("nominal", "changed")  # type: ignore[index]
+             for k in ("calibration", "held_out")]
+        print(f"  {name}: {w[0]:.3g} / {w[1]:.3g}, {w[2]:.3g} / {w[3]:.3g}; separation "
+              f"{d['separation']:.2f} (median nominal {d['nominal_median']:.3g}, changed "
+              f"{d['changed_median']:.3g})")
     for key in ("calibration", "held_out"):
         r = out[key]
-        print(f"{key} (with the fall mismatch): false alarms "  # type: ignore[index]
-              f"{100 * r['false_alarm']:.0f} % of {r['nominal_logs']}, detection "  # type: ignore[index]
-              f"{100 * r['detection']:.0f} % of {r['changed_logs']}")  # type: ignore[index]
+        print(f"{key}: false alarms {100 * r['false_alarm']:.0f} % of "  # type: ignore[index]
+              f"{r['nominal_logs']}, detection {100 * r['detection']:.0f} % of "  # type: ignore[index]
+              f"{r['changed_logs']}; falls (log, twin) "  # type: ignore[index]
+              f"{out['falls'][key]['log']:.0f}, {out['falls'][key]['twin']:.0f}")  # type: ignore[index]
     return 0
 
 

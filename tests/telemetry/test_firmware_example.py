@@ -72,11 +72,15 @@ def test_decode_to_run_log(capsys, tmp_path) -> None:
 
 
 @pytest.mark.parametrize("mode", ["plant", "estimator", "closed-loop"])
-def test_replay_each_mode_runs_and_reports_events(capsys, tmp_path, mode) -> None:
+def test_replay_each_mode_passes_the_nominal_log_and_reports_events(capsys, tmp_path,
+                                                                    mode) -> None:
+    # docs/replay.md: the nominal log exits 0 in every mode (estimator: the twin's own
+    # filter and gains, the banner's calibration; plant and closed-loop: the calibrated
+    # field-log thresholds)
     code, out, err = run_cli(capsys, "replay", str(NOMINAL), "--columns", str(MAP),
                              "--mode", mode, "--out", str(tmp_path), "--json")
-    assert code in (0, 4), err  # ran; pass or threshold failure, never bad input
     res = json.loads(out)
+    assert code == 0, (err, res["failed"])
     ev = res["events"]
     assert ev["fell_at_s"] is None
     # the push near 8 s is found from the measurements (the script draws it within
@@ -112,3 +116,53 @@ def test_fit_runs_on_the_firmware_log(capsys, tmp_path) -> None:
     res = json.loads(stdout)
     assert res["params"] and all(math.isfinite(e["value"]) for e in res["params"].values())
     assert out.is_file()
+
+
+def test_the_banner_gives_the_firmware_calibration_to_print_precision() -> None:
+    from telemetry.replay.logs import load_log
+
+    run, _ = fe.make_log("nominal", 0.1, 3)  # the calibration precedes the run
+    log = load_log(NOMINAL, MAP)
+    params = fe.logged_params()
+    cal = log.calibration_for(params)
+    level, gyro = run.calibration
+    assert cal.source == "banner line 2"
+    # printed with 3 decimals in degrees and 1 decimal in counts: half a printed unit
+    assert np.abs(cal.level_offset - level).max() <= math.radians(0.0005) + 1e-15
+    assert np.abs(cal.gyro_offset - gyro).max() <= 0.05 / params.imu.gyro_lsb_per_rad_s
+
+
+def test_estimator_parity_gates_by_print_resolution_and_fails_another_firmware() -> None:
+    from telemetry.replay import replay
+    from telemetry.replay.logs import load_log
+
+    log = load_log(NOMINAL, MAP)
+    params = fe.logged_params()
+    same = replay(log, "estimator", params)
+    assert same.passed
+    by_name = {m.name: m for m in same.metrics}
+    # the map's resolution: 0.001 deg for the angles, 1/255 for the duties; half of it
+    # widens the default gates (1e-4 rad, 1e-3)
+    assert by_name["estimator.roll.max_abs"].threshold == pytest.approx(
+        1e-4 + math.radians(0.0005))
+    assert by_name["controller.duty_rw.max_abs"].threshold == pytest.approx(
+        1e-3 + 0.5 / fe.PWM_TOP)
+    # the twin's filter reproduces the firmware's to about the print step (8.7e-6 rad)
+    assert by_name["estimator.roll.max_abs"].value < 3 * math.radians(0.0005)
+    # a firmware whose LQR was designed on a 10 % heavier reaction wheel: its duties
+    # differ by ~0.02, its estimate not at all
+    other_gains = replay(log, "estimator", params.replace(
+        {"robot.rw_mass": 1.1 * params.robot.rw_mass}))
+    assert {m.name for m in other_gains.failed} == {"controller.duty_rw.max_abs",
+                                       "controller.duty_wheel.max_abs"}
+    # a firmware whose Kalman filter assumes twice the gyro noise: its estimate differs
+    other_filter = replay(log, "estimator", params.replace(
+        {"imu.gyro_noise_density": 2 * params.imu.gyro_noise_density}))
+    assert {"estimator.roll.max_abs", "estimator.pitch.max_abs"} <= {m.name for m in other_filter.failed}
+
+
+def test_estimator_parity_passes_through_the_fall(capsys, tmp_path) -> None:
+    # after its fall the firmware stops the motors: the duties are compared before it
+    code, out, err = run_cli(capsys, "replay", str(FALL), "--columns", str(MAP),
+                             "--mode", "estimator", "--out", str(tmp_path), "--json")
+    assert code == 0, (err, json.loads(out)["failed"])

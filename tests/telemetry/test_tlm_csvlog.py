@@ -172,10 +172,8 @@ def test_calibration_read_from_the_boot_banner() -> None:
     params = Params()  # +-250 deg/s: 131 counts per deg/s; sensor axes = body axes
     cal = from_text(cmap.calibration, stats.calibration, params)
     # gyro: 131 counts = 1 deg/s; y printed reversed (sign -1): -262 counts -> +2 deg/s
-    assert params.imu.gyro_lsb_per_rad_s == pytest.approx(131.0 * 180.0 / np.pi, rel=1e-3)
-    assert np.degrees(cal.gyro_offset) == pytest.approx(
-        [131.0 / params.imu.gyro_lsb_per_rad_s * 180 / np.pi,
-         262.0 / params.imu.gyro_lsb_per_rad_s * 180 / np.pi], rel=1e-12)
+    # (the datasheet's 131 LSB per deg/s; the twin's 32768 / 250 = 131.07 is 5e-4 off)
+    assert np.degrees(cal.gyro_offset) == pytest.approx([1.0, 2.0], rel=1e-3)
     assert cal.level_offset == pytest.approx([np.radians(0.5), -2e-3], rel=1e-12)
 
 
