@@ -248,7 +248,7 @@ def replay(log: ReplayLog, mode: str, params: Params | None = None,
         from telemetry.replay import closedloop
 
         try:
-            m, table, n, ex = closedloop.run(rows, params, thresholds, t_s,
+            m, table, n, ex = closedloop.run(rows, params, gate, t_s,
                                              controller=controller,
                                              sensed=_has_readings(prep.rebuilt), events=found)
         except closedloop.ClosedLoopUnavailable as exc:

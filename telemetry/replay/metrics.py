@@ -87,6 +87,21 @@ readings), calibrated as :data:`MEASURED_PLANT_THRESHOLDS` by
 ``python -m telemetry.replay.calibrate -n 25`` (its default reference): held out, 8 %
 false alarms and 72 % detection (docs/replay.md)."""
 
+MEASURED_CLOSED_LOOP_THRESHOLDS: dict[str, float | bool] = {
+    "closed_loop.*.rel_diff": False,
+    "closed_loop.rms_roll.rel_diff": 1.5,
+    "closed_loop.rms_pitch.rel_diff": 1.5,
+    "closed_loop.peak_roll.rel_diff": 1.5,
+    "closed_loop.peak_pitch.rel_diff": 1.5,
+    "closed_loop.envelope_rw_speed.rel_diff": 1.5,
+    "closed_loop.envelope_wheel_speed.rel_diff": 1.5,
+}
+"""Closed-loop defaults for logs without a true state, from
+``python -m telemetry.replay.calibrate_closedloop -n 25``
+(:mod:`telemetry.replay.calibrate_closedloop`): the statistics do not separate changed
+robots from robots as built, so only gross amplitude differences gate (a twin 2.5 times
+as agitated as the log), with ``closed_loop.fall_mismatch``; rates in docs/replay.md."""
+
 AT_LEAST_SUFFIXES = (".fit_pct", ".peak")
 
 
@@ -157,6 +172,8 @@ class Thresholds:
     def _profile(self, profile: dict[str, float | bool]) -> Thresholds:
         # the profile's entries after every default (the last match wins: a gate whose
         # name is also a default key must not stay before the profile's "plant.*" off)
+        # field logs, whatever the plant reference: the closed-loop profile too
+        profile = {**profile, **MEASURED_CLOSED_LOOP_THRESHOLDS}
         rest = {k: v for k, v in self.defaults.items() if k not in profile}
         return Thresholds({**rest, **profile}, self.overrides)
 

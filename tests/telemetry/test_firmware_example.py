@@ -97,7 +97,8 @@ def test_fallen_log_fails_closed_loop_and_reports_the_fall(capsys, tmp_path) -> 
     res = json.loads(out)
     fell = res["events"]["fell_at_s"]
     assert fell is not None and abs(fell - (fe.PUSH_T_S + 0.3)) < fe.PUSH_JITTER_S + 0.3
-    assert "closed_loop.fall_mismatch" in res["failed"]
+    # the fall is the only gate it fails (the amplitude gates of field logs are gross)
+    assert res["failed"] == ["closed_loop.fall_mismatch"]
     names = {m["name"] for m in res["metrics"]}
     assert "closed_loop.recovery_roll.log" not in names
 
@@ -158,7 +159,8 @@ def test_estimator_parity_gates_by_print_resolution_and_fails_another_firmware()
     # a firmware whose Kalman filter assumes twice the gyro noise: its estimate differs
     other_filter = replay(log, "estimator", params.replace(
         {"imu.gyro_noise_density": 2 * params.imu.gyro_noise_density}))
-    assert {"estimator.roll.max_abs", "estimator.pitch.max_abs"} <= {m.name for m in other_filter.failed}
+    failed = {m.name for m in other_filter.failed}
+    assert {"estimator.roll.max_abs", "estimator.pitch.max_abs"} <= failed
 
 
 def test_estimator_parity_passes_through_the_fall(capsys, tmp_path) -> None:
