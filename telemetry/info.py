@@ -62,7 +62,17 @@ def _text_lines(report: dict[str, Any]) -> list[str]:
         f"time backwards  {report['time_backwards']}"
         + _at(report.get("time_backwards_rows", []), "rows"),
         *_timestamp_lines(report.get("timestamps")),
+        *_calibration_lines(report.get("calibration")),
     ]
+
+
+def _calibration_lines(cal: dict[str, Any] | None) -> list[str]:
+    """The column map's ``[calibration]`` values as read (printed units)."""
+    if not cal:
+        return []
+    where = f"banner line {cal['line']}" if cal.get("line") else "column map"
+    values = ", ".join(f"{k} {v:g}" for k, v in cal["printed"].items())
+    return [f"calibration     {values}  (as printed, from the {where})"]
 
 
 def _timestamp_lines(ts: dict[str, Any] | None) -> list[str]:

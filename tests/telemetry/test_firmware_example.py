@@ -61,8 +61,13 @@ def test_info_counts_the_timestamp_irregularities(capsys) -> None:
     assert ts["gaps"] == fe.LOST_ROWS and ts["missing_rows"] == fe.LOST_ROWS
     assert ts["reversals"] == 0 and ts["jitter"] > 0
     assert rep["banner_lines"] == 2 and rep["bad_lines"]["count"] == 1
+    # the banner's calibration line, as printed (the map's [calibration])
+    assert rep["calibration"]["line"] == 2
+    assert set(rep["calibration"]["printed"]) == {"cal_roll", "cal_pitch", "cal_gyro_x",
+                                                 "cal_gyro_y"}
     code, out, _ = run_cli(capsys, "info", str(NOMINAL), "--columns", str(MAP))
     assert "timestamps" in out and "1 steps" in out
+    assert "calibration     cal_roll 0.003" in out
 
 
 def test_decode_to_run_log(capsys, tmp_path) -> None:
@@ -168,3 +173,21 @@ def test_estimator_parity_passes_through_the_fall(capsys, tmp_path) -> None:
     code, out, err = run_cli(capsys, "replay", str(FALL), "--columns", str(MAP),
                              "--mode", "estimator", "--out", str(tmp_path), "--json")
     assert code == 0, (err, json.loads(out)["failed"])
+
+
+def test_a_text_journal_carries_the_banner_calibration(tmp_path) -> None:
+    # the same printed bytes recorded from a serial port (chunks split anywhere)
+    from telemetry.journal import JournalWriter
+    from telemetry.replay.logs import load_log
+
+    data = NOMINAL.read_bytes()
+    path = tmp_path / "fw.tlmj"
+    with JournalWriter(path) as j:
+        for k in range(0, len(data), 97):
+            j.data(data[k:k + 97], host_ns=1_000_000 * k)
+    params = fe.logged_params()
+    from_journal = load_log(path, MAP).calibration_for(params)
+    from_file = load_log(NOMINAL, MAP).calibration_for(params)
+    assert from_journal.source == "banner line 2"
+    np.testing.assert_array_equal(from_journal.level_offset, from_file.level_offset)
+    np.testing.assert_array_equal(from_journal.gyro_offset, from_file.gyro_offset)
