@@ -17,8 +17,14 @@ robot held still before the log starts, on readings that are not logged. So:
   (data-independent) Riccati recursion for the warm-up's number of updates. Rows after
   the first then match to rounding.
 
-The level calibration (:mod:`telemetry.replay.calibration`: from the log's header, or
-the twin's own for a twin-made table) is applied first, as the onboard estimator did.
+Rows lost between logged ones (a time step of two periods or more) are replaced by a
+new seed at the next logged row (:func:`seed_rows`). A log without rate estimates leaves
+the filter's bias states at each seed unknown: they are fitted, and then the seed's
+wheel speeds, to the logged angles and duties (:func:`fit_seeds`).
+
+The level calibration (:mod:`telemetry.replay.calibration`: from the log's header or
+column map, or the twin's own for a twin-made table) is applied first, as the onboard
+estimator did.
 
 Mismatch is reported per channel as max and RMS |twin - log| and the first row where
 it exceeds the channel's threshold. Only the channels the log carried are compared (a
@@ -134,7 +140,7 @@ def _run(rows: np.ndarray, params: Params, ctrl: Any, calibration: Calibration |
     updates = n_warm + 1 + np.arange(n) + np.cumsum(lost_rows(rows, params))
     seeds = set(seed_rows(rows, params, init).tolist())
     for i in range(n):
-        if i in seeds:
+        if i in seeds and np.all(np.isfinite(x_seed[i])):
             est.seed(x_seed[i], imu[i], int(enc_rw[i]), int(enc_wh[i]),
                      updates=int(updates[i]))
             x[i] = x_seed[i]
