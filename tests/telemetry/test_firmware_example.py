@@ -191,3 +191,18 @@ def test_a_text_journal_carries_the_banner_calibration(tmp_path) -> None:
     assert from_journal.source == "banner line 2"
     np.testing.assert_array_equal(from_journal.level_offset, from_file.level_offset)
     np.testing.assert_array_equal(from_journal.gyro_offset, from_file.gyro_offset)
+
+
+@pytest.mark.parametrize(("mode", "expected"), [("plant", 4), ("estimator", 0),
+                                                ("closed-loop", 0)])
+def test_changed_robot_exit_codes_as_documented(capsys, tmp_path, mode, expected) -> None:
+    # docs/replay.md (Try it): plant replay from the smoothed reference catches this
+    # changed robot (its travel-wheel fit); its firmware is the nominal one, so estimator
+    # parity passes; closed-loop statistics gate gross differences only, and pass it
+    code, out, err = run_cli(capsys, "replay", str(CHANGED), "--columns", str(MAP),
+                             "--mode", mode, "--out", str(tmp_path), "--json")
+    res = json.loads(out)
+    assert code == expected, (err, res["failed"])
+    if mode == "plant":
+        assert set(res["failed"]) <= {"plant.wheel_speed.h50ms.fit_pct",
+                                      "plant.wheel_speed.h100ms.fit_pct"}
