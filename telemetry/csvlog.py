@@ -422,7 +422,9 @@ class CsvStats:
             "time_backwards_rows": self.time_backwards.first_offsets,
             "timestamps": self.timestamps,
             "calibration": None if self.calibration is None else {
-                "printed": dict(self.calibration), "line": self.calibration_line},
+                "printed": {k: v if math.isfinite(v) else None  # JSON has no NaN
+                            for k, v in self.calibration.items()},
+                "line": self.calibration_line},
         }
 
 

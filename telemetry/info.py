@@ -71,7 +71,8 @@ def _calibration_lines(cal: dict[str, Any] | None) -> list[str]:
     if not cal:
         return []
     where = f"banner line {cal['line']}" if cal.get("line") else "column map"
-    values = ", ".join(f"{k} {v:g}" for k, v in cal["printed"].items())
+    values = ", ".join(f"{k} {'not a number' if v is None else format(v, 'g')}"
+                       for k, v in cal["printed"].items())
     return [f"calibration     {values}  (as printed, from the {where})"]
 
 

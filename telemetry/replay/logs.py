@@ -167,7 +167,13 @@ def load_log(path: str | Path, columns: ColumnMap | str | Path | None = None) ->
 def apply_column_map(log: ReplayLog, cmap: ColumnMap) -> None:
     """Give ``log`` what its column map says beyond the columns: the ``[sensors]``
     facts, the print resolutions, and the level calibration ``[calibration]`` read
-    (from ``log.decode["calibration"]``, the decoder's statistics), or why none."""
+    (from ``log.decode["calibration"]``, the decoder's statistics), or why none.
+
+    Raises
+    ------
+    InputError
+        The calibration read holds a NaN or infinite value.
+    """
     log.sensors.update(cmap.sensor_overrides)
     log.resolutions.update(cmap.resolutions)
     spec = cmap.calibration
@@ -177,6 +183,10 @@ def apply_column_map(log: ReplayLog, cmap: ColumnMap) -> None:
     if got is not None:
         line = got.get("line")
         source = f"banner line {line}" if line else "column map"
+        bad = [k for k, v in got["printed"].items() if v is None or not math.isfinite(v)]
+        if bad:  # a firmware that printed one did not calibrate
+            raise InputError(f"{log.path}: the level calibration from the {source} is "
+                             f"not a finite number in {', '.join(bad)}")
         log.printed_calibration = (spec, dict(got["printed"]), source)
     elif spec.literal() is not None and spec.banner is None:  # a binary log
         log.printed_calibration = (spec, spec.literal() or {}, "column map")

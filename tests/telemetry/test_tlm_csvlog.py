@@ -214,3 +214,23 @@ def test_resolution_is_the_print_step_in_run_log_units() -> None:
                                               "duty_rw": 1 / 255})
     with pytest.raises(CsvMapError, match="resolution must be a positive"):
         parse_column_map({"columns": {**T_X, "x": {**T_X["x"], "resolution": 0}}})
+
+
+def test_a_non_finite_banner_calibration_is_refused(tmp_path: Path, capsys) -> None:
+    # a firmware that prints "nan" did not calibrate: exit 2 with one line, as for a
+    # binary header's non-finite cal_*
+    from telemetry.cli import main
+
+    path = tmp_path / "fw.csv"
+    path.write_text("\n".join([CAL_TEXT[0], "calib 131.0 nan level 0.5 -2.0", *CAL_TEXT[2:]])
+                    + "\n")
+    cmap = tmp_path / "map.toml"
+    keys = "\n".join(f'{k} = {{ unit = "{v["unit"]}" }}' for k, v in CAL_KEYS.items())
+    cmap.write_text('[columns]\nt = { to = "t_us", unit = "ms" }\n'
+                    'x = { to = "est_roll", unit = "deg" }\n'
+                    f"[calibration]\nbanner = '{CAL_BANNER}'\n{keys}\n")
+    code = main(["replay", str(path), "--columns", str(cmap), "--mode", "estimator",
+                 "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1
+    assert "not a finite number in cal_gyro_y" in err[0]
