@@ -15,11 +15,14 @@ standard errors are the cluster-robust sandwich over windows,
 with J the Jacobian at the optimum, r_w and J_w one window's residuals and rows. The
 classical ``s² (JᵀJ)⁻¹`` is kept as ``stderr_iid`` for comparison.
 
-Coupled parameter: Table I's J_br (``robot.body_rw_pitch_inertia``) is the body *plus*
-the reaction wheel's diametral moment J_r/2. When ``robot.rw_inertia`` is free and J_br
-is not, J_br follows by half of J_r's change, so the body link's own moment stays fixed
-(a heavier wheel plate, not a lighter body). Without this a larger J_r lowers the body's
-pitch moment until PyBullet zeroes the tensor.
+Coupled parameters follow their source as everywhere else (:data:`twin.params.COUPLINGS`):
+with ``robot.rw_inertia`` free and ``robot.body_rw_pitch_inertia`` not, J_br moves by
+half of J_r's change, so the body link's own moment stays fixed (a heavier wheel plate,
+not a lighter body). Freeing both fits J_br independently.
+
+Fittable parameters (:func:`fittable`, ``telemetry fit --list``): the real, non-zero
+physical parameters of the robot, both motors and the contact, as
+:meth:`twin.params.Params.describe` lists them with unit and meaning.
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from telemetry.frontdoor import make_callable
-from twin.params import ParameterError, Params
+from twin.params import COUPLINGS, ParameterError, ParameterInfo, Params
 
 if TYPE_CHECKING:
     from telemetry.replay.logs import ReplayLog
@@ -46,8 +49,26 @@ BOUNDS = (0.2, 5.0)
 """Allowed range of each free parameter, as a multiple of its nominal value."""
 
 
+FITTABLE_SECTIONS: tuple[str, ...] = ("robot", "motor_rw", "motor_wheel", "contact")
+"""Parameter sections whose values the plant replay's physics uses."""
+
+
 class FitError(ValueError):
     """A fit that cannot run; the message is one line."""
+
+
+def fittable(params: Params | None = None) -> list[ParameterInfo]:
+    """The parameters a fit may free: real, non-zero (each is scaled by its nominal) and
+    physical (:data:`FITTABLE_SECTIONS`; visual-only ones left out), with unit and
+    meaning from :meth:`twin.params.Params.describe`."""
+    out = []
+    for info in (params or Params()).describe():
+        v = info.value
+        if info.name.partition(".")[0] not in FITTABLE_SECTIONS or isinstance(v, bool) \
+                or not isinstance(v, float) or v == 0.0 or "visual only" in info.doc:
+            continue
+        out.append(info)
+    return out
 
 
 @dataclass(frozen=True)
@@ -107,18 +128,9 @@ class FitResult:
         return "\n".join(head) + "\n\n" + self.params.to_toml()
 
 
-def _overrides(base: Params, free: Sequence[str], values: np.ndarray) -> dict[str, float]:
-    flat = base.flat()
-    out = {name: float(v) for name, v in zip(free, values, strict=True)}
-    if "robot.rw_inertia" in out and "robot.body_rw_pitch_inertia" not in out:
-        d = out["robot.rw_inertia"] - flat["robot.rw_inertia"]
-        out["robot.body_rw_pitch_inertia"] = flat["robot.body_rw_pitch_inertia"] + d / 2.0
-    return out
-
-
 def apply(base: Params, free: Sequence[str], values: np.ndarray) -> Params:
-    """``base`` with the free parameters set (and J_br coupled, module docstring)."""
-    return base.replace(_overrides(base, free, values))
+    """``base`` with the free parameters set (coupled ones follow, module docstring)."""
+    return base.replace({name: float(v) for name, v in zip(free, values, strict=True)})
 
 
 def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFAULT_FREE, *,
@@ -171,15 +183,16 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
     free = list(dict.fromkeys(free))
     if not free:
         raise FitError("no free parameters")
+    allowed = {i.name for i in fittable(base)}
     for name in free:
         if name not in flat:
             close = difflib.get_close_matches(name, flat, n=3)
             hint = f"; did you mean {', '.join(close)}?" if close else \
-                " (dotted names such as robot.rw_inertia, listed in twin/params.py)"
+                " (telemetry fit --list shows the fittable ones)"
             raise FitError(f"{name}: unknown parameter{hint}")
-        v = flat[name]
-        if isinstance(v, bool) or not isinstance(v, float) or v == 0.0:
-            raise FitError(f"{name}: not a non-zero real parameter, cannot be fitted")
+        if name not in allowed:
+            raise FitError(f"{name}: not a fittable parameter (a real, non-zero physical "
+                           "one; telemetry fit --list shows them)")
     nominal = np.array([flat[n] for n in free], dtype=float)
     steps = max(1, round(horizon_ms * 1000 / base.timing.control_dt_us))
     rows = prep.rows
@@ -248,9 +261,10 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
                                              strict=True)]
     notes = [*prep.notes, *(f"WARNING {w}" for w in prep.warnings),
              f"{n_w} windows of {horizon_ms} ms, scored on the logged {kind} state"]
-    if "robot.rw_inertia" in free and "robot.body_rw_pitch_inertia" not in free:
-        notes.append("robot.body_rw_pitch_inertia follows robot.rw_inertia by half its "
-                     "change (body link's own moment fixed)")
+    for source, (composite, share) in COUPLINGS.items():
+        if source in free and composite not in free:
+            notes.append(f"{composite} follows {source} by {share:g} of its change "
+                         "(twin.params.COUPLINGS)")
     at_bound = [n for n, t in zip(free, theta, strict=True)
                 if math.isclose(t, BOUNDS[0], rel_tol=1e-3) or math.isclose(t, BOUNDS[1],
                                                                               rel_tol=1e-3)]

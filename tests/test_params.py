@@ -22,7 +22,7 @@ def test_defaults_are_table_one():
 
 
 def test_derived_values_are_properties():
-    p = Params().replace({"robot.rw_inertia": 0.0136})
+    p = Params().replace({"robot.rw_inertia": 0.0136, "robot.body_rw_pitch_inertia": 0.03937})
     # J_br - J_r/2 with the overridden J_r: derived, never a stale copy.
     assert p.robot.body_pitch_inertia == pytest.approx(0.03937 - 0.0068)
     assert p.motor_rw.stall_torque == pytest.approx(0.3383 * 12 / 0.6)
@@ -81,10 +81,42 @@ def test_rim_must_be_smaller_than_wheel():
 
 
 def test_body_inertia_must_obey_the_triangle_inequality():
-    # +15 % J_r alone takes J_r/2 more from the body's pitch moment (J_br - J_r/2):
-    # 0.03186 + 0.00207 < 0.03420 (roll), not a rigid body; PyBullet would zero it.
+    # +15 % J_r with J_br set independently to Table I's value takes J_r/2 more from the
+    # body's pitch moment (J_br - J_r/2): 0.03186 + 0.00207 < 0.03420 (roll), not a rigid
+    # body; PyBullet would zero it.
     with pytest.raises(ParameterError, match="triangle inequality"):
-        Params().replace({"robot.rw_inertia": 0.013472 * 1.15})
-    # Moving J_br by the same half keeps the body valid.
-    Params().replace({"robot.rw_inertia": 0.013472 * 1.15,
-                      "robot.body_rw_pitch_inertia": 0.03937 + 0.013472 * 0.15 / 2})
+        Params().replace({"robot.rw_inertia": 0.013472 * 1.15,
+                          "robot.body_rw_pitch_inertia": 0.03937})
+
+
+def test_rw_inertia_moves_j_br_by_half_its_change():
+    # Table I's J_br holds J_r/2 (twin.params.COUPLINGS): an override of J_r alone keeps
+    # the body's own pitch moment J_br - J_r/2 = 0.03937 - 0.013472/2 fixed.
+    own = 0.03937 - 0.013472 / 2
+    for factor in (0.85, 1.15):
+        p = Params().replace({"robot.rw_inertia": 0.013472 * factor})
+        assert p.robot.body_pitch_inertia == pytest.approx(own, rel=1e-12)
+        assert p.robot.body_rw_pitch_inertia == pytest.approx(own + 0.013472 * factor / 2)
+    # J_w and J_bw alike (J_bw holds J_w/2)
+    p = Params().replace({"robot.wheel_inertia": 0.001})
+    assert p.robot.body_roll_inertia == pytest.approx(0.03458 - 0.00077 / 2, rel=1e-12)
+    # J_br given too: taken as it is (set independently)
+    p = Params().replace({"robot.rw_inertia": 0.0155, "robot.body_rw_pitch_inertia": 0.041})
+    assert p.robot.body_rw_pitch_inertia == 0.041
+
+
+def test_parameter_file_couples_like_replace(tmp_path):
+    f = tmp_path / "p.toml"
+    f.write_text("[robot]\nrw_inertia = 0.0155\n")
+    assert load_params(f) == Params().replace({"robot.rw_inertia": 0.0155})
+    # a full parameter file (what `telemetry fit` writes) reads back unchanged
+    p = Params().replace({"robot.rw_inertia": 0.0155})
+    f.write_text(p.to_toml())
+    assert load_params(f) == p
+
+
+def test_describe_lists_every_parameter_with_unit_and_meaning():
+    rows = {i.name: i for i in Params().describe()}
+    assert set(rows) == set(Params().flat())
+    assert rows["robot.rw_inertia"].unit == "kg m^2"
+    assert rows["robot.rw_inertia"].doc.startswith("J_r")

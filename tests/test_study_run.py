@@ -176,3 +176,28 @@ def test_cli_reports_a_bad_spec_in_one_line(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0
     assert "robot.rim_radiuss: unknown parameter" in proc.stderr
+
+
+RW_INERTIA_SWEEP = """
+[study]
+name = "rw-inertia"
+seconds = 0.5
+seeds = 1
+
+[[vary]]
+name = "robot.rw_inertia"
+values = [0.0114512, 0.013472, 0.0154928]
+"""
+
+
+def test_study_sweeps_rw_inertia_by_15_percent(tmp_path):
+    # J_r -15 %, Table I, +15 %: each run builds a consistent robot (J_br follows J_r by
+    # half its change, twin.params.COUPLINGS); +15 % with J_br fixed would break the body's
+    # triangle inequality and fail every run of that point.
+    path = tmp_path / "rw.toml"
+    path.write_text(RW_INERTIA_SWEEP)
+    from twin.study import load_spec
+
+    result = run_study(load_spec(path), tmp_path / "out", plots=False)
+    assert result.runs == 3 and result.failed == 0
+    assert read_table(result.summary)["success_rate"] == [1.0] * 3

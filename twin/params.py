@@ -18,6 +18,15 @@ subset, section by section::
 Overrides are also accepted by dotted name (``"robot.rim_radius"``), which is how
 studies vary them. An unknown key, a wrong type or an impossible value raises
 :class:`ParameterError`, whose one-line message names the field.
+
+Coupled parameters (:data:`COUPLINGS`): Table I's J_br (body plus reaction wheel about
+the pitch axis) contains half the reaction wheel's J_r, and J_bw (body plus travel wheel
+about the roll axis) half the travel wheel's J_w. An override of J_r alone moves J_br by
+half its change, so the body link's own moment stays fixed (a heavier wheel plate, not
+a lighter body); the same for J_w and J_bw. An override that sets J_br (or J_bw) too sets
+it independently: the value given is used as it is. Fits, studies and examples all
+override through :meth:`Params.replace` or :func:`load_params`, so one changed value
+gives them the same consistent robot.
 """
 
 from __future__ import annotations
@@ -421,11 +430,55 @@ class Run(Section):
     )
 
 
+COUPLINGS: dict[str, tuple[str, float]] = {
+    "robot.rw_inertia": ("robot.body_rw_pitch_inertia", 0.5),
+    "robot.wheel_inertia": ("robot.body_wheel_roll_inertia", 0.5),
+}
+"""Source parameter -> (composite parameter, share): the composite holds ``share`` times
+the source (Table I's J_br = body + J_r/2, J_bw = body + J_w/2; thin disks, the
+perpendicular-axes theorem). Overriding the source alone moves the composite by ``share``
+times its change (module docstring)."""
+
+
+def _coupled(current: Params, nested: Mapping[str, Any]) -> Mapping[str, Any]:
+    """``nested`` (section -> {name: value}) with :data:`COUPLINGS` applied: a composite
+    not set by the override follows its source's change. Non-numeric values are left for
+    validation to reject."""
+    out = {sec: dict(v) if isinstance(v, Mapping) else v for sec, v in nested.items()}
+    for source, (composite, share) in COUPLINGS.items():
+        s_sec, _, s_name = source.partition(".")
+        c_sec, _, c_name = composite.partition(".")
+        given = out.get(s_sec)
+        if not isinstance(given, Mapping) or s_name not in given:
+            continue
+        target = out.setdefault(c_sec, {})
+        if not isinstance(target, Mapping) or c_name in target:
+            continue  # set independently (or a malformed table, which validation names)
+        new = given[s_name]
+        if isinstance(new, bool) or not isinstance(new, int | float):
+            continue
+        old = getattr(getattr(current, s_sec), s_name)
+        target[c_name] = getattr(getattr(current, c_sec), c_name) + share * (new - old)
+    return out
+
+
 def _sensor_section(name: str) -> Any:
     # twin.sensor_params imports this module's helpers, so its sections load lazily.
     from twin import sensor_params
 
     return getattr(sensor_params, name)()
+
+
+@dataclass(frozen=True)
+class ParameterInfo:
+    """One parameter as :meth:`Params.describe` lists it."""
+
+    name: str
+    """Dotted name, e.g. ``robot.rw_inertia``."""
+    value: Any
+    unit: str
+    doc: str
+    source: str
 
 
 @dataclass(frozen=True)
@@ -445,7 +498,8 @@ class Params:
     actuation: Actuation = field(default_factory=lambda: _sensor_section("Actuation"))
 
     def replace(self, overrides: Mapping[str, Any]) -> Params:
-        """A copy with dotted-name overrides applied, e.g. ``{"robot.rim_radius": 0.01}``."""
+        """A copy with dotted-name overrides applied, e.g. ``{"robot.rim_radius": 0.01}``
+        (coupled parameters follow, :data:`COUPLINGS`)."""
         nested: dict[str, dict[str, Any]] = {}
         for key, value in overrides.items():
             section, _, name = key.partition(".")
@@ -457,6 +511,8 @@ class Params:
     def _replace_nested(self, nested: Mapping[str, Any]) -> Params:
         changes: dict[str, Any] = {}
         sections = {f.name: f for f in dataclasses.fields(self)}
+        if all(sec in sections for sec in nested):
+            nested = _coupled(self, nested)
         for section, values in nested.items():
             if section not in sections:
                 raise ParameterError(
@@ -482,6 +538,18 @@ class Params:
             section = getattr(self, s.name)
             for f in dataclasses.fields(section):
                 out[f"{s.name}.{f.name}"] = getattr(section, f.name)
+        return out
+
+    def describe(self) -> list[ParameterInfo]:
+        """Every parameter by dotted name with its value, unit, meaning and source (the
+        fields' metadata), in section order."""
+        out: list[ParameterInfo] = []
+        for s in dataclasses.fields(self):
+            section = getattr(self, s.name)
+            for f in dataclasses.fields(section):
+                out.append(ParameterInfo(f"{s.name}.{f.name}", getattr(section, f.name),
+                                         f.metadata.get("unit", ""), f.metadata.get("doc", ""),
+                                         f.metadata.get("source", "")))
         return out
 
     def to_toml(self) -> str:

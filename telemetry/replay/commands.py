@@ -87,6 +87,20 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return 0 if result.passed else EXIT_THRESHOLD
 
 
+def list_fittable(params: Any, as_json: bool) -> None:
+    """Print every fittable parameter: name, nominal value, unit, meaning."""
+    from telemetry.fit import fittable
+
+    infos = fittable(params)
+    if as_json:
+        print(json.dumps({i.name: {"nominal": i.value, "unit": i.unit, "doc": i.doc,
+                                   "source": i.source} for i in infos}))
+        return
+    width = max(len(i.name) for i in infos)
+    for i in infos:
+        print(f"{i.name:<{width}}  {i.value:<9.6g} {i.unit:<10} {i.doc}")
+
+
 def cmd_fit(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -96,6 +110,11 @@ def cmd_fit(args: argparse.Namespace) -> int:
     from twin.progressbar import progress_bar
 
     params = _params(args.params)
+    if args.list:
+        list_fittable(params, args.json)
+        return 0
+    if args.log is None:
+        raise CliError("fit: a LOG is needed (or --list)")
     log = _log(args.log, args.columns)
     try:
         with progress_bar(None, desc="fit", unit="evaluation",
@@ -157,7 +176,9 @@ def add_commands(sub: Any) -> None:
     rp.set_defaults(func=cmd_replay)
 
     ft = sub.add_parser("fit", help="fit physical parameters to a log (least squares)")
-    ft.add_argument("log")
+    ft.add_argument("log", nargs="?")
+    ft.add_argument("--list", action="store_true",
+                    help="list the fittable parameters (name, nominal, unit, meaning)")
     ft.add_argument("--free", nargs="+", metavar="NAME",
                     help=f"dotted parameter names (default: {' '.join(DEFAULT_FREE)})")
     ft.add_argument("--columns", help="TOML column map for a printf-CSV log")

@@ -24,8 +24,7 @@ from telemetry.journal import JournalWriter
 from twin.params import Params
 
 PERTURBATION: dict[str, float] = {
-    "robot.rw_inertia": 0.013472 * 1.15,  # +15 % reaction wheel inertia
-    "robot.body_rw_pitch_inertia": 0.03937 + 0.15 * 0.013472 / 2,  # J_br includes J_r/2
+    "robot.rw_inertia": Params().robot.rw_inertia * 1.15,  # +15 %; J_br follows by half
     "actuation.backlash_rw_deg": 0.5,  # reaction wheel gearbox backlash
     "imu.gyro_bias_sigma": 2.0,  # poorly calibrated gyro [deg/s]
 }

@@ -133,23 +133,23 @@ def built_robot(rng: np.random.Generator, base: Params | None = None) -> dict[st
     uniform in ± its relative half-width around ``base`` (Table I by default).
 
     The body's own moments (J_br - J_r/2 about pitch, J_bw - J_w/2 about roll, and the
-    yaw moment) scale by one common factor; J_br and J_bw then take half of the drawn
-    J_r and J_w back (Table I's convention).
+    yaw moment) scale by one common factor; the drawn J_r and J_w move J_br and J_bw by
+    half their change (:data:`twin.params.COUPLINGS`, Table I's convention).
     """
-    flat = (base or Params()).flat()
+    p = base or Params()
+    flat = p.flat()
 
     def draw(name: str) -> float:
         return 1.0 + rng.uniform(-BUILD_SPREAD[name], BUILD_SPREAD[name])
 
     robot = {name: flat[name] * draw(name) for name in BUILD_SPREAD if name != "body_inertia"}
     body = draw("body_inertia")
-    robot["robot.body_rw_pitch_inertia"] = (
-        body * (flat["robot.body_rw_pitch_inertia"] - flat["robot.rw_inertia"] / 2.0)
-        + robot["robot.rw_inertia"] / 2.0)
-    robot["robot.body_wheel_roll_inertia"] = (
-        body * (flat["robot.body_wheel_roll_inertia"] - flat["robot.wheel_inertia"] / 2.0)
-        + robot["robot.wheel_inertia"] / 2.0)
-    robot["robot.body_yaw_inertia"] = body * flat["robot.body_yaw_inertia"]
+    drawn = p.replace(robot).robot  # the body's own moments as in ``base``
+    robot["robot.body_rw_pitch_inertia"] = (drawn.body_rw_pitch_inertia
+                                            + (body - 1.0) * drawn.body_pitch_inertia)
+    robot["robot.body_wheel_roll_inertia"] = (drawn.body_wheel_roll_inertia
+                                              + (body - 1.0) * drawn.body_roll_inertia)
+    robot["robot.body_yaw_inertia"] = body * drawn.body_yaw_inertia
     return robot
 
 
@@ -158,17 +158,19 @@ def changed_robot(rng: np.random.Generator, base: Params | None = None) -> dict[
 
     The reaction wheel's mass and moment of inertia grow by the same fraction; Table I's
     J_br (body plus reaction wheel about the pitch axis) contains J_r/2, so it moves by
-    half the change of J_r (a heavier wheel plate).
+    half the change of J_r (a heavier wheel plate; :data:`twin.params.COUPLINGS`, applied
+    by :meth:`~twin.params.Params.replace`).
     """
     robot = built_robot(rng, base)
     heavier = rng.uniform(*CHANGE["reaction_wheel"])
     friction = rng.uniform(*CHANGE["wheel_friction"])
-    d_jr = robot["robot.rw_inertia"] * heavier
-    robot["robot.rw_mass"] *= 1.0 + heavier
-    robot["robot.rw_inertia"] += d_jr
-    robot["robot.body_rw_pitch_inertia"] += d_jr / 2.0
-    robot["motor_wheel.viscous_friction"] *= 1.0 + friction
-    return robot
+    built = (base or Params()).replace(robot)
+    change = {"robot.rw_mass": robot["robot.rw_mass"] * (1.0 + heavier),
+              "robot.rw_inertia": robot["robot.rw_inertia"] * (1.0 + heavier),
+              "motor_wheel.viscous_friction":
+                  robot["motor_wheel.viscous_friction"] * (1.0 + friction)}
+    flat = built.replace(change).flat()
+    return {name: flat[name] for name in {**robot, **change}}
 
 
 def push_scenario(rng: np.random.Generator, params: Params, force_n: float | None = None):

@@ -28,7 +28,7 @@ TRUTH = {"robot.rw_inertia": 0.013472 * 1.15, "motor_rw.viscous_friction": 0.12}
 
 @pytest.fixture(scope="module")
 def perturbed_rows() -> np.ndarray:
-    p = NOMINAL.replace({**TRUTH, "robot.body_rw_pitch_inertia": 0.03937 + 0.15 * 0.013472 / 2})
+    p = NOMINAL.replace(TRUTH)  # J_br follows J_r by half its change (twin.params.COUPLINGS)
     return simulate(p, seconds=4.0).rows
 
 
@@ -40,10 +40,9 @@ def test_fit_recovers_perturbation_within_3_sigma(perturbed_rows):
         assert abs(e.value - truth) < 3 * e.stderr, (e, truth)
         assert abs(e.value - truth) < 0.25 * abs(truth - e.nominal)
     assert r.cost < 0.2 * r.cost_nominal
-    fitted = r.params.flat()
-    # J_br followed J_r by half its change (telemetry.fit docstring)
-    assert fitted["robot.body_rw_pitch_inertia"] == pytest.approx(
-        0.03937 + (fitted["robot.rw_inertia"] - 0.013472) / 2)
+    # J_br followed J_r by half its change (twin.params.COUPLINGS): the body's own moment
+    # is Table I's
+    assert r.params.robot.body_pitch_inertia == pytest.approx(NOMINAL.robot.body_pitch_inertia)
 
 
 def test_fit_cli_json_and_toml(perturbed_rows, tmp_path, capsys):
@@ -67,3 +66,15 @@ def test_fit_rejects_unknown_parameter(perturbed_rows):
     # A misspelt name points to the real one (the message used to name a missing command).
     with pytest.raises(FitError, match=r"did you mean robot\.rw_inertia"):
         fit(from_table(perturbed_rows), NOMINAL, ["robot.rw_inertai"])
+
+
+def test_fit_list_names_every_fittable_parameter_with_unit(capsys):
+    assert main(["fit", "--list", "--json"]) == 0
+    listed = json.loads(capsys.readouterr().out)
+    # the two the user freed, with the unit and meaning of twin/params.py's fields
+    assert listed["robot.rw_inertia"]["unit"] == "kg m^2"
+    assert listed["motor_wheel.viscous_friction"]["doc"].startswith("B_v")
+    # not physical (controller design), integer, or zero by default: not fittable
+    assert not {"lqr.max_rate", "timing.physics_dt_us", "contact.rolling_friction"} & set(listed)
+    assert main(["fit", "--list"]) == 0
+    assert "robot.rw_inertia" in capsys.readouterr().out

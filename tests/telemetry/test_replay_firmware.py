@@ -243,9 +243,7 @@ def test_encoder_ratio_follows_the_motor_damping_of_a_changed_robot():
     from twin.loop import simulate
 
     base = Params()
-    jr, jb = base.robot.rw_inertia, base.robot.body_rw_pitch_inertia
-    changed = base.replace({"robot.rw_inertia": 1.2 * jr,
-                            "robot.body_rw_pitch_inertia": jb + 0.1 * jr,
+    changed = base.replace({"robot.rw_inertia": 1.2 * base.robot.rw_inertia,  # J_br follows
                             "motor_rw.viscous_friction": 0.16})
     ratios = []
     for robot in (base, changed):

@@ -75,9 +75,10 @@ def test_threshold_override_and_invalid_inertia(heavy_log):
     loose = Thresholds().with_overrides({"plant.*": False})
     r = replay(from_table(heavy_log), "plant", NOMINAL, loose)
     assert r.passed
-    # J_r up with J_br not moved: the body tensor is invalid, and Params says so.
+    # J_r up with J_br set independently to Table I's: the body tensor is invalid, and
+    # Params says so (J_r alone moves J_br along, twin.params.COUPLINGS).
     with pytest.raises(ParameterError, match="triangle inequality"):
-        NOMINAL.replace({"robot.rw_inertia": 0.0155})
+        NOMINAL.replace({"robot.rw_inertia": 0.0155, "robot.body_rw_pitch_inertia": 0.03937})
 
 
 def test_gap_in_log_is_reported_not_raised(nominal_log):
