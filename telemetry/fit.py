@@ -4,16 +4,31 @@ The residuals are the plant replay's k-step prediction errors (:mod:`telemetry.r
 at every step of every window, each channel divided by the spread of its logged values
 (so a rad/s channel and a rad channel weigh alike), stacked; scipy's
 ``least_squares`` (trust-region reflective, finite-difference Jacobian) moves the free
-parameters, each scaled by its nominal value, within [0.2, 5] times nominal.
+parameters, each scaled by its nominal value, within [0.2, 5] times nominal. Windows
+that span a detected disturbance (a push the replay cannot know) or the fall
+(:mod:`telemetry.replay.events`) are left out: one unexplained push would outweigh
+every other window.
 
-Uncertainty: windows are the independent units (errors inside one window are strongly
-correlated, so treating every sample as independent would understate it), so the
-standard errors are the cluster-robust sandwich over windows,
+Sensor offsets (:data:`OFFSETS`, item "nuisance parameters"): the rebuilt reference
+carries what is left of the gyro zero-rate offsets after the rebuild's estimate (still
+segment, header or mean) and the onboard estimate's level offset; freed (``--free
+offsets.gyro_x offsets.roll ...``) they are fitted with the physical parameters, the
+reference corrected by them before the twin starts from it and is scored on it.
 
-    cov = (JᵀJ)⁻¹ (Σ_w J_wᵀ r_w r_wᵀ J_w) (JᵀJ)⁻¹ · W / (W - 1),
+Uncertainty (:mod:`telemetry.fit_stats`): the variance of each estimate is the larger of
+the time-correlated sandwich over windows (Bartlett weight over :data:`HAC_BANDWIDTH_S`)
+and the spread between the log's first and second halves of windows, plus the
+contribution of the parameters *not* freed, known only to :data:`HELD_TOLERANCE` (a
+robot as built is not Table I). The 95 % interval is ± 1.96 standard errors.
+The classical ``s² (JᵀJ)⁻¹`` is kept as ``stderr_iid`` for comparison.
 
-with J the Jacobian at the optimum, r_w and J_w one window's residuals and rows. The
-classical ``s² (JᵀJ)⁻¹`` is kept as ``stderr_iid`` for comparison.
+Identifiability: before fitting, the Jacobian at the nominal point is checked; a free
+parameter that does not move the prediction, or a set whose effects are nearly
+collinear (condition number above :data:`MAX_CONDITION`), is refused with the reason.
+After fitting, the correlation matrix and condition number are reported, and a warning
+names a parameter at a bound, poorly determined (standard error above
+:data:`POOR_REL_STDERR` of its value) or strongly correlated (above
+:data:`STRONG_CORRELATION`) with another.
 
 Coupled parameters follow their source as everywhere else (:data:`twin.params.COUPLINGS`):
 with ``robot.rw_inertia`` free and ``robot.body_rw_pitch_inertia`` not, J_br moves by
@@ -22,7 +37,8 @@ not a lighter body). Freeing both fits J_br independently.
 
 Fittable parameters (:func:`fittable`, ``telemetry fit --list``): the real, non-zero
 physical parameters of the robot, both motors and the contact, as
-:meth:`twin.params.Params.describe` lists them with unit and meaning.
+:meth:`twin.params.Params.describe` lists them with unit and meaning, and the sensor
+offsets.
 """
 
 from __future__ import annotations
@@ -36,17 +52,73 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from telemetry import fit_stats
 from telemetry.frontdoor import make_callable
+from twin import runlog
 from twin.params import COUPLINGS, ParameterError, ParameterInfo, Params
 
 if TYPE_CHECKING:
     from telemetry.replay.logs import ReplayLog
     from twin.simulation import Simulation
 
-DEFAULT_FREE: tuple[str, ...] = ("robot.rw_inertia", "motor_rw.viscous_friction")
-"""Free parameters by default: the reaction wheel's inertia and its motor's friction."""
+DEFAULT_FREE: tuple[str, ...] = ("robot.rw_inertia", "motor_rw.viscous_friction",
+                                  "motor_wheel.viscous_friction", "offsets.gyro_x",
+                                  "offsets.gyro_y")
+"""Free parameters by default: the reaction wheel's inertia, both motors' friction and
+the gyro offsets left in the rebuilt rates."""
 BOUNDS = (0.2, 5.0)
-"""Allowed range of each free parameter, as a multiple of its nominal value."""
+"""Allowed range of each physical free parameter, as a multiple of its nominal value."""
+OFFSET_BOUND = 20.0
+"""Allowed range of each offset, in multiples of its typical size."""
+HAC_BANDWIDTH_S = 1.0
+"""Window scores closer than this in time [s] count as correlated (the onboard
+estimate's and the encoders' errors drift over a fraction of a second)."""
+MAX_CONDITION = 1e3
+"""A free set whose unit-norm Jacobian is worse conditioned than this is refused (two
+parameters whose effects differ by less than 1 part in 10^6 of their correlation)."""
+OUTLIER_RATIO = 20.0
+"""A window whose cost at the nominal point exceeds this many times the median window's
+is left out (an unexplained push: on the example logs a 2-4 N push costs 26-40x)."""
+STRONG_CORRELATION = 0.95
+POOR_REL_STDERR = 0.5
+Z95 = 1.959964
+"""Two-sided 95 % quantile of the standard normal."""
+
+
+@dataclass(frozen=True)
+class Offset:
+    """A sensor offset a fit may free: subtracted from reference state channels."""
+
+    unit: str
+    doc: str
+    channels: tuple[str, ...]
+    """State channels (:data:`twin.runlog.STATE_NAMES`) it is subtracted from."""
+    typical: float
+    """Its typical size [unit]: the optimizer's scale."""
+
+
+OFFSETS: dict[str, Offset] = {
+    "offsets.gyro_x": Offset("rad/s", "gyro x (roll rate) zero-rate offset left after the "
+                             "rebuild's estimate", ("roll_rate",), 0.005),
+    "offsets.gyro_y": Offset("rad/s", "gyro y (pitch rate) zero-rate offset left after the "
+                             "rebuild's estimate (the rebuilt wheel speed includes it)",
+                             ("pitch_rate", "wheel_speed"), 0.005),
+    "offsets.roll": Offset("rad", "level offset of the logged roll estimate", ("roll",), 0.002),
+    "offsets.pitch": Offset("rad", "level offset of the logged pitch estimate", ("pitch",),
+                            0.002),
+}
+"""Sensor offsets (module docstring); 0 nominal."""
+
+
+def _held_tolerance() -> dict[str, float]:
+    from telemetry.replay.firmware_example import BUILD_SPREAD
+
+    return dict(BUILD_SPREAD)
+
+
+HELD_TOLERANCE_DOC = """Relative half-width of the uniform spread of each parameter not freed
+(``telemetry.replay.firmware_example.BUILD_SPREAD``: ±3 % masses and inertias, ±2 % the
+centre of mass, ±25 % friction; ``body_inertia`` the body's own three moments together)."""
 
 
 FITTABLE_SECTIONS: tuple[str, ...] = ("robot", "motor_rw", "motor_wheel", "contact")
@@ -60,7 +132,8 @@ class FitError(ValueError):
 def fittable(params: Params | None = None) -> list[ParameterInfo]:
     """The parameters a fit may free: real, non-zero (each is scaled by its nominal) and
     physical (:data:`FITTABLE_SECTIONS`; visual-only ones left out), with unit and
-    meaning from :meth:`twin.params.Params.describe`."""
+    meaning from :meth:`twin.params.Params.describe`, then the sensor offsets
+    (:data:`OFFSETS`, nominal 0)."""
     out = []
     for info in (params or Params()).describe():
         v = info.value
@@ -68,6 +141,8 @@ def fittable(params: Params | None = None) -> list[ParameterInfo]:
                 or not isinstance(v, float) or v == 0.0 or "visual only" in info.doc:
             continue
         out.append(info)
+    out += [ParameterInfo(name, 0.0, o.unit, o.doc, "fit nuisance parameter")
+            for name, o in OFFSETS.items()]
     return out
 
 
@@ -80,10 +155,24 @@ class Estimate:
     stderr: float
     nominal: float
     stderr_iid: float
+    unit: str = ""
+    stderr_windows: float = math.nan
+    """From the time-correlated sandwich over windows alone."""
+    stderr_held: float = math.nan
+    """From the parameters not freed alone (:data:`HELD_TOLERANCE_DOC`)."""
+    window_sets: tuple[float, float] = (math.nan, math.nan)
+    """The estimate from the first and from the second half of the windows."""
 
-    def to_json(self) -> dict[str, float]:
-        return {"value": self.value, "stderr": self.stderr, "nominal": self.nominal,
-                "stderr_iid": self.stderr_iid}
+    @property
+    def ci95(self) -> tuple[float, float]:
+        """95 % interval [low, high] (module docstring)."""
+        return (self.value - Z95 * self.stderr, self.value + Z95 * self.stderr)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"value": self.value, "stderr": self.stderr, "ci95": list(self.ci95),
+                "nominal": self.nominal, "unit": self.unit, "stderr_iid": self.stderr_iid,
+                "stderr_windows": self.stderr_windows, "stderr_held": self.stderr_held,
+                "window_sets": list(self.window_sets)}
 
 
 @dataclass
@@ -102,15 +191,29 @@ class FitResult:
     columns: dict[str, list[str]] = field(default_factory=dict)
     """``{"used": [...], "rebuilt": [...]}``: the log's columns the fit read and rebuilt."""
     warnings: list[str] = field(default_factory=list)
-    """Consistency warnings (:mod:`telemetry.replay.consistency`)."""
+    """Consistency warnings (:mod:`telemetry.replay.consistency`) and the fit's own
+    (at a bound, poorly determined, strongly correlated)."""
+    correlation: list[list[float]] = field(default_factory=list)
+    """Correlation matrix of the estimates, in :attr:`estimates` order."""
+    condition_number: float = math.nan
+    seconds: float = math.nan
+    """Log time the windows span [s] (first window start to last window end)."""
+
+    def estimate(self, name: str) -> Estimate:
+        """The estimate of ``name``."""
+        return next(e for e in self.estimates if e.name == name)
 
     def to_json(self) -> dict[str, Any]:
-        """``{"params": {NAME: {"value", "stderr", "nominal"}}, ...}``."""
+        """``{"params": {NAME: {"value", "stderr", "ci95", "nominal", ...}}, ...}``."""
         return {
             "params": {e.name: e.to_json() for e in self.estimates},
+            "identifiability": {"names": [e.name for e in self.estimates],
+                                "correlation": self.correlation,
+                                "condition_number": self.condition_number},
             "cost_nominal": self.cost_nominal,
             "cost": self.cost,
             "windows": self.windows,
+            "seconds": self.seconds,
             "evaluations": self.evaluations,
             "wall_s": self.wall_s,
             "message": self.message,
@@ -120,21 +223,105 @@ class FitResult:
         }
 
     def to_toml(self) -> str:
-        """A full parameter file (``twin.params.load_params`` reads it), estimates noted."""
+        """A full parameter file (``twin.params.load_params`` reads it), estimates noted
+        (sensor offsets are properties of the log, not of the robot: comments only)."""
         head = ["# Fitted by `telemetry fit` (least squares over plant-replay windows).",
                 f"# {self.windows} windows, cost {self.cost_nominal:.4g} -> {self.cost:.4g}"]
-        head += [f"# {e.name} = {e.value:.6g} +- {e.stderr:.2g} (nominal {e.nominal:.6g})"
+        head += [f"# {e.name} = {e.value:.6g} +- {e.stderr:.2g} {e.unit}, 95 % "
+                 f"[{e.ci95[0]:.6g}, {e.ci95[1]:.6g}] (nominal {e.nominal:.6g})"
                  for e in self.estimates]
+        head += [f"# WARNING {w}" for w in self.warnings]
         return "\n".join(head) + "\n\n" + self.params.to_toml()
 
 
 def apply(base: Params, free: Sequence[str], values: np.ndarray) -> Params:
-    """``base`` with the free parameters set (coupled ones follow, module docstring)."""
-    return base.replace({name: float(v) for name, v in zip(free, values, strict=True)})
+    """``base`` with the free physical parameters set (coupled ones follow, module
+    docstring); sensor offsets are not parameters of the robot and are skipped."""
+    return base.replace({name: float(v) for name, v in zip(free, values, strict=True)
+                         if name not in OFFSETS})
+
+
+def held_overrides(base: Params, name: str, rel: float) -> dict[str, float]:
+    """Overrides that change held parameter ``name`` by the relative amount ``rel``;
+    ``body_inertia`` scales the body's own three moments together."""
+    rb = base.robot
+    if name == "body_inertia":
+        return {"robot.body_rw_pitch_inertia": rb.body_rw_pitch_inertia
+                + rel * rb.body_pitch_inertia,
+                "robot.body_wheel_roll_inertia": rb.body_wheel_roll_inertia
+                + rel * rb.body_roll_inertia,
+                "robot.body_yaw_inertia": rb.body_yaw_inertia * (1.0 + rel)}
+    return {name: base.flat()[name] * (1.0 + rel)}
+
+
+def corrected_reference(x_ref: np.ndarray, kind: str, free: Sequence[str],
+                        values: np.ndarray) -> np.ndarray:
+    """The reference states minus the free sensor offsets' values (:data:`OFFSETS`)."""
+    x = x_ref.copy()
+    for name, v in zip(free, values, strict=True):
+        off = OFFSETS.get(name)
+        if off is None or v == 0.0:
+            continue
+        for ch in off.channels:
+            if ch == "wheel_speed" and kind != "measured":
+                continue  # only the rebuilt wheel speed adds the pitch rate
+            x[:, runlog.STATE_NAMES.index(ch)] -= v
+    return x
+
+
+def _check_free(free: Sequence[str], base: Params) -> None:
+    flat = base.flat()
+    allowed = {i.name for i in fittable(base)}
+    for name in free:
+        if name not in flat and name not in OFFSETS:
+            close = difflib.get_close_matches(name, [*flat, *OFFSETS], n=3)
+            hint = f"; did you mean {', '.join(close)}?" if close else \
+                " (telemetry fit --list shows the fittable ones)"
+            raise FitError(f"{name}: unknown parameter{hint}")
+        if name not in allowed:
+            raise FitError(f"{name}: not a fittable parameter (a real, non-zero physical "
+                           "one or a sensor offset; telemetry fit --list shows them)")
+
+
+def _refuse_unidentifiable(free: Sequence[str], jac: np.ndarray) -> None:
+    """FitError naming why ``free`` cannot be identified from the design ``jac``."""
+    ident = fit_stats.identifiability(jac)
+    top = float(np.max(ident.column_norms)) if len(free) else 0.0
+    for name, norm in zip(free, ident.column_norms, strict=True):
+        if not norm > 1e-6 * top or not norm > 0:
+            raise FitError(f"cannot identify {name}: it does not change the predicted "
+                           "motion of these windows; leave it out of --free")
+    if not ident.condition_number <= MAX_CONDITION:
+        corr = np.abs(ident.correlation - np.eye(len(free)))
+        i, j = np.unravel_index(int(np.argmax(corr)), corr.shape)
+        raise FitError(f"cannot identify {free[i]} and {free[j]} together: their effects "
+                       f"on the predicted motion are nearly the same (correlation "
+                       f"{ident.correlation[i, j]:+.5f}, condition number "
+                       f"{ident.condition_number:.3g} > {MAX_CONDITION:g}); free one of them")
+
+
+def _fit_warnings(free: Sequence[str], theta: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                  estimates: list[Estimate], corr: np.ndarray) -> list[str]:
+    out = []
+    for n, t, a, b in zip(free, theta, lo, hi, strict=True):
+        if math.isclose(t, a, rel_tol=1e-3, abs_tol=1e-6) or math.isclose(t, b, rel_tol=1e-3):
+            out.append(f"{n} at a bound of its range: not trustworthy")
+    for e in estimates:
+        scale = abs(e.value) if e.name not in OFFSETS else OFFSETS[e.name].typical
+        if not e.stderr <= POOR_REL_STDERR * scale:
+            out.append(f"{e.name} poorly determined: standard error {e.stderr:.2g} {e.unit} "
+                       f"against {scale:.3g}")
+    for i in range(len(free)):
+        for j in range(i + 1, len(free)):
+            if abs(corr[i, j]) > STRONG_CORRELATION:
+                out.append(f"{free[i]} and {free[j]} strongly correlated ({corr[i, j]:+.3f}): "
+                           "the log determines mostly a combination of them")
+    return out
 
 
 def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFAULT_FREE, *,
-        windows: int = 12, horizon_ms: int = 100, max_nfev: int = 30,
+        windows: int = 40, horizon_ms: int = 100, max_nfev: int = 30,
+        held_tolerance: dict[str, float] | None = None,
         on_evaluation: Callable[[int], None] | None = None) -> FitResult:
     """Fit ``free`` parameters to ``log`` (module docstring).
 
@@ -145,22 +332,27 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
     params
         Nominal parameters (the starting point and the fixed ones).
     free
-        Dotted parameter names, e.g. ``motor_rw.torque_constant``.
+        Dotted parameter names, e.g. ``motor_rw.torque_constant``, or sensor offsets
+        (:data:`OFFSETS`).
     windows
-        Number of windows, spread evenly over the log.
+        Number of windows, spread evenly over the log's undisturbed stretches.
     horizon_ms
         Window length [ms].
     max_nfev
         Most residual evaluations of the optimizer (each finite-difference Jacobian
         takes one more per free parameter).
+    held_tolerance
+        Relative half-width of the uniform uncertainty of each parameter not freed
+        (default :data:`HELD_TOLERANCE_DOC`'s); ``{}``: the held ones are exact.
     on_evaluation
         Called with the count of residual evaluations after each one (a progress display).
 
     Raises
     ------
     FitError
-        Unknown or non-numeric parameter, too few usable windows (the message says
-        why), or a log the plant replay cannot use.
+        Unknown or non-fittable parameter, too few usable windows (the message says
+        why), a free set the log cannot identify (the message says which and why), or a
+        log the plant replay cannot use.
 
     The log is prepared as for the plant replay
     (:func:`telemetry.replay.api.prepare`): its sensor facts applied to ``params``,
@@ -170,7 +362,7 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
     # Heavy imports here, so that ``telemetry --help`` and ``ports`` start fast.
     from scipy.optimize import least_squares
 
-    from telemetry.replay import checks, plant
+    from telemetry.replay import checks, events, plant
     from telemetry.replay.api import ReplayError, prepare
     from twin.simulation import Simulation
 
@@ -183,25 +375,29 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
     free = list(dict.fromkeys(free))
     if not free:
         raise FitError("no free parameters")
-    allowed = {i.name for i in fittable(base)}
-    for name in free:
-        if name not in flat:
-            close = difflib.get_close_matches(name, flat, n=3)
-            hint = f"; did you mean {', '.join(close)}?" if close else \
-                " (telemetry fit --list shows the fittable ones)"
-            raise FitError(f"{name}: unknown parameter{hint}")
-        if name not in allowed:
-            raise FitError(f"{name}: not a fittable parameter (a real, non-zero physical "
-                           "one; telemetry fit --list shows them)")
-    nominal = np.array([flat[n] for n in free], dtype=float)
+    _check_free(free, base)
+    is_offset = np.array([n in OFFSETS for n in free])
+    nominal = np.array([0.0 if n in OFFSETS else flat[n] for n in free], dtype=float)
+    unit_of = {i.name: i.unit for i in fittable(base)}
+    scale_p = np.array([OFFSETS[n].typical if n in OFFSETS else flat[n] for n in free])
+    theta0 = np.where(is_offset, 0.0, 1.0)
+    lo = np.where(is_offset, -OFFSET_BOUND, BOUNDS[0])
+    hi = np.where(is_offset, OFFSET_BOUND, BOUNDS[1])
     steps = max(1, round(horizon_ms * 1000 / base.timing.control_dt_us))
     rows = prep.rows
     starts, _ = plant.window_starts(rows, base, steps, steps)
     x_ref, kind = plant.reference_states(rows, base)
     if not len(starts):
         raise FitError(checks.no_window_problem(rows, base, x_ref, steps, prep.rebuilt))
+    t_s = (rows["t_us"].astype(np.int64) - int(rows["t_us"][0])) * 1e-6
+    found = events.detect_events(rows, t_s, base)
+    excluded = found.excluded(len(rows))
+    clean = np.array([not excluded[s : s + steps + 1].any() for s in starts], dtype=bool)
+    n_out = int((~clean).sum())
+    starts = starts[clean]
     if len(starts) < 3:
-        raise FitError(f"only {len(starts)} usable windows of {horizon_ms} ms (need 3)")
+        raise FitError(f"only {len(starts)} usable windows of {horizon_ms} ms (need 3)"
+                       + (f"; {n_out} span a push or the fall" if n_out else ""))
     if len(starts) > windows:
         starts = starts[np.unique(np.linspace(0, len(starts) - 1, windows).round().astype(int))]
     scale = np.nanstd(x_ref, axis=0)
@@ -209,71 +405,103 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
     sims: dict[tuple[Any, ...], Simulation] = {}
     evaluations = 0
 
-    def simulate(theta: np.ndarray) -> np.ndarray:
+    def residuals_of(p: Params, values: np.ndarray) -> np.ndarray:
         nonlocal evaluations
         evaluations += 1
-        try:
-            p = apply(base, free, theta * nominal)  # validates, triangle inequality included
-        except (ParameterError, ReplayError) as exc:
-            raise FitError(f"parameters left the valid range: {exc}") from None
         key = (p.robot, p.contact, p.timing)
         if key not in sims:
             for old in sims.values():
                 old.close()
             sims.clear()
             sims[key] = Simulation(p)
-        pred = plant.predict_windows(rows, p, starts, steps, sim=sims[key])
+        ref = corrected_reference(x_ref, kind, free, values) if is_offset.any() else x_ref
+        pred = plant.predict_windows(rows, p, starts, steps, sim=sims[key],
+                                     reference=(ref, kind))
         err = (pred.predicted[:, 1:] - pred.reference[:, 1:]) / scale
         if on_evaluation is not None:
             on_evaluation(evaluations)
-        return np.nan_to_num(err, nan=1e3)  # a failed window is a large residual
+        return np.nan_to_num(err, nan=1e3).ravel()  # a failed window is a large residual
+
+    def params_at(theta: np.ndarray) -> Params:
+        try:
+            return apply(base, free, theta * scale_p)  # validates, triangle inequality too
+        except (ParameterError, ReplayError) as exc:
+            raise FitError(f"parameters left the valid range: {exc}") from None
 
     def residuals(theta: np.ndarray) -> np.ndarray:
-        return simulate(theta).ravel()
+        return residuals_of(params_at(theta), theta * scale_p)
 
     t0 = time.perf_counter()
     try:
-        r0 = residuals(np.ones(len(free)))
-        res = least_squares(residuals, np.ones(len(free)), bounds=BOUNDS, x_scale=1.0,
+        r0 = residuals(theta0)
+        # windows the nominal twin misses by far more than the others (an undetected
+        # push) are left out
+        cost_w = np.sum(r0.reshape(len(starts), -1) ** 2, axis=1)
+        outliers = cost_w > OUTLIER_RATIO * np.median(cost_w)
+        n_outliers = int(outliers.sum())
+        starts = starts[~outliers]
+        r0 = residuals(theta0)
+        jac0 = np.column_stack([(residuals(theta0 + 1e-3 * np.eye(len(free))[i]) - r0) / 1e-3
+                                for i in range(len(free))])
+        _refuse_unidentifiable(free, jac0)
+        res = least_squares(residuals, theta0, bounds=(lo, hi), x_scale=1.0,
                             diff_step=1e-3, max_nfev=max_nfev, method="trf")
-        theta = res.x
-        jac = res.jac
-        r = res.fun
+        theta, jac, r = res.x, res.jac, res.fun
+        tolerance = _held_tolerance() if held_tolerance is None else held_tolerance
+        held = [n for n in tolerance if n not in free
+                and not (n == "body_inertia" and "robot.body_rw_pitch_inertia" in free)]
+        fitted = params_at(theta)
+        h = 1e-2
+        jac_held = np.column_stack(
+            [(residuals_of(fitted.replace(held_overrides(fitted, n, h)), theta * scale_p) - r)
+             / h for n in held]) if held else np.zeros((len(r), 0))
     finally:
         for s in sims.values():
             s.close()
     wall = time.perf_counter() - t0
     n_w = len(starts)
-    per_w = len(r) // n_w
-    jtj_inv = np.linalg.pinv(jac.T @ jac)
-    meat = np.zeros((len(free), len(free)))
-    for w in range(n_w):
-        sl = slice(w * per_w, (w + 1) * per_w)
-        g = jac[sl].T @ r[sl]
-        meat += np.outer(g, g)
-    cov = jtj_inv @ meat @ jtj_inv * n_w / max(1, n_w - 1)
+    times = t_s[starts]
+    sd_held = np.array([tolerance[n] / math.sqrt(3.0) for n in held])  # uniform ± a
+    cov_w = fit_stats.hac_covariance(jac, r, times, HAC_BANDWIDTH_S)
+    cov_h = fit_stats.consider_covariance(jac, jac_held, sd_held)
+    half = np.arange(n_w) < n_w // 2
+    sets = np.stack([theta + fit_stats.subset_estimate(jac, r, n_w, half),
+                     theta + fit_stats.subset_estimate(jac, r, n_w, ~half)])
+    var_split = ((sets[0] - sets[1]) / 2.0) ** 2
+    var = np.maximum(np.diag(cov_w), var_split) + np.diag(cov_h)
     dof = max(1, len(r) - len(free))
-    cov_iid = jtj_inv * float(r @ r) / dof
-    se = np.sqrt(np.clip(np.diag(cov), 0, None)) * nominal
-    se_iid = np.sqrt(np.clip(np.diag(cov_iid), 0, None)) * nominal
-    estimates = [Estimate(n, float(v), float(s), float(nom), float(si))
-                 for n, v, s, nom, si in zip(free, theta * nominal, se, nominal, se_iid,
-                                             strict=True)]
+    cov_iid = np.linalg.pinv(jac.T @ jac) * float(r @ r) / dof
+    se = np.sqrt(np.clip(var, 0, None)) * scale_p
+    se_w = np.sqrt(np.clip(np.diag(cov_w), 0, None)) * scale_p
+    se_h = np.sqrt(np.clip(np.diag(cov_h), 0, None)) * scale_p
+    se_iid = np.sqrt(np.clip(np.diag(cov_iid), 0, None)) * scale_p
+    values = theta * scale_p
+    estimates = [Estimate(n, float(values[i]), float(se[i]), float(nominal[i]),
+                          float(se_iid[i]), unit_of.get(n, ""), float(se_w[i]), float(se_h[i]),
+                          (float(sets[0, i] * scale_p[i]), float(sets[1, i] * scale_p[i])))
+                 for i, n in enumerate(free)]
+    cov = cov_w + cov_h
+    sd = np.sqrt(np.clip(np.diag(cov), 0, None))
+    sd = np.where(sd > 0, sd, 1.0)
+    corr = np.clip(cov / np.outer(sd, sd), -1.0, 1.0)
+    ident = fit_stats.identifiability(jac)
+    span = float(t_s[min(len(rows) - 1, starts[-1] + steps)] - t_s[starts[0]])
     notes = [*prep.notes, *(f"WARNING {w}" for w in prep.warnings),
-             f"{n_w} windows of {horizon_ms} ms, scored on the logged {kind} state"]
+             f"{n_w} windows of {horizon_ms} ms over {span:.1f} s, scored on the logged "
+             f"{kind} state" + (f"; {n_out} windows spanning a push or the fall left out"
+                                if n_out else "")
+             + (f"; {n_outliers} windows the nominal twin misses by over {OUTLIER_RATIO:g}x "
+                "the median left out" if n_outliers else "")]
     for source, (composite, share) in COUPLINGS.items():
         if source in free and composite not in free:
             notes.append(f"{composite} follows {source} by {share:g} of its change "
                          "(twin.params.COUPLINGS)")
-    at_bound = [n for n, t in zip(free, theta, strict=True)
-                if math.isclose(t, BOUNDS[0], rel_tol=1e-3) or math.isclose(t, BOUNDS[1],
-                                                                              rel_tol=1e-3)]
-    if at_bound:
-        notes.append("at a bound (estimate not trustworthy): " + ", ".join(at_bound))
-    fitted = apply(base, free, theta * nominal)
+    if held:
+        notes.append(f"uncertainty includes {len(held)} held parameters' build tolerance")
+    warnings = [*prep.warnings, *_fit_warnings(free, theta, lo, hi, estimates, corr)]
     return FitResult(estimates, fitted, 0.5 * float(r0 @ r0), float(res.cost), n_w,
                      evaluations, wall, str(res.message), notes,
-                     prep.rebuilt.columns_json("plant"), prep.warnings)
-
+                     prep.rebuilt.columns_json("plant"), warnings, corr.tolist(),
+                     ident.condition_number, span)
 
 make_callable(__name__)  # telemetry.fit(...) is telemetry.api.fit (telemetry/frontdoor.py)

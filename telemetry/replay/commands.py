@@ -132,9 +132,13 @@ def cmd_fit(args: argparse.Namespace) -> int:
         print(json.dumps(result.to_json()))
     else:
         for e in result.estimates:
-            print(f"{e.name} = {e.value:.6g} +- {e.stderr:.2g}  (nominal {e.nominal:.6g})")
+            low, high = e.ci95
+            print(f"{e.name} = {e.value:.6g} +- {e.stderr:.2g} {e.unit}, 95 % "
+                  f"[{low:.6g}, {high:.6g}]  (nominal {e.nominal:.6g})")
         for note in result.notes:
             print(f"  {note}", file=sys.stderr)
+        for warning in result.warnings:
+            print(f"  WARNING {warning}", file=sys.stderr)
         print(f"fit: cost {result.cost_nominal:.4g} -> {result.cost:.4g}, "
               f"{result.evaluations} evaluations, {result.wall_s:.1f} s; wrote {out}",
               file=sys.stderr)
@@ -184,7 +188,7 @@ def add_commands(sub: Any) -> None:
     ft.add_argument("--columns", help="TOML column map for a printf-CSV log")
     ft.add_argument("--params", help="nominal parameter TOML (default: Table I)")
     ft.add_argument("--out", default="runs/fit/params.toml", help="fitted parameter TOML")
-    ft.add_argument("--windows", type=int, default=12, help="plant-replay windows")
+    ft.add_argument("--windows", type=int, default=40, help="plant-replay windows")
     ft.add_argument("--horizon-ms", type=int, default=100, help="window length [ms]")
     ft.add_argument("--json", action="store_true")
     ft.add_argument("--no-progress", action="store_true",

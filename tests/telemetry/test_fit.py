@@ -2,9 +2,10 @@
 
 Expected values: the log is made by the twin with known perturbed parameters (+15 %
 reaction wheel inertia, +20 % reaction wheel friction); the fit starts from the nominal
-values and must land within 3 standard errors (a 99.7 % interval if the errors were
-Gaussian; the cluster-robust errors are what the fit states) and much closer than the
-perturbation itself.
+values and must land inside its stated 95 % interval and much closer than the
+perturbation itself. Free sets that cannot be identified (torque constant and
+resistance enter the motor law only as K_t/R; a torque limit the log never reaches does
+not move the prediction) are refused.
 """
 
 from __future__ import annotations
@@ -32,12 +33,12 @@ def perturbed_rows() -> np.ndarray:
     return simulate(p, seconds=4.0).rows
 
 
-def test_fit_recovers_perturbation_within_3_sigma(perturbed_rows):
-    r = fit(from_table(perturbed_rows), NOMINAL, windows=10)
+def test_fit_recovers_perturbation_within_its_interval(perturbed_rows):
+    r = fit(from_table(perturbed_rows), NOMINAL, list(TRUTH), windows=10)
     for e in r.estimates:
         truth = TRUTH[e.name]
         assert e.stderr > 0
-        assert abs(e.value - truth) < 3 * e.stderr, (e, truth)
+        assert e.ci95[0] <= truth <= e.ci95[1], (e, truth)
         assert abs(e.value - truth) < 0.25 * abs(truth - e.nominal)
     assert r.cost < 0.2 * r.cost_nominal
     # J_br followed J_r by half its change (twin.params.COUPLINGS): the body's own moment
@@ -54,8 +55,13 @@ def test_fit_cli_json_and_toml(perturbed_rows, tmp_path, capsys):
     assert code == 0
     doc = json.loads(capsys.readouterr().out)
     est = doc["params"]["robot.rw_inertia"]
-    assert set(est) >= {"value", "stderr", "nominal"}
+    assert set(est) >= {"value", "stderr", "ci95", "nominal"}
     assert est["nominal"] == 0.013472
+    low, high = est["ci95"]
+    assert low < est["value"] < high
+    assert high - est["value"] == pytest.approx(1.959964 * est["stderr"])
+    assert doc["identifiability"]["names"] == ["robot.rw_inertia"]
+    assert doc["identifiability"]["correlation"] == [[pytest.approx(1.0)]]
     tomllib.loads(out.read_text())
     assert load_params(out).robot.rw_inertia == pytest.approx(est["value"])
 
@@ -78,3 +84,41 @@ def test_fit_list_names_every_fittable_parameter_with_unit(capsys):
     assert not {"lqr.max_rate", "timing.physics_dt_us", "contact.rolling_friction"} & set(listed)
     assert main(["fit", "--list"]) == 0
     assert "robot.rw_inertia" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("free, reason", [
+    (["motor_rw.torque_constant", "motor_rw.resistance"], "cannot identify motor_rw.torque_"),
+    (["robot.rw_inertia", "motor_rw.max_torque"], "cannot identify motor_rw.max_torque"),
+])
+def test_unidentifiable_free_set_is_refused(perturbed_rows, free, reason):
+    with pytest.raises(FitError, match=reason):
+        fit(from_table(perturbed_rows), NOMINAL, free, windows=6)
+
+
+def test_unidentifiable_free_set_exits_2(perturbed_rows, tmp_path, capsys):
+    log = tmp_path / "log.csv"
+    write_csv(perturbed_rows, log)
+    code = main(["fit", str(log), "--free", "motor_rw.torque_constant",
+                 "motor_rw.resistance", "--windows", "6", "--out", str(tmp_path / "f.toml")])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "nearly the same" in err and "Traceback" not in err
+
+
+def test_fitted_parameters_replay_better(perturbed_rows, tmp_path, capsys):
+    """The fitted TOML replays with ``telemetry replay --params`` and its plant fit of the
+    reaction wheel speed beats the nominal twin's on the perturbed log."""
+    log = tmp_path / "log.csv"
+    write_csv(perturbed_rows, log)
+    fitted = tmp_path / "fitted.toml"
+    assert main(["fit", str(log), "--free", *TRUTH, "--windows", "10",
+                 "--out", str(fitted)]) == 0
+    capsys.readouterr()
+    fits = []
+    for extra in ([], ["--params", str(fitted)]):
+        main(["replay", str(log), "--mode", "plant", "--out", str(tmp_path / "r"), "--json",
+              *extra])
+        doc = json.loads(capsys.readouterr().out)
+        metric = {m["name"]: m for m in doc["metrics"]}["plant.rw_speed.h100ms.fit_pct"]
+        fits.append(metric["value"])
+    assert fits[1] > fits[0], fits
