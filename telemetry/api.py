@@ -165,7 +165,7 @@ def fit(log: ReplayLog | str | Path, free: Sequence[str] | None = None,
         An opened log or a path.
     free
         Dotted parameter names to fit (default :data:`telemetry.fit.DEFAULT_FREE`: the
-        reaction wheel's inertia and its motor's friction).
+        reaction wheel's inertia and both motors' friction; ``telemetry fit --list``).
     params
         Nominal parameters, or a TOML file's path; None: the defaults.
     **options

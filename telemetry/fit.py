@@ -62,10 +62,8 @@ if TYPE_CHECKING:
     from twin.simulation import Simulation
 
 DEFAULT_FREE: tuple[str, ...] = ("robot.rw_inertia", "motor_rw.viscous_friction",
-                                  "motor_wheel.viscous_friction", "offsets.gyro_x",
-                                  "offsets.gyro_y")
-"""Free parameters by default: the reaction wheel's inertia, both motors' friction and
-the gyro offsets left in the rebuilt rates."""
+                                  "motor_wheel.viscous_friction")
+"""Free parameters by default: the reaction wheel's inertia and both motors' friction."""
 BOUNDS = (0.2, 5.0)
 """Allowed range of each physical free parameter, as a multiple of its nominal value."""
 OFFSET_BOUND = 20.0

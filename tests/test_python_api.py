@@ -99,5 +99,6 @@ def test_telemetry_modules_keep_their_paths_and_are_callable():
     from telemetry.replay import load_log
 
     assert callable(telemetry.replay) and callable(telemetry.fit)
-    assert fit_module.DEFAULT_FREE == ("robot.rw_inertia", "motor_rw.viscous_friction")
+    assert fit_module.DEFAULT_FREE == ("robot.rw_inertia", "motor_rw.viscous_friction",
+                                       "motor_wheel.viscous_friction")
     assert load_log.__module__ == "telemetry.replay.logs"

@@ -310,10 +310,13 @@ KINDS: dict[str, Callable[[np.random.Generator], dict[str, float]]] = {
 """The shipped logs: which robot each one is."""
 
 
-def make_log(kind: str, seconds: float, seed: int) -> tuple[FirmwareRun, list[str]]:
-    """One firmware log of ``kind`` (:data:`KINDS`): the run and its printed lines."""
+def make_log(kind: str, seconds: float, seed: int, robot: dict[str, float] | None = None
+             ) -> tuple[FirmwareRun, list[str]]:
+    """One firmware log of ``kind`` (:data:`KINDS`): the run and its printed lines.
+    ``robot``: dotted overrides of the robot instead of ``kind``'s draw (a population
+    of robots with known parameters, :mod:`telemetry.fit_coverage`)."""
     rng = np.random.default_rng([seed, 0xB0B])
-    robot = KINDS[kind](rng)
+    robot = KINDS[kind](rng) if robot is None else robot
     run = run_robot(robot, seconds, seed, force_n=FALL_PUSH_N if kind == "fall" else None)
     return run, firmware_lines(run, np.random.default_rng([seed, 0x5E71A1]))
 
@@ -378,9 +381,10 @@ def firmware_table(run: FirmwareRun) -> np.ndarray:
     return rows
 
 
-def field_log(kind: str, seconds: float, run: int, schema: str = "firmware"):
+def field_log(kind: str, seconds: float, run: int, schema: str = "firmware",
+              robot: dict[str, float] | None = None):
     """One simulated field log of ``kind`` as replay reads it, and the run that made it
-    (``(ReplayLog, FirmwareRun)``).
+    (``(ReplayLog, FirmwareRun)``); ``robot`` as in :func:`make_log`.
 
     ``schema="firmware"``: the printed CSV decoded through :data:`COLUMN_MAP`;
     ``"run-log"``: the same run as a table in the twin's schema with the firmware's whole
@@ -389,7 +393,7 @@ def field_log(kind: str, seconds: float, run: int, schema: str = "firmware"):
     from telemetry.replay.calibration import Calibration
     from telemetry.replay.logs import ReplayLog, apply_column_map, from_table
 
-    fw_run, lines = make_log(kind, seconds, run)
+    fw_run, lines = make_log(kind, seconds, run, robot)
     if schema == "run-log":
         return from_table(firmware_table(fw_run),
                           calibration=Calibration(*fw_run.calibration)), fw_run

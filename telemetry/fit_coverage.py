@@ -1,0 +1,146 @@
+"""How often ``telemetry fit``'s 95 % intervals cover the truth, on simulated field logs.
+
+``python -m telemetry.fit_coverage [--logs N] [--seconds S] [--windows W] [--seed K]
+[--json]`` fits ``N`` firmware-style logs (:mod:`telemetry.replay.firmware_example`:
+the sensed closed loop printed as a firmware prints it, decoded through its column map,
+with a push near 8 s) of robots whose parameters are known:
+
+* every parameter of :data:`~telemetry.replay.firmware_example.BUILD_SPREAD` drawn as a
+  robot as built (the parts the fit does not free are not Table I either);
+* on top, the free ones changed (:data:`CHANGES`): the reaction wheel's inertia by
+  ±15 %, both motors' friction by ±40 %;
+* the GY-86 model's gyro bias (:data:`GYRO_BIAS_SIGMA_DPS`, after the start-up
+  calibration), noise and quantization.
+
+Each log is fitted from Table I (with the column map's sensor facts) with
+:data:`telemetry.fit.DEFAULT_FREE` free, and the script reports, per parameter, the
+fraction of the 95 % intervals that contain the truth, the median relative error and
+the median relative interval half-width. Deterministic for one ``--seed``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+CHANGES: dict[str, float] = {
+    "robot.rw_inertia": 0.15,
+    "motor_rw.viscous_friction": 0.40,
+    "motor_wheel.viscous_friction": 0.40,
+}
+"""Relative half-width of the uniform change of each free parameter, on top of the
+build spread."""
+GYRO_BIAS_SIGMA_DPS = 0.5
+"""Residual gyro bias after the start-up calibration [deg/s] (the twin's GY-86 default)."""
+
+
+@dataclass
+class Coverage:
+    """Per parameter: how many logs, how many intervals covered the truth, the errors."""
+
+    logs: int = 0
+    covered: dict[str, int] = field(default_factory=dict)
+    rel_errors: dict[str, list[float]] = field(default_factory=dict)
+    rel_halfwidths: dict[str, list[float]] = field(default_factory=dict)
+    failed: list[str] = field(default_factory=list)
+    """Logs the fit refused, with the reason (they count as not covered)."""
+
+    def fraction(self, name: str) -> float:
+        """Fraction of the logs whose interval covered the truth (refusals count as misses)."""
+        return self.covered.get(name, 0) / self.logs if self.logs else float("nan")
+
+    def to_json(self) -> dict[str, object]:
+        return {"logs": self.logs, "failed": self.failed, "params": {
+            n: {"coverage": self.fraction(n),
+                "median_abs_rel_error": float(np.median(np.abs(self.rel_errors[n])))
+                if self.rel_errors.get(n) else None,
+                "median_rel_halfwidth": float(np.median(self.rel_halfwidths[n]))
+                if self.rel_halfwidths.get(n) else None}
+            for n in self.covered}}
+
+
+def robot_of(index: int, seed: int) -> dict[str, float]:
+    """Dotted overrides of population member ``index``: built, then changed (module
+    docstring)."""
+    from telemetry.replay.firmware_example import built_robot
+    from twin.params import Params
+
+    rng = np.random.default_rng([seed, index, 0xC0E])
+    robot = built_robot(rng)
+    change = {n: robot.get(n, Params().flat()[n]) * (1.0 + rng.uniform(-h, h))
+              for n, h in CHANGES.items()}
+    flat = Params().replace(robot).replace(change).flat()  # J_br follows J_r
+    out = {n: flat[n] for n in {**robot, **change}}
+    out["imu.gyro_bias_sigma"] = GYRO_BIAS_SIGMA_DPS
+    return out
+
+
+def run(logs: int, seconds: float, windows: int, seed: int,
+        on_log: Callable[[int, dict[str, object]], None] | None = None) -> Coverage:
+    """Fit ``logs`` simulated logs (module docstring) and count the covered intervals."""
+    from telemetry.fit import DEFAULT_FREE, FitError, fit
+    from telemetry.replay.firmware_example import field_log, logged_params
+
+    cov = Coverage(covered={n: 0 for n in DEFAULT_FREE},
+                   rel_errors={n: [] for n in DEFAULT_FREE},
+                   rel_halfwidths={n: [] for n in DEFAULT_FREE})
+    for i in range(logs):
+        robot = robot_of(i, seed)
+        log, _ = field_log("nominal", seconds, seed * 10_000 + i, robot=robot)
+        cov.logs += 1
+        try:
+            result = fit(log, logged_params(), DEFAULT_FREE, windows=windows)
+        except FitError as exc:
+            cov.failed.append(f"log {i}: {exc}")
+            continue
+        row: dict[str, object] = {}
+        for e in result.estimates:
+            truth = robot[e.name]
+            low, high = e.ci95
+            hit = low <= truth <= high
+            cov.covered[e.name] += int(hit)
+            cov.rel_errors[e.name].append(e.value / truth - 1.0)
+            cov.rel_halfwidths[e.name].append((high - e.value) / truth)
+            row[e.name] = {"value": e.value, "truth": truth, "ci95": [low, high],
+                           "covered": hit}
+        if on_log is not None:
+            on_log(i, row)
+    return cov
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m telemetry.fit_coverage",
+                                 description=__doc__.splitlines()[0])
+    ap.add_argument("--logs", type=int, default=20)
+    ap.add_argument("--seconds", type=float, default=12.0)
+    ap.add_argument("--windows", type=int, default=40)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+
+    def progress(i: int, row: dict[str, object]) -> None:
+        cells = ", ".join(f"{n.split('.')[-2] if n.count('.') else n}.{n.split('.')[-1]} "
+                          f"{'in' if r['covered'] else 'OUT'}"  # type: ignore[index]
+                          for n, r in row.items())
+        print(f"log {i + 1}/{args.logs}: {cells}", file=sys.stderr)
+
+    cov = run(args.logs, args.seconds, args.windows, args.seed, progress)
+    if args.json:
+        print(json.dumps(cov.to_json()))
+    else:
+        for name, doc in cov.to_json()["params"].items():  # type: ignore[union-attr]
+            print(f"{name}: 95 % intervals cover the truth in {doc['coverage']:.0%} of "
+                  f"{cov.logs} logs; median |error| {doc['median_abs_rel_error']:.1%}, "
+                  f"median half-width {doc['median_rel_halfwidth']:.1%}")
+        for f in cov.failed:
+            print(f"refused: {f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
