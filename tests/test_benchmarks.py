@@ -66,3 +66,15 @@ def test_bench_env_runs_and_its_episodes_are_simulates_runs():
     result = json.loads(out.stdout.strip().splitlines()[-1])
     assert result["control_steps"] == 30
     assert result["env_over_simulate"] > 0
+
+
+def test_bench_fit_runs_and_reports_its_figures():
+    # a 4 s log, 6 windows: the script's path, not its timing (timings are not asserted)
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "bench_fit.py"), "--seconds", "4",
+         "--windows", "6", "--json"],
+        capture_output=True, text=True, timeout=300, check=True, cwd=ROOT,
+    )
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    assert {"wall_s", "cpu_s", "log_s_per_cpu_s", "evaluations"} <= set(result)
+    assert result["log_seconds"] == 4.0 and result["windows"] == 6
