@@ -74,6 +74,12 @@ estimate's and the encoders' errors drift over a fraction of a second)."""
 MAX_CONDITION = 1e3
 """A free set whose unit-norm Jacobian is worse conditioned than this is refused (two
 parameters whose effects differ by less than 1 part in 10^6 of their correlation)."""
+SPEED_BASELINE_ROWS = 4
+"""Wheel speeds of the reference from encoder count differences over ±4 rows (±40 ms):
+at 1000 counts per revolution the neighbours' difference has ~0.15 rad/s of quantization
+noise, and a window that starts from a wrong wheel speed biases the fitted inertia low
+(errors in the regressors); ±4 rows cut the noise fourfold (on the example's changed
+robot J_r -19 % became -9 %, on its nominal robot -7 % became +0.6 %)."""
 OUTLIER_RATIO = 20.0
 """A window whose cost at the nominal point exceeds this many times the median window's
 is left out (an unexplained push: on the example logs a 2-4 N push costs 26-40x)."""
@@ -384,7 +390,7 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
     steps = max(1, round(horizon_ms * 1000 / base.timing.control_dt_us))
     rows = prep.rows
     starts, _ = plant.window_starts(rows, base, steps, steps)
-    x_ref, kind = plant.reference_states(rows, base)
+    x_ref, kind = plant.reference_states(rows, base, SPEED_BASELINE_ROWS)
     if not len(starts):
         raise FitError(checks.no_window_problem(rows, base, x_ref, steps, prep.rebuilt))
     t_s = (rows["t_us"].astype(np.int64) - int(rows["t_us"][0])) * 1e-6

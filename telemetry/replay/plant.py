@@ -96,8 +96,8 @@ class PlantPrediction:
         return n * self.control_dt_us * 1e-6
 
 
-def reference_states(rows: np.ndarray, params: Params | None = None
-                     ) -> tuple[np.ndarray, str]:
+def reference_states(rows: np.ndarray, params: Params | None = None,
+                     speed_baseline_rows: int = 1) -> tuple[np.ndarray, str]:
     """The logged state to restart from and score against, and its kind.
 
     ``"true"``: the log's true state (a twin-made log). Otherwise, with the encoder
@@ -107,6 +107,11 @@ def reference_states(rows: np.ndarray, params: Params | None = None
     rates and angles from the onboard estimate (gyro minus estimated bias; Kalman angle).
     A replay may look ahead, so the non-causal difference is fair. Without encoder
     resolution: ``"est"``, the onboard estimate as logged.
+
+    ``speed_baseline_rows`` K: the wheel speeds are the count differences over ±K rows
+    (K = 1: neighbours). A count is 2π/cpr of angle, so the speed's quantization noise
+    falls as 1/K, at the price of averaging over ±K control periods (what a fit, whose
+    windows start from these speeds, prefers: :mod:`telemetry.fit`).
     """
     true = runlog.states(rows, "true")
     if len(true) and np.all(np.isfinite(true)):
@@ -122,6 +127,9 @@ def reference_states(rows: np.ndarray, params: Params | None = None
                            ("enc_wheel", enc.wheel_counts_per_rev, "wheel_speed")):
         c = rows[col].astype(np.int64).astype(float) * (2.0 * math.pi / cpr)
         v = np.gradient(c, ts)  # central inside, one-sided at the ends
+        k = speed_baseline_rows
+        if k > 1 and len(c) > 2 * k:
+            v[k:-k] = (c[2 * k:] - c[:-2 * k]) / (2 * k * ts)
         if name == "wheel_speed":
             v = v + est[:, idx["pitch_rate"]]
         x[:, idx[name]] = v
