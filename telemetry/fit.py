@@ -17,9 +17,12 @@ reference corrected by them before the twin starts from it and is scored on it.
 
 Uncertainty (:mod:`telemetry.fit_stats`): the variance of each estimate is the larger of
 the time-correlated sandwich over windows (Bartlett weight over :data:`HAC_BANDWIDTH_S`)
-and the spread between the log's first and second halves of windows, plus the
-contribution of the parameters *not* freed, known only to :data:`HELD_TOLERANCE` (a
-robot as built is not Table I). The 95 % interval is ± 1.96 standard errors.
+and a block jackknife over :data:`JACKKNIFE_BLOCKS` blocks of adjacent windows (each
+left out in turn, by one Gauss–Newton step), plus the contribution of the parameters
+*not* freed, known only to :data:`HELD_TOLERANCE_DOC`'s tolerance (a robot as built is
+not Table I). The 95 % interval is ± t standard errors, t the 97.5 % quantile of
+Student's t with (blocks − 1) degrees of freedom (2.571 for 6 blocks): the variance
+rests on a handful of independent blocks, not on thousands of samples.
 The classical ``s² (JᵀJ)⁻¹`` is kept as ``stderr_iid`` for comparison.
 
 Identifiability: before fitting, the Jacobian at the nominal point is checked; a free
@@ -83,6 +86,8 @@ robot J_r -19 % became -9 %, on its nominal robot -7 % became +0.6 %)."""
 OUTLIER_RATIO = 20.0
 """A window whose cost at the nominal point exceeds this many times the median window's
 is left out (an unexplained push: on the example logs a 2-4 N push costs 26-40x)."""
+JACKKNIFE_BLOCKS = 6
+"""Blocks of adjacent windows for the block jackknife (module docstring)."""
 STRONG_CORRELATION = 0.95
 POOR_REL_STDERR = 0.5
 Z95 = 1.959964
@@ -164,13 +169,16 @@ class Estimate:
     """From the time-correlated sandwich over windows alone."""
     stderr_held: float = math.nan
     """From the parameters not freed alone (:data:`HELD_TOLERANCE_DOC`)."""
-    window_sets: tuple[float, float] = (math.nan, math.nan)
-    """The estimate from the first and from the second half of the windows."""
+    window_sets: tuple[float, ...] = ()
+    """The estimate with each block of adjacent windows left out in turn (block
+    jackknife, time order)."""
+    quantile: float = Z95
+    """Multiple of the standard error that makes the 95 % interval."""
 
     @property
     def ci95(self) -> tuple[float, float]:
         """95 % interval [low, high] (module docstring)."""
-        return (self.value - Z95 * self.stderr, self.value + Z95 * self.stderr)
+        return (self.value - self.quantile * self.stderr, self.value + self.quantile * self.stderr)
 
     def to_json(self) -> dict[str, Any]:
         return {"value": self.value, "stderr": self.stderr, "ci95": list(self.ci95),
@@ -365,6 +373,7 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
     """
     # Heavy imports here, so that ``telemetry --help`` and ``ports`` start fast.
     from scipy.optimize import least_squares
+    from scipy.stats import t as student_t
 
     from telemetry.replay import checks, events, plant
     from telemetry.replay.api import ReplayError, prepare
@@ -468,11 +477,13 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
     sd_held = np.array([tolerance[n] / math.sqrt(3.0) for n in held])  # uniform ± a
     cov_w = fit_stats.hac_covariance(jac, r, times, HAC_BANDWIDTH_S)
     cov_h = fit_stats.consider_covariance(jac, jac_held, sd_held)
-    half = np.arange(n_w) < n_w // 2
-    sets = np.stack([theta + fit_stats.subset_estimate(jac, r, n_w, half),
-                     theta + fit_stats.subset_estimate(jac, r, n_w, ~half)])
-    var_split = ((sets[0] - sets[1]) / 2.0) ** 2
-    var = np.maximum(np.diag(cov_w), var_split) + np.diag(cov_h)
+    blocks = min(JACKKNIFE_BLOCKS, n_w)
+    block_of = np.arange(n_w) * blocks // n_w  # adjacent windows, time order
+    sets = np.stack([theta + fit_stats.subset_estimate(jac, r, n_w, block_of != b)
+                     for b in range(blocks)])
+    var_jk = (blocks - 1) / blocks * np.sum((sets - sets.mean(axis=0)) ** 2, axis=0)
+    var = np.maximum(np.diag(cov_w), var_jk) + np.diag(cov_h)
+    quantile = float(student_t.ppf(0.975, blocks - 1))
     dof = max(1, len(r) - len(free))
     cov_iid = np.linalg.pinv(jac.T @ jac) * float(r @ r) / dof
     se = np.sqrt(np.clip(var, 0, None)) * scale_p
@@ -482,7 +493,7 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
     values = theta * scale_p
     estimates = [Estimate(n, float(values[i]), float(se[i]), float(nominal[i]),
                           float(se_iid[i]), unit_of.get(n, ""), float(se_w[i]), float(se_h[i]),
-                          (float(sets[0, i] * scale_p[i]), float(sets[1, i] * scale_p[i])))
+                          tuple(float(v) for v in sets[:, i] * scale_p[i]), quantile)
                  for i, n in enumerate(free)]
     cov = cov_w + cov_h
     sd = np.sqrt(np.clip(np.diag(cov), 0, None))

@@ -59,7 +59,13 @@ def test_fit_cli_json_and_toml(perturbed_rows, tmp_path, capsys):
     assert est["nominal"] == 0.013472
     low, high = est["ci95"]
     assert low < est["value"] < high
-    assert high - est["value"] == pytest.approx(1.959964 * est["stderr"])
+    # one jackknife block per window up to 6 (telemetry.fit.JACKKNIFE_BLOCKS): the
+    # half-width is Student t's 97.5 % quantile with blocks - 1 degrees of freedom
+    from scipy.stats import t as student_t
+
+    blocks = min(6, doc["windows"])
+    assert high - est["value"] == pytest.approx(
+        student_t.ppf(0.975, blocks - 1) * est["stderr"], rel=1e-9)
     assert doc["identifiability"]["names"] == ["robot.rw_inertia"]
     assert doc["identifiability"]["correlation"] == [[pytest.approx(1.0)]]
     tomllib.loads(out.read_text())
