@@ -333,7 +333,7 @@ def _fit_warnings(free: Sequence[str], theta: np.ndarray, lo: np.ndarray, hi: np
 
 def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFAULT_FREE, *,
         windows: int = 40, horizon_ms: int = 100, max_nfev: int = 30,
-        held_tolerance: dict[str, float] | None = None,
+        reference: str = "auto", held_tolerance: dict[str, float] | None = None,
         on_evaluation: Callable[[int], None] | None = None) -> FitResult:
     """Fit ``free`` parameters to ``log`` (module docstring).
 
@@ -353,6 +353,12 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
     max_nfev
         Most residual evaluations of the optimizer (each finite-difference Jacobian
         takes one more per free parameter).
+    reference
+        The state the windows start from and are scored on
+        (:func:`telemetry.replay.reference.replay_reference`): ``"auto"`` the log's true
+        state, else the RTS-smoothed state when the log has raw readings, else the
+        measured one (encoder differences over ±:data:`SPEED_BASELINE_ROWS` rows);
+        ``"true"``, ``"smoothed"``, ``"measured"``, ``"est"`` force one.
     held_tolerance
         Relative half-width of the uniform uncertainty of each parameter not freed
         (default :data:`HELD_TOLERANCE_DOC`'s); ``{}``: the held ones are exact.
@@ -377,6 +383,7 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
 
     from telemetry.replay import checks, events, plant
     from telemetry.replay.api import ReplayError, prepare
+    from telemetry.replay.reference import ReferenceUnavailable, replay_reference
     from twin.simulation import Simulation
 
     try:
@@ -398,8 +405,14 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
     hi = np.where(is_offset, OFFSET_BOUND, BOUNDS[1])
     steps = max(1, round(horizon_ms * 1000 / base.timing.control_dt_us))
     rows = prep.rows
-    starts, _ = plant.window_starts(rows, base, steps, steps)
-    x_ref, kind = plant.reference_states(rows, base, SPEED_BASELINE_ROWS)
+    try:
+        chosen = replay_reference(rows, base, reference, prep.rebuilt.calibration)
+    except ReferenceUnavailable as exc:
+        raise FitError(str(exc)) from None
+    x_ref, kind = chosen.states, chosen.kind
+    if kind == "measured":  # the fit's own wheel speeds (SPEED_BASELINE_ROWS)
+        x_ref, kind = plant.reference_states(rows, base, SPEED_BASELINE_ROWS)
+    starts, _ = plant.window_starts(rows, base, steps, steps, (x_ref, kind))
     if not len(starts):
         raise FitError(checks.no_window_problem(rows, base, x_ref, steps, prep.rebuilt))
     t_s = (rows["t_us"].astype(np.int64) - int(rows["t_us"][0])) * 1e-6
@@ -502,7 +515,7 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
     ident = fit_stats.identifiability(jac)
     span = float(t_s[min(len(rows) - 1, starts[-1] + steps)] - t_s[starts[0]])
     notes = [*prep.notes, *(f"WARNING {w}" for w in prep.warnings),
-             f"{n_w} windows of {horizon_ms} ms over {span:.1f} s, scored on the logged "
+             f"{n_w} windows of {horizon_ms} ms over {span:.1f} s, scored on the "
              f"{kind} state" + (f"; {n_out} windows spanning a push or the fall left out"
                                 if n_out else "")
              + (f"; {n_outliers} windows the nominal twin misses by over {OUTLIER_RATIO:g}x "

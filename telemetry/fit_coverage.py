@@ -1,7 +1,7 @@
 """How often ``telemetry fit``'s 95 % intervals cover the truth, on simulated field logs.
 
 ``python -m telemetry.fit_coverage [--logs N] [--seconds S] [--windows W] [--seed K]
-[--json]`` fits ``N`` firmware-style logs (:mod:`telemetry.replay.firmware_example`:
+[--reference R] [--json]`` fits ``N`` firmware-style logs (:mod:`telemetry.replay.firmware_example`:
 the sensed closed loop printed as a firmware prints it, decoded through its column map,
 with a push near 8 s) of robots whose parameters are known:
 
@@ -81,7 +81,8 @@ def robot_of(index: int, seed: int) -> dict[str, float]:
 
 
 def run(logs: int, seconds: float, windows: int, seed: int,
-        on_log: Callable[[int, dict[str, object]], None] | None = None) -> Coverage:
+        on_log: Callable[[int, dict[str, object]], None] | None = None,
+        reference: str = "auto") -> Coverage:
     """Fit ``logs`` simulated logs (module docstring) and count the covered intervals."""
     from telemetry.fit import DEFAULT_FREE, FitError, fit
     from telemetry.replay.firmware_example import field_log, logged_params
@@ -94,7 +95,8 @@ def run(logs: int, seconds: float, windows: int, seed: int,
         log, _ = field_log("nominal", seconds, seed * 10_000 + i, robot=robot)
         cov.logs += 1
         try:
-            result = fit(log, logged_params(), DEFAULT_FREE, windows=windows)
+            result = fit(log, logged_params(), DEFAULT_FREE, windows=windows,
+                         reference=reference)
         except FitError as exc:
             cov.failed.append(f"log {i}: {exc}")
             continue
@@ -120,6 +122,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=12.0)
     ap.add_argument("--windows", type=int, default=40)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--reference", default="auto",
+                    help="the fit's reference state (telemetry fit --reference)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
 
@@ -129,7 +133,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                           for n, r in row.items())
         print(f"log {i + 1}/{args.logs}: {cells}", file=sys.stderr)
 
-    cov = run(args.logs, args.seconds, args.windows, args.seed, progress)
+    cov = run(args.logs, args.seconds, args.windows, args.seed, progress, args.reference)
     if args.json:
         print(json.dumps(cov.to_json()))
     else:

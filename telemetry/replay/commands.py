@@ -121,7 +121,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
                           enabled=not args.no_progress) as bar, warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # non-finite values are reported
             result = fit(log, args.free, params, windows=args.windows,
-                         horizon_ms=args.horizon_ms,
+                         horizon_ms=args.horizon_ms, reference=args.reference,
                          on_evaluation=None if bar.disable else lambda n: bar.update(1))
     except FitError as exc:
         raise CliError(str(exc)) from None
@@ -190,6 +190,8 @@ def add_commands(sub: Any) -> None:
     ft.add_argument("--out", default="runs/fit/params.toml", help="fitted parameter TOML")
     ft.add_argument("--windows", type=int, default=40, help="plant-replay windows")
     ft.add_argument("--horizon-ms", type=int, default=100, help="window length [ms]")
+    ft.add_argument("--reference", choices=REFERENCES, default="auto",
+                    help="state the windows start from and are scored on (as replay's)")
     ft.add_argument("--json", action="store_true")
     ft.add_argument("--no-progress", action="store_true",
                     help="no progress bar on stderr (there is none unless it is a terminal)")
