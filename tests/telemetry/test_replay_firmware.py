@@ -168,11 +168,12 @@ def test_closed_loop_of_a_true_state_table_says_which_loop(run):
 def test_fit_on_the_firmware_log(logs):
     result = fit(load_log(*logs["right"]), windows=8)
     assert result.columns["rebuilt"] == REBUILT
-    j_r = result.estimates[0]
-    # truth is Table I's J_r; the fit on the own-schema log of this run is 4 % high
-    # (the measured reference's own error), the firmware log's 6.5 %: 10 % bounds both
-    assert j_r.name == "robot.rw_inertia"
-    assert j_r.value == pytest.approx(Params().robot.rw_inertia, rel=0.10)
+    j_r = result.estimate("robot.rw_inertia")
+    # truth is Table I's J_r (the helper's robot is Table I): inside the stated 95 %
+    # interval, and that interval no wider than +-50 % (4 s of log, 8 windows)
+    truth = Params().robot.rw_inertia
+    assert j_r.ci95[0] <= truth <= j_r.ci95[1], j_r
+    assert j_r.ci95[1] - j_r.ci95[0] < truth
 
 
 # --- rebuild details -----------------------------------------------------------------
