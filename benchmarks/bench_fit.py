@@ -22,7 +22,7 @@ from telemetry.replay.firmware_example import field_log, logged_params
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=20.0)
-    ap.add_argument("--windows", type=int, default=40)
+    ap.add_argument("--windows", type=int, default=90)
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     log, _ = field_log("changed", args.seconds, 3)

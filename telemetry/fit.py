@@ -78,14 +78,14 @@ MAX_CONDITION = 1e3
 """A free set whose unit-norm Jacobian is worse conditioned than this is refused (two
 parameters whose effects differ by less than 1 part in 10^6 of their correlation)."""
 SPEED_BASELINE_ROWS = 4
-"""Wheel speeds of the reference from encoder count differences over ±4 rows (±40 ms):
-at 1000 counts per revolution the neighbours' difference has ~0.15 rad/s of quantization
-noise, and a window that starts from a wrong wheel speed biases the fitted inertia low
-(errors in the regressors); ±4 rows cut the noise fourfold (on the example's changed
-robot J_r -19 % became -9 %, on its nominal robot -7 % became +0.6 %)."""
+"""With the measured reference (``reference="measured"``), the wheel speeds come from
+encoder count differences over ±4 rows (±40 ms): at 1000 counts per revolution the
+neighbours' difference has ~0.15 rad/s of quantization noise, and windows that start
+from wrong wheel speeds bias the fitted inertia low (errors in the regressors); ±4 rows
+cut that noise fourfold. The smoothed reference needs no such help."""
 OUTLIER_RATIO = 20.0
 """A window whose cost at the nominal point exceeds this many times the median window's
-is left out (an unexplained push: on the example logs a 2-4 N push costs 26-40x)."""
+is left out (an unexplained push, or a stretch the reference gets wrong)."""
 JACKKNIFE_BLOCKS = 6
 """Blocks of adjacent windows for the block jackknife (module docstring)."""
 STRONG_CORRELATION = 0.95
@@ -332,7 +332,7 @@ def _fit_warnings(free: Sequence[str], theta: np.ndarray, lo: np.ndarray, hi: np
 
 
 def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFAULT_FREE, *,
-        windows: int = 40, horizon_ms: int = 100, max_nfev: int = 30,
+        windows: int = 90, horizon_ms: int = 100, max_nfev: int = 30,
         reference: str = "auto", held_tolerance: dict[str, float] | None = None,
         on_evaluation: Callable[[int], None] | None = None) -> FitResult:
     """Fit ``free`` parameters to ``log`` (module docstring).

@@ -120,7 +120,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                  description=__doc__.splitlines()[0])
     ap.add_argument("--logs", type=int, default=20)
     ap.add_argument("--seconds", type=float, default=12.0)
-    ap.add_argument("--windows", type=int, default=40)
+    ap.add_argument("--windows", type=int, default=90)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--reference", default="auto",
                     help="the fit's reference state (telemetry fit --reference)")

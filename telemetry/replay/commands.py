@@ -188,7 +188,7 @@ def add_commands(sub: Any) -> None:
     ft.add_argument("--columns", help="TOML column map for a printf-CSV log")
     ft.add_argument("--params", help="nominal parameter TOML (default: Table I)")
     ft.add_argument("--out", default="runs/fit/params.toml", help="fitted parameter TOML")
-    ft.add_argument("--windows", type=int, default=40, help="plant-replay windows")
+    ft.add_argument("--windows", type=int, default=90, help="plant-replay windows")
     ft.add_argument("--horizon-ms", type=int, default=100, help="window length [ms]")
     ft.add_argument("--reference", choices=REFERENCES, default="auto",
                     help="state the windows start from and are scored on (as replay's)")
