@@ -1,8 +1,10 @@
 """Fit the twin's physical parameters to a log by least squares over plant-replay windows.
 
 The residuals are the plant replay's k-step prediction errors (:mod:`telemetry.replay.plant`)
-at every step of every window, each channel divided by the spread of its logged values
-(so a rad/s channel and a rad channel weigh alike), stacked; scipy's
+from the replay's reference state (:func:`telemetry.replay.reference.replay_reference`:
+on a field log, the RTS-smoothed state) at every step of every window, each channel
+divided by the spread of its logged values (so a rad/s channel and a rad channel weigh
+alike), stacked; scipy's
 ``least_squares`` (trust-region reflective, finite-difference Jacobian) moves the free
 parameters, each scaled by its nominal value, within [0.2, 5] times nominal. Windows
 that span a detected disturbance (a push the replay cannot know) or the fall
