@@ -77,4 +77,5 @@ def test_bench_fit_runs_and_reports_its_figures():
     )
     result = json.loads(out.stdout.strip().splitlines()[-1])
     assert {"wall_s", "cpu_s", "log_s_per_cpu_s", "evaluations"} <= set(result)
-    assert result["log_seconds"] == 4.0 and result["windows"] == 6
+    # at most the 6 asked for (the fit leaves out windows a push spoils)
+    assert result["log_seconds"] == 4.0 and 3 <= result["windows"] <= 6
