@@ -17,6 +17,12 @@ segment, header or mean) and the onboard estimate's level offset; freed (``--fre
 offsets.gyro_x offsets.roll ...``) they are fitted with the physical parameters, the
 reference corrected by them before the twin starts from it and is scored on it.
 
+The smoothed reference (:mod:`telemetry.replay.reference`) is built on the twin's own
+model, so it may lean towards the parameters it was smoothed with; ``resmooth=True``
+smooths the log again with the first fit's parameters and fits once more from there. It
+is off by default: on the shipped journal (``examples/logs/perturbed-rw-inertia.journal``)
+it moved J_r from +3.4 % to -13 % of the truth with an interval that misses it.
+
 Uncertainty (:mod:`telemetry.fit_stats`): the variance of each estimate is the larger of
 the time-correlated sandwich over windows (Bartlett weight over :data:`HAC_BANDWIDTH_S`)
 and a block jackknife over :data:`JACKKNIFE_BLOCKS` blocks of adjacent windows (each
@@ -335,7 +341,8 @@ def _fit_warnings(free: Sequence[str], theta: np.ndarray, lo: np.ndarray, hi: np
 
 def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFAULT_FREE, *,
         windows: int = 90, horizon_ms: int = 100, max_nfev: int = 30,
-        reference: str = "auto", held_tolerance: dict[str, float] | None = None,
+        reference: str = "auto", resmooth: bool = False,
+        held_tolerance: dict[str, float] | None = None,
         on_evaluation: Callable[[int], None] | None = None) -> FitResult:
     """Fit ``free`` parameters to ``log`` (module docstring).
 
@@ -361,6 +368,9 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
         state, else the RTS-smoothed state when the log has raw readings, else the
         measured one (encoder differences over ±:data:`SPEED_BASELINE_ROWS` rows);
         ``"true"``, ``"smoothed"``, ``"measured"``, ``"est"`` force one.
+    resmooth
+        With the smoothed reference, smooth the log again with the first fit's
+        parameters and fit once more (module docstring).
     held_tolerance
         Relative half-width of the uniform uncertainty of each parameter not freed
         (default :data:`HELD_TOLERANCE_DOC`'s); ``{}``: the held ones are exact.
@@ -432,6 +442,7 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
     scale[~(scale > 0)] = 1.0
     sims: dict[tuple[Any, ...], Simulation] = {}
     evaluations = 0
+    resmoothed = False
 
     def residuals_of(p: Params, values: np.ndarray) -> np.ndarray:
         nonlocal evaluations
@@ -474,6 +485,17 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
         _refuse_unidentifiable(free, jac0)
         res = least_squares(residuals, theta0, bounds=(lo, hi), x_scale=1.0,
                             diff_step=1e-3, max_nfev=max_nfev, method="trf")
+        if kind == "smoothed" and resmooth:
+            # the smoother's model is the twin's: smooth again with the fitted robot, so
+            # the reference does not pull the estimates back towards the nominal one
+            x_again = replay_reference(rows, params_at(res.x), reference,
+                                       prep.rebuilt.calibration).states
+            if np.array_equal(np.isfinite(x_again), np.isfinite(x_ref)):
+                x_ref = x_again
+                r0 = residuals(theta0)
+                res = least_squares(residuals, res.x, bounds=(lo, hi), x_scale=1.0,
+                                    diff_step=1e-3, max_nfev=max_nfev, method="trf")
+                resmoothed = True
         theta, jac, r = res.x, res.jac, res.fun
         tolerance = _held_tolerance() if held_tolerance is None else held_tolerance
         held = [n for n in tolerance if n not in free
@@ -526,6 +548,8 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
         if source in free and composite not in free:
             notes.append(f"{composite} follows {source} by {share:g} of its change "
                          "(twin.params.COUPLINGS)")
+    if resmoothed:
+        notes.append("reference smoothed again with the fitted parameters, and refitted")
     if held:
         notes.append(f"uncertainty includes {len(held)} held parameters' build tolerance")
     warnings = [*prep.warnings, *_fit_warnings(free, theta, lo, hi, estimates, corr)]
