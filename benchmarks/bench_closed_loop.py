@@ -38,9 +38,11 @@ on the same run's work so that differences are the layer's own:
 the chain, ``layer_queries`` is the torque replay plus only the PyBullet queries the
 GY-86 loop makes (12 per control step, nothing computed): the floor of any loop that
 keeps the exact motor law and the accelerometer model. Quote ratios: the machines are
-shared and noisy. ``--cpu-clock`` times by the process's CPU time instead of the wall
+shared and noisy. ``--cpu-clock`` times by the main thread's CPU time instead of the wall
 clock: on a machine busy with other work the wall clock also counts their turns on the
-cores; PyBullet and the twin run on one thread, so the CPU time is the work done.
+cores; PyBullet and the twin run on that one thread, so its CPU time is the work done (the
+process's CPU time would also count OpenBLAS's worker threads spinning after a first
+run's LQR design, 30–60 ms of busy-waiting on another core).
 Before/after figures of a change: ``benchmarks/compare_trees.py``.
 """
 
@@ -65,7 +67,7 @@ from twin.simulation import Simulation, SimulationPool
 from twin.urdf import REACTION_WHEEL_JOINT, WHEEL_JOINT
 
 clock = time.perf_counter
-"""The timer: the wall clock, or the process's CPU time with ``--cpu-clock``."""
+"""The timer: the wall clock, or the main thread's CPU time with ``--cpu-clock``."""
 
 
 class RecordedRun:
@@ -209,11 +211,11 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--cpu-clock", action="store_true",
-                        help="time by the process's CPU time (see the module docstring)")
+                        help="time by the main thread's CPU time (see the module docstring)")
     args = parser.parse_args()
     if args.cpu_clock:
         global clock
-        clock = time.process_time
+        clock = time.thread_time
     params, seconds = Params(), args.seconds
     run = RecordedRun(params, seconds)
     pool = SimulationPool()

@@ -14,11 +14,15 @@ are rates (``*_rt_factor``, ``*_x_realtime*``), the lowest otherwise (times); ra
 percentages the script derives within one run (``*_over_*``, ``*_pct_*``) are left
 out. Prints one JSON object: ``{"old": {...}, "new": {...}, "new_over_old": {...}}``.
 
-``--cpu-clock`` times by the benchmark process's CPU time instead of the wall clock
-(``time.perf_counter`` replaced by ``time.process_time`` before the script runs, in both
-trees alike): on a machine shared with other busy processes the wall clock also counts
-their turns on the cores, which swamps differences of a few percent. PyBullet and the
-twin run on one thread, so their CPU time is the work done.
+``--cpu-clock`` times by the CPU time of the benchmark's main thread instead of the wall
+clock (``time.perf_counter`` replaced by ``time.thread_time`` before the script runs, in
+both trees alike): on a machine shared with other busy processes the wall clock also
+counts their turns on the cores, which swamps differences of a few percent. PyBullet and
+the twin run on that one thread, so its CPU time is the work done. The process's CPU
+time would also count OpenBLAS's worker threads, which spin for a while after SciPy's
+Riccati solve (the LQR design of a first run): 30–60 ms per design on a shared 2-core
+machine, as much as the rest of a first run's difference between two trees, and as
+noisy as the machine's load.
 """
 
 from __future__ import annotations
@@ -37,9 +41,9 @@ DERIVED_MARKERS = ("_over_", "_pct_")
 not kept, their best over rounds means nothing; compute them from the kept figures."""
 
 
-CPU_CLOCK = ("import runpy, sys, time; time.perf_counter = time.process_time; "
+CPU_CLOCK = ("import runpy, sys, time; time.perf_counter = time.thread_time; "
              "sys.argv = sys.argv[1:]; runpy.run_path(sys.argv[0], run_name='__main__')")
-"""Runs a script with ``time.perf_counter`` replaced by the process's CPU time."""
+"""Runs a script with ``time.perf_counter`` replaced by its main thread's CPU time."""
 
 
 def run_once(tree: Path, script: str, args: list[str], cpu_clock: bool) -> dict[str, float]:
@@ -63,7 +67,7 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--script", default="benchmarks/bench_closed_loop.py")
     ap.add_argument("--cpu-clock", action="store_true",
-                    help="time by the process's CPU time, not the wall clock")
+                    help="time by the main thread's CPU time, not the wall clock")
     argv = sys.argv[1:]
     split = argv.index("--") if "--" in argv else len(argv)
     ns = ap.parse_args(argv[:split])
