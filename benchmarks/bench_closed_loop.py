@@ -41,8 +41,8 @@ keeps the exact motor law and the accelerometer model. Quote ratios: the machine
 shared and noisy. ``--cpu-clock`` times by the main thread's CPU time instead of the wall
 clock: on a machine busy with other work the wall clock also counts their turns on the
 cores; PyBullet and the twin run on that one thread, so its CPU time is the work done (the
-process's CPU time would also count OpenBLAS's worker threads spinning after a first
-run's LQR design, 30–60 ms of busy-waiting on another core).
+process's CPU time would also count OpenBLAS's worker threads busy-waiting on another
+core after a first run's LQR design).
 Before/after figures of a change: ``benchmarks/compare_trees.py``.
 """
 

@@ -20,9 +20,8 @@ both trees alike): on a machine shared with other busy processes the wall clock 
 counts their turns on the cores, which swamps differences of a few percent. PyBullet and
 the twin run on that one thread, so its CPU time is the work done. The process's CPU
 time would also count OpenBLAS's worker threads, which spin for a while after SciPy's
-Riccati solve (the LQR design of a first run): 30–60 ms per design on a shared 2-core
-machine, as much as the rest of a first run's difference between two trees, and as
-noisy as the machine's load.
+Riccati solve (the LQR design of a first run), as much CPU time as the machine's load
+leaves them: in both trees alike, but enough to swamp a first run's difference.
 """
 
 from __future__ import annotations
