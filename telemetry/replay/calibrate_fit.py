@@ -28,8 +28,14 @@ import math
 import sys
 from collections.abc import Callable, Sequence
 
-from telemetry.replay.calibrate import (CANDIDATES, Gate, choose_gates, rates,
-                                        replay_metrics, separation)
+from telemetry.replay.calibrate import (
+    CANDIDATES,
+    Gate,
+    choose_gates,
+    rates,
+    replay_metrics,
+    separation,
+)
 
 FREE: tuple[str, ...] = ("robot.rw_inertia", "motor_wheel.viscous_friction")
 """The parameters fitted: the two the changed robots change."""
