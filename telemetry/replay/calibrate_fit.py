@@ -13,7 +13,8 @@ worst nominal calibration value plus :data:`~telemetry.replay.calibrate.MARGIN` 
 nominal range, exactly as :func:`telemetry.replay.calibrate.choose_gates` places the
 plant gates. A fit the log refuses counts as failing (NaN never passes).
 
-Three gate sets are chosen on the calibration set and scored on the held-out set: the
+Gate sets are chosen on the calibration set and scored on the held-out set: the
+robots' true values (``truth.<name>``, what a perfect fit would give: the ceiling), the
 fit metrics alone, the plant-replay metrics alone (the existing procedure, so all three
 share the same logs) and both together (greedy, at most
 :data:`~telemetry.replay.calibrate.MAX_GATES`). ``--no-plant`` skips the plant replay.
@@ -41,6 +42,9 @@ FREE: tuple[str, ...] = ("robot.rw_inertia", "motor_wheel.viscous_friction")
 """The parameters fitted: the two the changed robots change."""
 FIT_CANDIDATES: tuple[str, ...] = tuple(f"fit.{n}" for n in FREE)
 """Fit metrics a gate may use: the fitted value over its nominal one."""
+TRUTH_CANDIDATES: tuple[str, ...] = tuple(f"truth.{n}" for n in FREE)
+"""The simulated robot's true values over nominal: the gate a perfect fit would make
+(the ceiling of any gate on these parameters)."""
 WINDOWS = 30
 """Fit windows per log (``telemetry fit``'s default is 90; 30 keeps a log near 2 s)."""
 
@@ -48,16 +52,19 @@ WINDOWS = 30
 def fit_metrics(kind: str, run: int, seconds: float, windows: int = WINDOWS
                 ) -> dict[str, float]:
     """``fit.<name>``: fitted value / nominal of each of :data:`FREE` on one simulated
-    firmware log (NaN when the fit refuses the log)."""
+    firmware log (NaN when the fit refuses the log); ``truth.<name>``: the robot's own
+    value / nominal."""
     from telemetry.fit import FitError, fit
     from telemetry.replay.firmware_example import field_log, logged_params
 
-    log, _ = field_log(kind, seconds, run)
+    log, fw_run = field_log(kind, seconds, run)
+    nominal = logged_params().flat()
+    out = {f"truth.{n}": fw_run.robot.get(n, nominal[n]) / nominal[n] for n in FREE}
     try:
         result = fit(log, logged_params(), FREE, windows=windows)
     except FitError:
-        return {name: math.nan for name in FIT_CANDIDATES}
-    return {f"fit.{e.name}": e.value / e.nominal for e in result.estimates}
+        return out | {name: math.nan for name in FIT_CANDIDATES}
+    return out | {f"fit.{e.name}": e.value / e.nominal for e in result.estimates}
 
 
 def population(kind: str, runs: Sequence[int], seconds: float, windows: int, plant: bool,
@@ -87,7 +94,7 @@ def calibrate(n: int, seconds: float, windows: int = WINDOWS, plant: bool = True
     chg_c = population("changed", cal, seconds, windows, plant, progress)
     nom_h = population("nominal", held, seconds, windows, plant, progress)
     chg_h = population("changed", held, seconds, windows, plant, progress)
-    sets = {"fit": FIT_CANDIDATES}
+    sets = {"truth": TRUTH_CANDIDATES, "fit": FIT_CANDIDATES}
     if plant:
         sets |= {"plant": CANDIDATES, "combined": FIT_CANDIDATES + CANDIDATES}
     out: dict[str, object] = {"n": n, "seconds": seconds, "windows": windows}
@@ -123,7 +130,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.json:
         print(json.dumps(out))
         return 0
-    for label in ("fit", "plant", "combined"):
+    for label in ("truth", "fit", "plant", "combined"):
         if label not in out:
             continue
         r = out[label]

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from telemetry.replay import calibrate, calibrate_fit
+from telemetry.replay import calibrate, calibrate_fit, firmware_example
 
 
 def test_small_population_keeps_its_promises_for_each_gate_set() -> None:
@@ -18,7 +18,17 @@ def test_small_population_keeps_its_promises_for_each_gate_set() -> None:
         for m in (*pops["calibration"][kind], *pops["held_out"][kind]):
             # each log carries both fit ratios (NaN only when the fit refused the log)
             assert set(calibrate_fit.FIT_CANDIDATES) <= set(m)
-    allowed = {"fit": set(calibrate_fit.FIT_CANDIDATES), "plant": set(calibrate.CANDIDATES),
+    # the changed robot's true ratios: its build spread times its change
+    # (firmware_example.BUILD_SPREAD and CHANGE), exactly
+    spread, change = firmware_example.BUILD_SPREAD, firmware_example.CHANGE
+    for m in (pops["calibration"]["changed"][0], pops["held_out"]["changed"][0]):
+        for name, key in (("robot.rw_inertia", "reaction_wheel"),
+                          ("motor_wheel.viscous_friction", "wheel_friction")):
+            low, high = change[key]
+            ratio = m[f"truth.{name}"]
+            assert (1 - spread[name]) * (1 + low) <= ratio <= (1 + spread[name]) * (1 + high)
+    allowed = {"truth": set(calibrate_fit.TRUTH_CANDIDATES),
+               "fit": set(calibrate_fit.FIT_CANDIDATES), "plant": set(calibrate.CANDIDATES),
                "combined": set(calibrate_fit.FIT_CANDIDATES) | set(calibrate.CANDIDATES)}
     for label, names in allowed.items():
         r = out[label]
