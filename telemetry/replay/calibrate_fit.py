@@ -86,6 +86,21 @@ def _gates_json(gates: Sequence[Gate]) -> list[dict[str, object]]:
              "calibration_detection": g.detection} for g in gates]
 
 
+def fit_errors(logs: Sequence[dict[str, float]]) -> dict[str, dict[str, float]]:
+    """Per parameter of :data:`FREE`, over ``logs``: the median and 90th percentile of
+    ``|fitted / true - 1|`` (refused fits left out)."""
+    import numpy as np
+
+    out = {}
+    for name in FREE:
+        err = np.array([abs(m[f"fit.{name}"] / m[f"truth.{name}"] - 1.0) for m in logs])
+        err = err[np.isfinite(err)]
+        out[name] = {"median_abs_rel_error": float(np.median(err)) if err.size else math.nan,
+                     "p90_abs_rel_error": float(np.quantile(err, 0.9)) if err.size
+                     else math.nan}
+    return out
+
+
 def calibrate(n: int, seconds: float, windows: int = WINDOWS, plant: bool = True,
               progress: Callable[[str], None] | None = None) -> dict[str, object]:
     """The whole procedure (module docstring); JSON-ready."""
@@ -105,6 +120,7 @@ def calibrate(n: int, seconds: float, windows: int = WINDOWS, plant: bool = True
                       "held_out": rates(gates, nom_h, chg_h)}
     out["separation"] = separation([*nom_c, *nom_h], [*chg_c, *chg_h],
                                    FIT_CANDIDATES + (CANDIDATES if plant else ()))
+    out["fit_error"] = fit_errors([*nom_c, *chg_c, *nom_h, *chg_h])
     out["populations"] = {"calibration": {"nominal": nom_c, "changed": chg_c},
                           "held_out": {"nominal": nom_h, "changed": chg_h}}
     return out
@@ -143,6 +159,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"  {key}: false alarms {100 * s['false_alarm']:.0f} % of "
                   f"{s['nominal_logs']}, detection {100 * s['detection']:.0f} % of "
                   f"{s['changed_logs']}")
+    for name, e in out["fit_error"].items():  # type: ignore[union-attr]
+        print(f"fitted {name} off the truth: median {100 * e['median_abs_rel_error']:.1f} %, "
+              f"90th percentile {100 * e['p90_abs_rel_error']:.1f} %")
     print("separation over both sets (0.5 chance, 1 perfect), best first:")
     for d in out["separation"][:6]:  # type: ignore[index]
         print(f"  {d['name']}: {d['separation']:.2f} (median nominal "
