@@ -30,6 +30,7 @@ import math
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -219,26 +220,37 @@ def current_gates(reference: str = "auto") -> list[Gate]:
     return out
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m telemetry.replay.calibrate",
-                                 description=__doc__.splitlines()[0])
+def population_parser(prog: str, description: str) -> argparse.ArgumentParser:
+    """The options every population script shares: ``-n``, ``--seconds``, ``--json``,
+    ``--dump``."""
+    ap = argparse.ArgumentParser(prog=prog, description=description)
     ap.add_argument("-n", type=int, default=20, help="logs per kind and set")
     ap.add_argument("--seconds", type=float, default=12.0)
-    ap.add_argument("--reference", choices=("auto", "measured"), default="auto",
-                    help="plant replay's reference state (auto: the smoothed state)")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--dump", metavar="FILE", help="also write every log's metric values "
                     "(JSON: set -> kind -> list of {name: value})")
-    args = ap.parse_args(argv)
-    out = calibrate(args.n, args.seconds,
-                    lambda s: print(f"calibrate: {s}", file=sys.stderr, flush=True),
-                    args.reference)
-    if args.dump:
-        from pathlib import Path
+    return ap
 
-        Path(args.dump).write_text(json.dumps(out.pop("populations")), encoding="utf-8")
-    else:
-        out.pop("populations")
+
+def stderr_progress(label: str) -> Callable[[str], None]:
+    """A progress callback printing ``label: message`` lines on stderr."""
+    return lambda s: print(f"{label}: {s}", file=sys.stderr, flush=True)
+
+
+def take_populations(out: dict[str, object], dump: str | None) -> None:
+    """Remove the per-log values from ``out``; write them to ``dump`` when given."""
+    pops = out.pop("populations")
+    if dump:
+        Path(dump).write_text(json.dumps(pops), encoding="utf-8")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = population_parser("python -m telemetry.replay.calibrate", __doc__.splitlines()[0])
+    ap.add_argument("--reference", choices=("auto", "measured"), default="auto",
+                    help="plant replay's reference state (auto: the smoothed state)")
+    args = ap.parse_args(argv)
+    out = calibrate(args.n, args.seconds, stderr_progress("calibrate"), args.reference)
+    take_populations(out, args.dump)
     if args.json:
         print(json.dumps(out))
     else:

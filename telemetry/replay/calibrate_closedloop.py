@@ -24,13 +24,20 @@ held-out set gives the false-alarm and detection rates docs/replay.md quotes.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
 from collections.abc import Callable, Sequence
 
-from telemetry.replay.calibrate import MARGIN, Gate, rates, separation
+from telemetry.replay.calibrate import (
+    MARGIN,
+    Gate,
+    population_parser,
+    rates,
+    separation,
+    stderr_progress,
+    take_populations,
+)
 from telemetry.replay.metrics import Thresholds
 
 STATISTICS: tuple[str, ...] = (
@@ -114,21 +121,11 @@ def profile(threshold: float) -> dict[str, float | bool]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m telemetry.replay.calibrate_closedloop",
-                                 description=__doc__.splitlines()[0])
-    ap.add_argument("-n", type=int, default=20, help="logs per kind and set")
-    ap.add_argument("--seconds", type=float, default=12.0)
-    ap.add_argument("--json", action="store_true")
-    ap.add_argument("--dump", metavar="FILE", help="also write every log's metric values "
-                    "(JSON: set -> kind -> list of {name: value})")
+    ap = population_parser("python -m telemetry.replay.calibrate_closedloop",
+                           __doc__.splitlines()[0])
     args = ap.parse_args(argv)
-    out = calibrate(args.n, args.seconds,
-                    lambda s: print(f"calibrate: {s}", file=sys.stderr, flush=True))
-    pops = out.pop("populations")
-    if args.dump:
-        from pathlib import Path
-
-        Path(args.dump).write_text(json.dumps(pops), encoding="utf-8")
+    out = calibrate(args.n, args.seconds, stderr_progress("calibrate"))
+    take_populations(out, args.dump)
     if args.json:
         print(json.dumps(out))
         return 0

@@ -23,7 +23,6 @@ Progress goes to stderr, the result to stdout.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
@@ -33,9 +32,12 @@ from telemetry.replay.calibrate import (
     CANDIDATES,
     Gate,
     choose_gates,
+    population_parser,
     rates,
     replay_metrics,
     separation,
+    stderr_progress,
+    take_populations,
 )
 
 FREE: tuple[str, ...] = ("robot.rw_inertia", "motor_wheel.viscous_friction")
@@ -127,22 +129,14 @@ def calibrate(n: int, seconds: float, windows: int = WINDOWS, plant: bool = True
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m telemetry.replay.calibrate_fit",
-                                 description=__doc__.splitlines()[0])
-    ap.add_argument("-n", type=int, default=20, help="logs per kind and set")
-    ap.add_argument("--seconds", type=float, default=12.0)
+    ap = population_parser("python -m telemetry.replay.calibrate_fit",
+                           __doc__.splitlines()[0])
     ap.add_argument("--windows", type=int, default=WINDOWS, help="fit windows per log")
     ap.add_argument("--no-plant", action="store_true", help="fit metrics only")
-    ap.add_argument("--json", action="store_true")
-    ap.add_argument("--dump", metavar="FILE", help="also write every log's metric values")
     args = ap.parse_args(argv)
     out = calibrate(args.n, args.seconds, args.windows, not args.no_plant,
-                    lambda s: print(f"calibrate_fit: {s}", file=sys.stderr, flush=True))
-    pops = out.pop("populations")
-    if args.dump:
-        from pathlib import Path
-
-        Path(args.dump).write_text(json.dumps(pops), encoding="utf-8")
+                    stderr_progress("calibrate_fit"))
+    take_populations(out, args.dump)
     if args.json:
         print(json.dumps(out))
         return 0
