@@ -136,7 +136,7 @@ def reference_states(rows: np.ndarray, params: Params | None = None,
     return x, "measured"
 
 
-def _filter_history(duty: np.ndarray, segments: list[slice], actuator: Actuator
+def filter_history(duty: np.ndarray, segments: list[slice], actuator: Actuator
                     ) -> np.ndarray:
     """The duty low-passes' output after every physics step of the log (module docstring):
     (len(duty) · substeps, 2), run from 0 in each contiguous segment."""
@@ -231,7 +231,7 @@ def predict_windows(rows: np.ndarray, params: Params, starts: np.ndarray, steps:
     actuator = Actuator(params)
     n_sub = actuator.substeps
     segments = contiguous_segments(rows["t_us"], dt_us, rows["seq"])
-    history = _filter_history(duty, segments, actuator)
+    history = filter_history(duty, segments, actuator)
     segment_start = np.zeros(len(rows), dtype=np.int64)
     for seg in segments:
         segment_start[seg] = seg.start

@@ -1,0 +1,86 @@
+"""The reaction wheel's momentum balance (telemetry/momentum.py) on simulated firmware logs.
+
+The logs come from telemetry.replay.firmware_example: the twin's sensed closed loop on a
+robot drawn within the build spread (and, for "changed", a 10-20 % heavier reaction
+wheel), printed as a firmware would (1000-count encoders, raw gyro counts, PWM steps,
+battery with ADC noise, lost rows). The robot's true J_r and B_vr are known from the
+draw, so the fit is checked against them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from telemetry.momentum import BalanceError, fit_wheel
+from telemetry.replay.api import prepare
+from telemetry.replay.firmware_example import field_log, logged_params
+from telemetry.replay.rebuild import gyro_body_rates
+
+
+def _prepared(kind: str, run: int, seconds: float = 12.0):
+    log, fw_run = field_log(kind, seconds, run)
+    prep = prepare(log, logged_params(), "plant")
+    rate = (gyro_body_rates(prep.rows, prep.params)[:, 0]
+            - prep.rebuilt.calibration.gyro_offset[0])
+    return prep, rate, fw_run.robot
+
+
+@pytest.fixture(scope="module")
+def changed():
+    return _prepared("changed", 0)
+
+
+def test_recovers_a_heavier_wheel_within_its_interval(changed):
+    prep, rate, robot = changed
+    fit = fit_wheel(prep.rows, prep.params, rate)
+    true_j = robot["robot.rw_inertia"]
+    true_b = robot["motor_rw.viscous_friction"]
+    # the drawn wheel is 10-20 % heavier than Table I's: the fit must see that
+    assert fit.inertia_ratio > 1.05
+    lo, hi = fit.ci95("inertia")
+    assert lo <= true_j <= hi
+    assert abs(fit.inertia / true_j - 1.0) < 0.02
+    lo, hi = fit.ci95("friction")
+    assert lo <= true_b <= hi
+    # the encoder's quantization is all that is left when the model is the twin's
+    assert fit.residual_rms < 1.15 * fit.quantization_rms
+
+
+def test_same_seed_same_result_and_the_interval_is_not_degenerate(changed):
+    prep, rate, _ = changed
+    a = fit_wheel(prep.rows, prep.params, rate, draws=50)
+    b = fit_wheel(prep.rows, prep.params, rate, draws=50)
+    assert a.inertia == b.inertia and np.array_equal(a.cov, b.cov)
+    # quantization of 1000-count encoders over ~10 windows: a few tenths of a percent
+    assert 0.001 < a.inertia_stderr / a.inertia < 0.05
+
+
+def test_a_wrong_gyro_scale_moves_the_estimate_by_little(changed):
+    """The body's rate enters only through the wheel's absolute speed; a gyro 3 % off
+    (the datasheet's tolerance) moves J_r by far less than the wheel's change."""
+    prep, rate, _ = changed
+    a = fit_wheel(prep.rows, prep.params, rate, draws=20)
+    b = fit_wheel(prep.rows, prep.params, rate * 1.03, draws=20)
+    assert abs(b.inertia / a.inertia - 1.0) < 0.005
+
+
+def test_refuses_backlash_and_short_logs(changed):
+    prep, rate, _ = changed
+    with pytest.raises(BalanceError, match="rigid gearbox"):
+        fit_wheel(prep.rows, prep.params.replace({"actuation.backlash_rw_deg": 1.0}), rate)
+    with pytest.raises(BalanceError, match="usable windows"):
+        fit_wheel(prep.rows[:250], prep.params, rate[:250])
+    usable = np.zeros(len(prep.rows), dtype=bool)
+    with pytest.raises(BalanceError, match="only 0 usable windows"):
+        fit_wheel(prep.rows, prep.params, rate, usable=usable)
+
+
+def test_nominal_robot_is_within_build_spread():
+    prep, rate, robot = _prepared("nominal", 1)
+    fit = fit_wheel(prep.rows, prep.params, rate)
+    # as built: J_r within ±3 % of Table I (firmware_example.BUILD_SPREAD)
+    assert abs(fit.inertia_ratio - 1.0) < 0.035
+    assert math.isclose(fit.inertia, robot["robot.rw_inertia"], rel_tol=0.02)
