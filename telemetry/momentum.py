@@ -57,6 +57,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from telemetry.replay.align import contiguous_segments
+from telemetry.replay.calibration import Calibration
 from telemetry.replay.plant import filter_history
 from twin.imu import INT16_MAX, INT16_MIN
 from twin.motor import Actuator
@@ -232,6 +233,33 @@ def _window_inputs(rows: np.ndarray, params: Params, roll_rate: np.ndarray,
     gyro = roll_rate[rows_of]
     return _Inputs(angle[rows_of] - angle[st][:, None], gyro, drive[fine_of],
                    _between_rows(gyro, n), st, n, h, dt), notes
+
+
+def roll_rate(rows: np.ndarray, params: Params, calibration: Calibration | None
+              ) -> tuple[np.ndarray, str]:
+    """The body's rate about x [rad/s] for :func:`fit_wheel`, and where it came from.
+
+    The raw gyro counts when the log has them (``imu_gx``, ``imu_gy``, ``imu_gz``:
+    :func:`telemetry.replay.rebuild.gyro_body_rates`, minus the calibration's zero-rate
+    offset when there is one), else the logged ``est_roll_rate`` (a filter's estimate:
+    smoother than the gyro, and possibly lagging it), else the log's true rate.
+    """
+    from telemetry.replay.rebuild import gyro_body_rates
+
+    names = rows.dtype.names or ()
+    raw = [f"imu_g{a}" for a in "xyz"]
+    if all(c in names for c in raw) and np.isfinite(
+            np.column_stack([rows[c] for c in raw]).astype(float)).any():
+        rate = gyro_body_rates(rows, params)[:, 0]
+        if calibration is not None:
+            return rate - float(calibration.gyro_offset[0]), "the gyro (less its offset)"
+        return rate, "the gyro"
+    for col, source in (("est_roll_rate", "the logged roll-rate estimate"),
+                        ("true_roll_rate", "the log's true roll rate")):
+        if col in names and np.isfinite(rows[col]).any():
+            return np.asarray(rows[col], dtype=float), source
+    raise BalanceError("the reaction wheel's balance needs the body's roll rate: the log "
+                       "has no gyro counts, est_roll_rate or true_roll_rate")
 
 
 def fit_wheel(rows: np.ndarray, params: Params, roll_rate: np.ndarray, *,

@@ -14,17 +14,16 @@ import math
 import numpy as np
 import pytest
 
-from telemetry.momentum import BalanceError, fit_wheel
+from telemetry.momentum import BalanceError, fit_wheel, roll_rate
 from telemetry.replay.api import prepare
 from telemetry.replay.firmware_example import field_log, logged_params
-from telemetry.replay.rebuild import gyro_body_rates
 
 
 def _prepared(kind: str, run: int, seconds: float = 12.0):
     log, fw_run = field_log(kind, seconds, run)
     prep = prepare(log, logged_params(), "plant")
-    rate = (gyro_body_rates(prep.rows, prep.params)[:, 0]
-            - prep.rebuilt.calibration.gyro_offset[0])
+    rate, source = roll_rate(prep.rows, prep.params, prep.rebuilt.calibration)
+    assert source == "the gyro (less its offset)"
     return prep, rate, fw_run.robot
 
 
