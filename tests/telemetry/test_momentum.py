@@ -71,7 +71,7 @@ def test_refuses_backlash_and_short_logs(changed):
     with pytest.raises(BalanceError, match="rigid gearbox"):
         fit_wheel(prep.rows, prep.params.replace({"actuation.backlash_rw_deg": 1.0}), rate)
     with pytest.raises(BalanceError, match="usable windows"):
-        fit_wheel(prep.rows[:250], prep.params, rate[:250])
+        fit_wheel(prep.rows[:120], prep.params, rate[:120])  # 1.2 s: two windows
     usable = np.zeros(len(prep.rows), dtype=bool)
     with pytest.raises(BalanceError, match="only 0 usable windows"):
         fit_wheel(prep.rows, prep.params, rate, usable=usable)
