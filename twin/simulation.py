@@ -137,13 +137,7 @@ class Simulation:
         self.plane = c.createMultiBody(
             baseMass=0.0, baseCollisionShapeIndex=c.createCollisionShape(pybullet.GEOM_PLANE)
         )
-        with tempfile.TemporaryDirectory(prefix="unicycle-twin-") as tmp:
-            urdf = write_urdf(Path(tmp) / "unicycle.urdf", p)
-            self.robot = c.loadURDF(
-                str(urdf),
-                basePosition=[0.0, 0.0, 1.0],
-                flags=pybullet.URDF_USE_INERTIA_FROM_FILE | pybullet.URDF_USE_IMPLICIT_CYLINDER,
-            )
+        self.robot = self._load_robot()
         self.joints: dict[str, int] = {}
         self.links: dict[str, int] = {WHEEL_LINK: -1}
         for j in range(c.getNumJoints(self.robot)):
@@ -175,6 +169,27 @@ class Simulation:
         self.contact_depth = self._static_contact_depth()
         self._built_state = c.saveState()
         """PyBullet's in-memory snapshot of the world as built (see :meth:`restore_built`)."""
+
+    def _load_robot(self) -> int:
+        """Load the robot of :attr:`params` (its URDF, written to a temporary folder)."""
+        with tempfile.TemporaryDirectory(prefix="unicycle-twin-") as tmp:
+            urdf = write_urdf(Path(tmp) / "unicycle.urdf", self.params)
+            return self.client.loadURDF(
+                str(urdf),
+                basePosition=[0.0, 0.0, 1.0],
+                flags=pybullet.URDF_USE_INERTIA_FROM_FILE | pybullet.URDF_USE_IMPLICIT_CYLINDER,
+            )
+
+    def add_robot(self) -> int:
+        """Load a second robot of the same parameters into this world, for showing only
+        (the ghost of ``telemetry replay --gui``); its body id.
+
+        It has the joints of :attr:`robot` at the same indices (the same URDF) and is
+        posed by :meth:`reset` with ``body=``. Its dynamics are PyBullet's defaults and
+        it is not in the snapshot :meth:`restore_built` goes back to: a world with it is
+        posed, never stepped.
+        """
+        return self._load_robot()
 
     def _configure_dynamics(self) -> None:
         c, p = self.client, self.params
@@ -229,12 +244,13 @@ class Simulation:
         return self.step_count * self.params.timing.physics_dt_us
 
     def reset(self, state: np.ndarray | None = None, *, yaw: float = 0.0,
-              joint_angles: tuple[float, float] = (0.0, 0.0)) -> None:
+              joint_angles: tuple[float, float] = (0.0, 0.0), body: int | None = None) -> None:
         """Place the robot on the floor at the paper's state ``x = [θ̇r, φ, φ̇, θ̇w, ψ, ψ̇]``.
 
         The rim touches the floor at the origin at its static contact depth (see
         :meth:`_static_contact_depth`), the body has roll
         φ and pitch ψ, and velocities follow from rolling without slip at the contact.
+        ``body``: a robot of :meth:`add_robot` to place instead (the step count stays).
         """
         x = np.zeros(6) if state is None else np.asarray(state, dtype=float)
         rb = self.params.robot
@@ -254,17 +270,18 @@ class Simulation:
         v_axle = kinematics.cross3(omega_wheel, axle - contact)
         wheel_rot = rot @ kinematics.rot_y(joint_angles[1])
         c = self.client
+        robot = self.robot if body is None else body
         c.resetBasePositionAndOrientation(
-            self.robot, axle.tolist(), kinematics.quaternion_from_rotation(wheel_rot)
+            robot, axle.tolist(), kinematics.quaternion_from_rotation(wheel_rot)
         )
-        c.resetBaseVelocity(self.robot, v_axle.tolist(), omega_wheel.tolist())
-        c.resetJointState(self.robot, self.joints[REACTION_WHEEL_JOINT], joint_angles[0],
-                          rw_speed)
-        c.resetJointState(self.robot, self.joints[WHEEL_JOINT], -joint_angles[1], -wheel_rel)
+        c.resetBaseVelocity(robot, v_axle.tolist(), omega_wheel.tolist())
+        c.resetJointState(robot, self.joints[REACTION_WHEEL_JOINT], joint_angles[0], rw_speed)
+        c.resetJointState(robot, self.joints[WHEEL_JOINT], -joint_angles[1], -wheel_rel)
         c.setJointMotorControlArray(
-            self.robot, self._joint_ids, pybullet.VELOCITY_CONTROL, forces=[0.0, 0.0]
+            robot, self._joint_ids, pybullet.VELOCITY_CONTROL, forces=[0.0, 0.0]
         )
-        self.step_count = 0
+        if body is None:
+            self.step_count = 0
 
     def body_motion(self) -> BodyMotion:
         """The body's true orientation and motion, one PyBullet read, in floats."""

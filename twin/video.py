@@ -21,6 +21,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -110,22 +111,48 @@ def _state_prefix(table: np.ndarray) -> str:
     raise VideoError("the run log has neither a true state nor an estimate to show")
 
 
+@dataclass(frozen=True)
+class Poses:
+    """Where a run log puts its robot, row by row: the state it is drawn at (its true
+    state, else its estimate; 0 where not finite), its travel along x [m] and its two
+    joint angles [rad] (:func:`travel_and_joint_angles`)."""
+
+    state: np.ndarray
+    travel: np.ndarray
+    rw_angle: np.ndarray
+    wheel_angle: np.ndarray
+
+    @classmethod
+    def of(cls, table: np.ndarray, params: Params) -> Poses:
+        """The poses of run log ``table``.
+
+        Raises
+        ------
+        VideoError
+            The run log has neither a true state nor an estimate.
+        """
+        prefix = _state_prefix(table)
+        return cls(np.nan_to_num(states(table, prefix)),
+                   *travel_and_joint_angles(table, params, prefix))
+
+
 class Scene:
-    """The robot and a checkerboard floor in a DIRECT client, posed frame by frame
-    (``colour``: RGBA [0-1] of every link instead of the URDF's colours)."""
+    """The robot and a checkerboard floor in a client of its own, posed frame by frame
+    (``colour``: RGBA [0-1] of every link instead of the URDF's colours; ``gui``: in
+    PyBullet's window instead of a headless DIRECT client)."""
 
     def __init__(self, params: Params, settings: VideoSettings,
-                 colour: tuple[float, float, float, float] | None = None) -> None:
+                 colour: tuple[float, float, float, float] | None = None, *,
+                 gui: bool = False) -> None:
         import pybullet
 
         from twin.simulation import Simulation
 
-        self.sim = Simulation(params)
+        self.sim = Simulation(params, gui=gui)
         self.settings = settings
         c = self.sim.client
         if colour is not None:  # every link of the robot in one colour (a ghost)
-            for link in range(-1, c.getNumJoints(self.sim.robot)):
-                c.changeVisualShape(self.sim.robot, link, rgbaColor=list(colour))
+            _paint(c, self.sim.robot, colour)
         tile = 0.25  # m: the floor's squares, about the robot's height
         n = 24
         for parity, rgba in ((0, [0.85, 0.85, 0.85, 1.0]), (1, [0.35, 0.4, 0.45, 1.0])):
@@ -142,15 +169,43 @@ class Scene:
             fov=settings.camera.fov_deg, aspect=settings.width / settings.height,
             nearVal=0.02, farVal=10.0)
 
+    def add_robot(self, colour: tuple[float, float, float, float] | None = None) -> int:
+        """A second robot in this scene (its body id, posed by :meth:`place`), every link
+        in ``colour`` if given (:meth:`twin.simulation.Simulation.add_robot`)."""
+        body = self.sim.add_robot()
+        if colour is not None:
+            _paint(self.sim.client, body, colour)
+        return body
+
+    def place(self, poses: Poses, row: int, *, body: int | None = None,
+              side: float = 0.0) -> tuple[float, float, float]:
+        """Pose the robot (or ``body``, from :meth:`add_robot`) at ``poses``' ``row``:
+        its state, moved by its travel along x and by ``side`` [m] along y; returns its
+        axle's position [m]."""
+        c = self.sim.client
+        robot = self.sim.robot if body is None else body
+        self.sim.reset(poses.state[row], body=body,
+                       joint_angles=(float(poses.rw_angle[row]),
+                                     float(poses.wheel_angle[row])))
+        pos, orn = c.getBasePositionAndOrientation(robot)
+        moved = (pos[0] + float(poses.travel[row]), pos[1] + side, pos[2])
+        c.resetBasePositionAndOrientation(robot, list(moved), orn)
+        return moved
+
     def render(self, state: np.ndarray, travel: float,
                joint_angles: tuple[float, float]) -> np.ndarray:
+        """The robot at ``state``, moved ``travel`` [m] along x, with its two joints at
+        ``joint_angles`` [rad], from the following camera (uint8, height × width × 3)."""
+        pose = Poses(np.asarray(state, dtype=float)[None], np.array([travel]),
+                     np.array([joint_angles[0]]), np.array([joint_angles[1]]))
+        return self.render_pose(pose, 0)
+
+    def render_pose(self, poses: Poses, row: int) -> np.ndarray:
+        """:meth:`render` of ``poses``' ``row`` (:meth:`place`)."""
         import pybullet
 
         c, cam = self.sim.client, self.settings.camera
-        self.sim.reset(state, joint_angles=joint_angles)
-        pos, orn = c.getBasePositionAndOrientation(self.sim.robot)
-        moved = [pos[0] + travel, pos[1], pos[2]]
-        c.resetBasePositionAndOrientation(self.sim.robot, moved, orn)
+        moved = self.place(poses, row)
         view = c.computeViewMatrixFromYawPitchRoll(
             cameraTargetPosition=[moved[0], moved[1], self._height / 2],
             distance=cam.distance * self._height,
@@ -163,6 +218,12 @@ class Scene:
 
     def close(self) -> None:
         self.sim.close()
+
+
+def _paint(client: Any, body: int, colour: tuple[float, float, float, float]) -> None:
+    """Every link of ``body`` (of PyBullet ``client``) in one RGBA colour [0-1]."""
+    for link in range(-1, client.getNumJoints(body)):
+        client.changeVisualShape(body, link, rgbaColor=list(colour))
 
 
 class _Traces:
@@ -232,18 +293,14 @@ def render_frames(table: np.ndarray, params: Params,
     settings = settings or VideoSettings()
     if len(table) < 2:
         raise VideoError("the run log has fewer than two rows")
-    prefix = _state_prefix(table)
-    x = states(table, prefix)
-    travel, rw_angle, wheel_angle = travel_and_joint_angles(table, params, prefix)
+    poses = Poses.of(table, params)
     traces = _Traces(table, params, settings.height)
     scene = Scene(params, settings)
     frames = []
     t0 = table["t_us"][0]
     try:
         for i in frame_rows(table["t_us"], settings.fps):
-            state = np.nan_to_num(x[i])
-            view = scene.render(state, float(travel[i]), (float(rw_angle[i]),
-                                                          float(wheel_angle[i])))
+            view = scene.render_pose(poses, i)
             panel = traces.frame((table["t_us"][i] - t0) * 1e-6)
             frames.append(np.concatenate([view, panel[: settings.height]], axis=1))
     finally:
@@ -305,20 +362,14 @@ def ghost_frames(ghost: np.ndarray, robot: np.ndarray, params: Params,
     settings = settings or VideoSettings()
     if len(robot) < 2 or len(ghost) != len(robot):
         raise VideoError("a ghost needs two run logs of the same rows (two or more)")
+    poses = [Poses.of(table, params) for table in (ghost, robot)]
     scenes = [Scene(params, settings, GHOST_RGBA), Scene(params, settings)]
-    poses = []
-    for table in (ghost, robot):
-        prefix = _state_prefix(table)
-        poses.append((np.nan_to_num(states(table, prefix)),
-                      *travel_and_joint_angles(table, params, prefix)))
     frames = []
     try:
         for i in frame_rows(robot["t_us"], settings.fps):
             views = []
-            for scene, label, (x, travel, rw_angle, wheel_angle) in zip(
-                    scenes, labels, poses, strict=True):
-                image = Image.fromarray(scene.render(
-                    x[i], float(travel[i]), (float(rw_angle[i]), float(wheel_angle[i]))))
+            for scene, label, pose in zip(scenes, labels, poses, strict=True):
+                image = Image.fromarray(scene.render_pose(pose, i))
                 ImageDraw.Draw(image).text((6, 4), label, fill=(20, 20, 20))
                 views.append(np.asarray(image))
             frames.append(np.concatenate(views, axis=1))
