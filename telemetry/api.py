@@ -114,6 +114,17 @@ class Replay:
 
         return write_report(self.result, out, ghost=ghost, params=params)
 
+    def watch(self, window: tuple[float, float] | None = None,
+              params: Params | None = None, **options: Any) -> int:
+        """Watch ``window=(start, end)`` [s] (default: the first 5 s) in PyBullet's
+        window (``telemetry replay --gui``; needs a display): the logged robot as a ghost
+        beside the twin of ``params``, in real time, looped until ``q``, Ctrl-C or the
+        window's close; the number of frames shown. ``options``: ``max_frames``,
+        ``on_frame`` (:func:`telemetry.replay.gui.watch`)."""
+        from telemetry.replay.gui import watch
+
+        return watch(self.result, window, params, **options)
+
 
 def _as_log(log: ReplayLog | str | Path) -> ReplayLog:
     return open_log(log) if isinstance(log, (str, Path)) else log

@@ -127,6 +127,8 @@ class Simulation:
         with c_output_silenced():
             self.client = bullet_client.BulletClient(connection_mode=mode)
         c = self.client
+        # the window would draw every body's creation and every settling step (seconds)
+        c.configureDebugVisualizer(pybullet.COV_ENABLE_RENDERING, 0)
         c.resetSimulation()
         c.setGravity(0.0, 0.0, -p.robot.gravity)
         c.setTimeStep(p.timing.physics_dt)
@@ -169,6 +171,7 @@ class Simulation:
         self.contact_depth = self._static_contact_depth()
         self._built_state = c.saveState()
         """PyBullet's in-memory snapshot of the world as built (see :meth:`restore_built`)."""
+        c.configureDebugVisualizer(pybullet.COV_ENABLE_RENDERING, 1)
 
     def _load_robot(self) -> int:
         """Load the robot of :attr:`params` (its URDF, written to a temporary folder)."""

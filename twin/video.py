@@ -144,7 +144,6 @@ class Scene:
     def __init__(self, params: Params, settings: VideoSettings,
                  colour: tuple[float, float, float, float] | None = None, *,
                  gui: bool = False) -> None:
-        import pybullet
 
         from twin.simulation import Simulation
 
@@ -153,16 +152,8 @@ class Scene:
         c = self.sim.client
         if colour is not None:  # every link of the robot in one colour (a ghost)
             _paint(c, self.sim.robot, colour)
-        tile = 0.25  # m: the floor's squares, about the robot's height
-        n = 24
-        for parity, rgba in ((0, [0.85, 0.85, 0.85, 1.0]), (1, [0.35, 0.4, 0.45, 1.0])):
-            shape = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=[tile / 2, tile / 2,
-                                                                         1e-4],
-                                        rgbaColor=rgba)
-            centres = [[(i - n / 2 + 0.5) * tile, (j - n / 2 + 0.5) * tile, -2e-4]
-                       for i in range(n) for j in range(n) if (i + j) % 2 == parity]
-            c.createMultiBody(baseMass=0.0, baseVisualShapeIndex=shape,
-                              batchPositions=centres)
+        if not gui:  # PyBullet's window draws the floor plane itself, checkered
+            _checkerboard(c)
         self._height = robot_height(params)
         """The robot's height [m]: the camera's scale."""
         self._projection = c.computeProjectionMatrixFOV(
@@ -218,6 +209,22 @@ class Scene:
 
     def close(self) -> None:
         self.sim.close()
+
+
+def _checkerboard(client: Any) -> None:
+    """A checkerboard on the floor, visual only (TinyRenderer draws no collision shape)."""
+    import pybullet
+
+    tile = 0.25  # m: the floor's squares, about the robot's height
+    n = 24
+    for parity, rgba in ((0, [0.85, 0.85, 0.85, 1.0]), (1, [0.35, 0.4, 0.45, 1.0])):
+        shape = client.createVisualShape(pybullet.GEOM_BOX,
+                                         halfExtents=[tile / 2, tile / 2, 1e-4],
+                                         rgbaColor=rgba)
+        centres = [[(i - n / 2 + 0.5) * tile, (j - n / 2 + 0.5) * tile, -2e-4]
+                   for i in range(n) for j in range(n) if (i + j) % 2 == parity]
+        client.createMultiBody(baseMass=0.0, baseVisualShapeIndex=shape,
+                               batchPositions=centres)
 
 
 def _paint(client: Any, body: int, colour: tuple[float, float, float, float]) -> None:

@@ -50,6 +50,14 @@ def cmd_replay(args: argparse.Namespace) -> int:
     except ThresholdError as exc:
         raise CliError(str(exc)) from None
     params = _params(args.params)
+    if args.gui:  # before the replay's work, not after it
+        from telemetry.replay.gui import check_display
+        from twin.simulation import DisplayError
+
+        try:
+            check_display()
+        except DisplayError as exc:
+            raise CliError(str(exc)) from None
     log = _log(args.log, args.columns)
     from twin.progressbar import progress_bar
 
@@ -70,8 +78,13 @@ def cmd_replay(args: argparse.Namespace) -> int:
     except ReplayError as exc:
         raise CliError(str(exc)) from None
     try:
+        window = None
+        if args.gui:
+            from telemetry.replay.gui import check_window
+
+            window = check_window(result.result, args.ghost)
         result.write_report(args.out, ghost=args.ghost, params=params)
-    except ValueError as exc:  # a ghost window without rows: checked before writing
+    except ValueError as exc:  # a ghost or gui window without rows: checked before writing
         raise CliError(str(exc)) from None
     if args.json:
         print(json.dumps(result.to_json()))
@@ -84,7 +97,28 @@ def cmd_replay(args: argparse.Namespace) -> int:
             op = ">=" if m.at_least else "<="
             print(f"  FAIL {m.name} = {m.value:.4g} {m.unit} (threshold {op} {m.threshold:g})",
                   file=sys.stderr)
+    if window is not None:
+        _watch(result, window, params)
     return 0 if result.passed else EXIT_THRESHOLD
+
+
+def _watch(result: Any, window: tuple[float, float], params: Any) -> None:
+    """``--gui``: the window watched until ``q``, Ctrl-C (which ends the watching, not
+    the command) or the window's close."""
+    import signal
+
+    from telemetry.cli import CliError
+    from twin.simulation import DisplayError
+
+    # set explicitly: a process started in the background by a non-interactive shell
+    # inherits SIGINT ignored
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    print(f"replay --gui: watching {window[0]:g}-{window[1]:g} s in PyBullet's window "
+          "(q or Ctrl-C to stop)", file=sys.stderr, flush=True)
+    try:
+        result.watch(window, params)
+    except DisplayError as exc:
+        raise CliError(str(exc)) from None
 
 
 def list_fittable(params: Any, as_json: bool) -> None:
@@ -176,6 +210,10 @@ def add_commands(sub: Any) -> None:
     rp.add_argument("--ghost", nargs=2, type=float, default=None, metavar=("START", "END"),
                     help="also animate this window [s] as ghost.gif: the logged robot's "
                     "rebuilt attitude as a ghost beside the twin")
+    rp.add_argument("--gui", action="store_true",
+                    help="then watch the --ghost window (default: the first 5 s) in "
+                    "PyBullet's window, in real time, looped until q or Ctrl-C (needs a "
+                    "display)")
     rp.add_argument("--json", action="store_true", help="print the result as one JSON object")
     rp.set_defaults(func=cmd_replay)
 

@@ -32,6 +32,8 @@ GHOST_FPS = 20
 """Frames per second of ``ghost.gif`` (of log time)."""
 GHOST_SIZE = (240, 180)
 """Width and height of each robot's view in ``ghost.gif`` [px]."""
+GHOST_LABELS = ("log (rebuilt attitude)", "twin")
+"""The two robots' labels in ``ghost.gif`` and in ``telemetry replay --gui``'s window."""
 
 
 def write_table(table: dict[str, np.ndarray], out: Path) -> list[Path]:
@@ -135,8 +137,10 @@ def _run_log(table: dict[str, np.ndarray], side: str, rows: np.ndarray) -> np.nd
     return out
 
 
-def ghost_rows(result: ReplayResult, window: tuple[float, float]) -> np.ndarray:
-    """The aligned table's rows with ``start <= t_s <= end`` [s], for ``ghost.gif``.
+def ghost_rows(result: ReplayResult, window: tuple[float, float],
+               what: str = "ghost") -> np.ndarray:
+    """The aligned table's rows with ``start <= t_s <= end`` [s], for ``ghost.gif`` (or
+    the window of ``telemetry replay --gui``; ``what`` begins the error messages).
 
     Raises
     ------
@@ -147,15 +151,23 @@ def ghost_rows(result: ReplayResult, window: tuple[float, float]) -> np.ndarray:
     t = result.table
     start, end = window
     if not start < end:
-        raise ValueError(f"ghost: expected START < END, got {start:g} and {end:g}")
+        raise ValueError(f"{what}: expected START < END, got {start:g} and {end:g}")
     for side in ("real", "twin"):
         if not all(f"{side}.{a}" in t for a in ("roll", "pitch")):
-            raise ValueError(f"ghost: the {result.mode} replay has no {side} attitude")
+            raise ValueError(f"{what}: the {result.mode} replay has no {side} attitude")
     rows = np.flatnonzero((t["t_s"] >= start) & (t["t_s"] <= end))
     if len(rows) < 2:
-        raise ValueError(f"ghost: the window {start:g}-{end:g} s holds fewer than two rows "
+        raise ValueError(f"{what}: the window {start:g}-{end:g} s holds fewer than two rows "
                          f"(the log spans {t['t_s'][0]:.3g}-{t['t_s'][-1]:.3g} s)")
     return rows
+
+
+def ghost_tables(result: ReplayResult, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The logged robot (``real.*``) and the twin (``twin.*``) of the aligned table's
+    ``rows`` as two run logs (their true state; a state a side lacks is 0), the ghost's
+    and the robot's tables of :func:`twin.video.ghost_frames`."""
+    t = result.table
+    return _run_log(t, "real", rows), _run_log(t, "twin", rows)
 
 
 def write_ghost(result: ReplayResult, out: Path, window: tuple[float, float],
@@ -172,9 +184,7 @@ def write_ghost(result: ReplayResult, out: Path, window: tuple[float, float],
     rows = ghost_rows(result, window)
     width, height = GHOST_SIZE
     settings = VideoSettings(fps=GHOST_FPS, width=width, height=height)
-    t = result.table
-    frames = ghost_frames(_run_log(t, "real", rows), _run_log(t, "twin", rows), params,
-                          settings, labels=("log (rebuilt attitude)", "twin"))
+    frames = ghost_frames(*ghost_tables(result, rows), params, settings, labels=GHOST_LABELS)
     return save_frames(frames, out / "ghost.gif", GHOST_FPS)
 
 
