@@ -72,7 +72,7 @@ GHOST_CAMERA = Camera(distance=2.3, yaw_deg=GUI_CAMERA.yaw_deg,
 for Table I) to hold the two robots and the caption above them."""
 GHOST_SIDE = 1.25
 """The ghost's place beside the robot in :func:`play_ghost`, in robot heights along -y
-(0.525 m for Table I: the reaction wheels, 0.4 m across in the y-z plane, stand 0.125 m
+(0.53 m for Table I: the reaction wheels, 0.4 m across in the y-z plane, stand 0.13 m
 apart upright)."""
 WINDOW_FPS = 25
 """Frames per second :func:`play_ghost` aims at (the video's rate); the row shown is
