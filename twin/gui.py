@@ -280,8 +280,8 @@ class GhostWindow:
             DebugText(self.sim, (robot, body)).write([(label, (0.0, 0.0, above_axle))])
         self._caption = DebugText(self.sim, (self.robot, body))
         self._caption_at = (self._side / 2, -params.robot.wheel_radius)
-        """Where the caption's first line stands from the robot's body frame: y [m] (the
-        middle of the pair) and the height below the floor's of the axle [m]."""
+        """The caption in the robot's body frame (origin on the axle): its y [m] (the
+        middle of the pair) and the floor's height [m] (a wheel radius below)."""
         c.configureDebugVisualizer(pybullet.COV_ENABLE_RENDERING, 1)
 
     def show(self, ghost: Poses, robot: Poses, row: int) -> None:
