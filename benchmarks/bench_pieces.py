@@ -9,6 +9,17 @@ Prints one JSON object:
     ``createMultiBody`` of a ``GEOM_PLANE``), a whole ``Simulation``, and a GY-86
     ``ClosedLoop`` as the first run in a process (no pooled simulation, no LQR design,
     no Kalman gain schedule) and as a later one. Best of 5.
+``new_process``
+    In a fresh interpreter: the main thread's CPU time [ms] and minor page faults of
+    building its first ``Simulation``, and the CPU time of closing it (best of 3
+    interpreters). A world built in memory an earlier one freed faults few pages; how
+    much freed memory the allocator keeps depends on what the process did before.
+``lqr_design_ms``
+    SciPy's two calls of the LQR design (``expm`` of ``twin.controllers.zoh``,
+    ``solve_discrete_are`` of ``twin.controllers.dlqr``) inside
+    ``twin.controllers.serial_blas`` as the design makes them, and without it
+    (``unlimited_*``): the main thread's CPU time and the other threads' from the start
+    to 0.3 s after the calls (OpenBLAS's workers busy-waiting). Best of 5.
 ``call_us``
     One call, in a tight loop (hot caches), of the PyBullet queries the loop makes
     (``getJointStates`` of both joints, ``getLinkState`` of the body with its
@@ -31,6 +42,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import subprocess
 import sys
 import time
@@ -40,13 +52,15 @@ from pathlib import Path
 
 import numpy as np
 import pybullet
+import scipy.linalg
 from filterpy.kalman import KalmanFilter, predict_steadystate, update_steadystate
 from pybullet_utils import bullet_client
 
-from twin.controllers import DESIGNS
+from twin.controllers import DESIGNS, bryson_weights, serial_blas
 from twin.estimator import Estimator, TiltFilters, axis_noise, inverse_diagonal
 from twin.kalman_schedule import SCHEDULES
 from twin.loop import ClosedLoop
+from twin.model import derived_model
 from twin.params import Params
 from twin.quiet import c_output_silenced
 from twin.scenario import load_scenario
@@ -105,6 +119,66 @@ def build_ms(params: Params) -> dict[str, float]:
         "loop_first_run": first,
         "loop_later_run": best_ms(lambda: ClosedLoop(params, pool=pool)),
     }
+
+
+NEW_PROCESS = """
+import json, resource, time
+from twin.params import Params
+from twin.simulation import Simulation
+faults, cpu = resource.getrusage(resource.RUSAGE_THREAD).ru_minflt, time.thread_time()
+sim = Simulation(Params())
+build = time.thread_time() - cpu
+faults = resource.getrusage(resource.RUSAGE_THREAD).ru_minflt - faults
+cpu = time.thread_time()
+sim.close()
+print(json.dumps({"build_ms": 1e3 * build, "build_page_faults": faults,
+                  "close_ms": 1e3 * (time.thread_time() - cpu)}))
+"""
+
+
+def new_process() -> dict[str, float]:
+    runs = [json.loads(subprocess.run([sys.executable, "-c", NEW_PROCESS], cwd=ROOT,
+                                      capture_output=True, text=True,
+                                      check=True).stdout.split("\n")[-2])
+            for _ in range(3)]
+    return {key: min(run[key] for run in runs) for key in runs[0]}
+
+
+def lqr_design_ms(params: Params) -> dict[str, float]:
+    def cpu_ms(calls: Callable[[], object]) -> tuple[float, float]:
+        best_main, best_others = math.inf, math.inf
+        for _ in range(5):
+            time.sleep(0.3)  # the workers of an earlier call asleep again
+            process, main = time.process_time(), time.thread_time()
+            calls()
+            main = time.thread_time() - main
+            time.sleep(0.3)
+            best_main = min(best_main, main)
+            best_others = min(best_others, time.process_time() - process - main)
+        return 1e3 * best_main, 1e3 * max(0.0, best_others)
+
+    model = derived_model(params)
+    n, m = model.B.shape
+    aug = np.zeros((n + m, n + m))
+    aug[:n, :n], aug[:n, n:] = model.A, model.B
+    q, r = bryson_weights(params.lqr)
+    ts = params.timing.control_dt
+
+    def unlimited() -> None:
+        e = scipy.linalg.expm(aug * ts)
+        scipy.linalg.solve_discrete_are(e[:n, :n], e[:n, n:], q, r)
+
+    def limited() -> None:
+        with serial_blas():
+            e = scipy.linalg.expm(aug * ts)
+        with serial_blas():
+            scipy.linalg.solve_discrete_are(e[:n, :n], e[:n, n:], q, r)
+
+    main, others = cpu_ms(limited)
+    unlimited_main, unlimited_others = cpu_ms(unlimited)
+    return {"main_thread": main, "other_threads": others,
+            "unlimited_main_thread": unlimited_main,
+            "unlimited_other_threads": unlimited_others}
 
 
 def call_us(params: Params, calls: int) -> dict[str, float]:
@@ -190,6 +264,8 @@ def main() -> None:
     params = Params()
     result = {
         "build_ms": {k: round(v, 2) for k, v in build_ms(params).items()},
+        "new_process": {k: round(v, 2) for k, v in new_process().items()},
+        "lqr_design_ms": {k: round(v, 2) for k, v in lqr_design_ms(params).items()},
         "call_us": {k: round(v, 2) for k, v in call_us(params, args.calls).items()},
         "import_s": {m: round(import_s(m), 2)
                      for m in ("control", "scipy.signal", "filterpy.kalman")},

@@ -34,16 +34,24 @@ the gyro (derivative on measurement: no kick, no differentiated noise). Duty is
 Designed gains kept between runs live in a :class:`DesignCache` the caller can pass,
 clear or do without (:data:`DESIGNS` is the default one); a run's log is the same bytes
 either way (``tests/test_controllers.py``).
+
+SciPy's two calls of the design (the matrix exponential of :func:`zoh`, the Riccati
+solve of :func:`dlqr`) run with BLAS on the calling thread only (:func:`serial_blas`).
 """
 
 from __future__ import annotations
 
+import contextlib
+import functools
+import threading
 from collections import OrderedDict
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 import scipy.linalg
+from threadpoolctl import ThreadpoolController
 
 from twin.model import (
     PAPER_K_PITCH,
@@ -62,6 +70,32 @@ CONTROLLERS: tuple[str, ...] = ("lqr", "pid", "survey-lqr")
 
 
 # --- design: discretization and the paper's DLQR ------------------------------------
+
+
+@functools.cache
+def _blas_libraries() -> ThreadpoolController:
+    """The BLAS libraries NumPy and SciPy loaded (found once: a search costs ~2 ms)."""
+    return ThreadpoolController()
+
+
+_SERIAL_BLAS = threading.Lock()
+"""Held while BLAS is limited: the limit is the process's, so two threads limiting it at
+once would leave it at one thread (the second would restore the first's limit)."""
+
+
+@contextlib.contextmanager
+def serial_blas() -> Iterator[None]:
+    """A block in which BLAS runs on the calling thread only.
+
+    OpenBLAS hands even the design's tiny problems (6×6 and 8×8) to its worker threads,
+    which then busy-wait for 2²⁸ CPU cycles (OpenBLAS's ``THREAD_TIMEOUT``, ~0.1 s)
+    before sleeping: about 70 ms of another core's CPU time after each design on a
+    2-core machine, taken from whatever else runs there (a study's other worker, the
+    rest of the run). Serial, the design gives the same bits (``tests/test_model.py``
+    compares it with python-control and ``scipy.signal``, which run unlimited).
+    """
+    with _SERIAL_BLAS, _blas_libraries().limit(limits=1, user_api="blas"):
+        yield
 
 
 @dataclass(frozen=True)
@@ -83,7 +117,8 @@ def zoh(a: np.ndarray, b: np.ndarray, ts: float) -> tuple[np.ndarray, np.ndarray
     aug = np.zeros((n + m, n + m))
     aug[:n, :n] = a
     aug[:n, n:] = b
-    e = scipy.linalg.expm(aug * ts)
+    with serial_blas():
+        e = scipy.linalg.expm(aug * ts)
     return e[:n, :n], e[:n, n:]
 
 
@@ -118,7 +153,8 @@ def dlqr(phi: np.ndarray, gamma: np.ndarray, q: np.ndarray,
     takes over a second (it imports SciPy's signal module and matplotlib), longer than
     a whole 10 s run of the twin.
     """
-    p = scipy.linalg.solve_discrete_are(phi, gamma, q, r)
+    with serial_blas():
+        p = scipy.linalg.solve_discrete_are(phi, gamma, q, r)
     k = np.linalg.solve(r + gamma.T @ p @ gamma, gamma.T @ p @ phi)
     return k, p
 
