@@ -16,12 +16,14 @@ calibration and warm-up included):
     physics work with none of the twin's Python. This is the fair baseline.
 ``truth``, ``gy86``
     ``twin.loop.simulate`` with the controller on the true state, and with GY-86 sensors
-    and the Kalman estimator, as the first run in a process: a new PyBullet client, the
-    LQR designed, the Kalman filter computing its covariance recursion.
+    and the Kalman estimator, as the first run in a process (a study's worker's first):
+    the ``twin.simulation.SimulationPool`` the benchmark passes emptied (closing its
+    worlds, not timed), so the run builds its world (a new PyBullet client), which the
+    pool keeps; the LQR designed, the Kalman filter computing its covariance recursion.
 ``truth_warm``, ``gy86_warm``
-    The same as a later run in the process (a study's worker): the simulation taken
-    from a ``twin.simulation.SimulationPool`` the benchmark passes, the LQR design and
-    the Kalman gain schedule (``twin.kalman_schedule``) of the earlier run reused.
+    The same as a later run in the process: the world the first run left in the pool,
+    the LQR design and the Kalman gain schedule (``twin.kalman_schedule``) of that run
+    reused.
 
 and their ratios to ``replay`` and ``bare``. Then the cost of each layer per control
 step (µs, stepping only, construction excluded, best of ``--repeat``), each layer timed
@@ -43,7 +45,17 @@ clock: on a machine busy with other work the wall clock also counts their turns 
 cores; PyBullet and the twin run on that one thread, so its CPU time is the work done (the
 process's CPU time would also count OpenBLAS's worker threads busy-waiting on another
 core after a first run's LQR design).
-Before/after figures of a change: ``benchmarks/compare_trees.py``.
+
+Before/after figures of a change: ``benchmarks/compare_trees.py``, which runs each tree's
+own copy of this script. A first run here counts what it counted when the process had
+one pool of its own, which it emptied before a first run and where the run left its
+world: building the world, not closing it (a run without a pool closes its world at
+its end, ``build_ms.simulation_close`` of ``bench_pieces.py``). The world is built right
+after the pool's are closed, in memory they freed; a first run in a new process, or
+beside another open world, also has the pages of its world's memory faulted in
+(``build_ms.simulation_beside_open`` against ``build_ms.simulation`` there). Timing a
+first run without the pool, in this script and not in an older tree's, made it look
+10–13 % slower than the older tree's with the same code in the loop.
 """
 
 from __future__ import annotations
@@ -194,11 +206,12 @@ def bare_rt_factor(params: Params, seconds: float) -> float:
 
 
 def simulate_rt_factor(params: Params, seconds: float, sensors: str,
-                       pool: SimulationPool | None) -> float:
-    """Real-time factor of ``twin.loop.simulate`` (construction included): as the first
-    run in a process (``pool=None``: a new simulation, no Kalman gain schedule, no LQR
-    design yet) or as a later one (with ``pool``, which an earlier run filled)."""
-    if pool is None:
+                       pool: SimulationPool, first: bool) -> float:
+    """Real-time factor of ``twin.loop.simulate`` (construction included) with its world
+    from ``pool``: as the first run in a process (``first``: the pool emptied, no Kalman
+    gain schedule, no LQR design yet) or as a later one (what an earlier run left)."""
+    if first:
+        pool.close()
         SCHEDULES.clear()
         DESIGNS.clear()
     start = clock()
@@ -219,15 +232,19 @@ def main() -> None:
     params, seconds = Params(), args.seconds
     run = RecordedRun(params, seconds)
     pool = SimulationPool()
+
+    def simulate_wall(sensors: str, first: bool) -> Callable[[], float]:
+        return lambda: seconds / simulate_rt_factor(params, seconds, sensors, pool, first)
+
     # Every measurement once per round, rounds repeated: a slow spell of the shared
     # machine then hits all of them, and the best of the rounds is kept for each.
     measures: dict[str, Callable[[], float]] = {
         "bare": lambda: seconds / bare_rt_factor(params, seconds),
         "replay": lambda: replay_wall(params, run),
-        "truth": lambda: seconds / simulate_rt_factor(params, seconds, "truth", None),
-        "truth_warm": lambda: seconds / simulate_rt_factor(params, seconds, "truth", pool),
-        "gy86": lambda: seconds / simulate_rt_factor(params, seconds, "gy86", None),
-        "gy86_warm": lambda: seconds / simulate_rt_factor(params, seconds, "gy86", pool),
+        "truth": simulate_wall("truth", first=True),
+        "truth_warm": simulate_wall("truth", first=False),
+        "gy86": simulate_wall("gy86", first=True),
+        "gy86_warm": simulate_wall("gy86", first=False),
         "layer_queries": lambda: queries_wall(params, run),
         "layer_motor": lambda: motor_wall(params, run),
         "layer_truth": lambda: loop_wall(params, seconds, "truth"),
