@@ -7,6 +7,16 @@ code imports from them by those paths (``from telemetry.replay import load_log``
 both a module and a function, so each of the two modules is given this class: calling
 the module calls the function of the same name in :mod:`telemetry.api`. Nothing else
 about the module changes.
+
+Why not the package exporting the two functions instead: the import system sets a
+package's attribute to a submodule whenever it first imports the submodule, so a
+``telemetry.fit`` function would become the module at the first ``from telemetry.fit
+import ...`` anywhere; and if the package imported the submodules first and bound the
+functions after, ``import telemetry.fit as m`` (which reads the package's attribute)
+would give the function (``tests/test_python_api.py`` checks both orders in a new
+interpreter). Setting a module's ``__class__`` to a subclass of ``types.ModuleType`` is
+the language reference's way of customizing a module ("Customizing module attribute
+access").
 """
 
 from __future__ import annotations

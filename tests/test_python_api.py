@@ -102,3 +102,29 @@ def test_telemetry_modules_keep_their_paths_and_are_callable():
     assert fit_module.DEFAULT_FREE == ("robot.rw_inertia", "motor_rw.viscous_friction",
                                        "motor_wheel.viscous_friction")
     assert load_log.__module__ == "telemetry.replay.logs"
+
+
+@pytest.mark.parametrize("first", ["import telemetry", "import telemetry.fit as m",
+                                   "from telemetry.replay import load_log",
+                                   "import telemetry.replay.api"])
+def test_telemetry_replay_and_fit_are_the_modules_and_callable_whatever_comes_first(first):
+    # The import system sets telemetry.fit / telemetry.replay to the submodule when it
+    # first imports it (telemetry/frontdoor.py says why that rules out exporting two
+    # functions under those names). In a new interpreter, whichever import comes first,
+    # the attributes are the modules, the full import paths work, and calling one runs
+    # telemetry.api's function of that name: a missing log is its InputError.
+    code = (f"{first}\n"
+            "import telemetry, telemetry.fit as m, telemetry.replay as r\n"
+            "from telemetry.fit import DEFAULT_FREE\n"
+            "from telemetry.replay import load_thresholds\n"
+            "assert m is telemetry.fit and r is telemetry.replay, (m, r)\n"
+            "assert m.DEFAULT_FREE == DEFAULT_FREE and callable(load_thresholds)\n"
+            "for call in (telemetry.replay, telemetry.fit):\n"
+            "    try:\n"
+            "        call('no-such-log.journal')\n"
+            "    except telemetry.InputError as e:\n"
+            "        print(call.__name__, type(e).__name__)\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, cwd=ROOT, check=True)
+    assert res.stdout.split() == ["telemetry.replay", "InputError",
+                                  "telemetry.fit", "InputError"]
