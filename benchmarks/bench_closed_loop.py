@@ -43,19 +43,17 @@ keeps the exact motor law and the accelerometer model. Quote ratios: the machine
 shared and noisy. ``--cpu-clock`` times by the main thread's CPU time instead of the wall
 clock: on a machine busy with other work the wall clock also counts their turns on the
 cores; PyBullet and the twin run on that one thread, so its CPU time is the work done (the
-process's CPU time would also count OpenBLAS's worker threads busy-waiting on another
-core after a first run's LQR design).
+process's CPU time would also count other threads: an older tree's LQR design left
+OpenBLAS's workers busy-waiting on another core, see ``twin.controllers.serial_blas``).
 
 Before/after figures of a change: ``benchmarks/compare_trees.py``, which runs each tree's
-own copy of this script. A first run here counts what it counted when the process had
-one pool of its own, which it emptied before a first run and where the run left its
-world: building the world, not closing it (a run without a pool closes its world at
-its end, ``build_ms.simulation_close`` of ``bench_pieces.py``). The world is built right
-after the pool's are closed, in memory they freed; a first run in a new process, or
-beside another open world, also has the pages of its world's memory faulted in
-(``build_ms.simulation_beside_open`` against ``build_ms.simulation`` there). Timing a
-first run without the pool, in this script and not in an older tree's, made it look
-10–13 % slower than the older tree's with the same code in the loop.
+own copy of this script, so both must time the same work. A first run here counts what
+it counted when the process had one pool of its own, emptied before a first run, where
+the run left its world: building the world, not closing it (a run without a pool closes
+its world at its end: ``new_process`` of ``bench_pieces.py``). Timed without the pool,
+a first run also counted the closing, and its world was built beside the pool's open one
+in new memory, its pages faulted in (``new_process``'s ``build_page_faults``), where an
+older tree's first run built it in the memory the emptied pool's world had just freed.
 """
 
 from __future__ import annotations

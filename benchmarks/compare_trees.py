@@ -19,9 +19,16 @@ clock (``time.perf_counter`` replaced by ``time.thread_time`` before the script 
 both trees alike): on a machine shared with other busy processes the wall clock also
 counts their turns on the cores, which swamps differences of a few percent. PyBullet and
 the twin run on that one thread, so its CPU time is the work done. The process's CPU
-time would also count OpenBLAS's worker threads, which spin for a while after SciPy's
-Riccati solve (the LQR design of a first run), as much CPU time as the machine's load
-leaves them: in both trees alike, but enough to swamp a first run's difference.
+time would also count OpenBLAS's worker threads, which in trees whose LQR design does
+not limit them (``twin.controllers.serial_blas``) spin for a while after SciPy's Riccati
+solve, as much CPU time as the machine's load leaves them: enough to swamp a first
+run's difference.
+
+Each tree runs its own copy of ``--script``, so the copies must time the same work:
+``bench_closed_loop.py``'s docstring says what its first run counts and why. On a busy
+machine a figure moves by ±10 % from one invocation to the next (the same stepping code
+in both trees, ``bare_rt_factor``, came out 0.90–1.09): give several invocations, or
+more ``--rounds``.
 """
 
 from __future__ import annotations
