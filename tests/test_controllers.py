@@ -114,3 +114,44 @@ def test_design_cache_hands_out_copies_and_forgets_the_oldest():
     assert len(cache) == 2  # a, the least recently used, was dropped
     cache.clear()
     assert len(cache) == 0
+
+
+def test_serial_blas_limits_blas_to_one_thread_and_restores_it_across_threads():
+    # The limit is the process's: inside, every BLAS library NumPy and SciPy loaded runs
+    # on one thread; after, each is back to what it had. Two threads (a Dask worker's)
+    # limiting at once must not leave it at one: unserialized, the second would save the
+    # first's limit (1) and restore it after the first had restored the original.
+    import threading
+
+    from threadpoolctl import threadpool_info
+
+    from twin.controllers import serial_blas
+
+    def blas_threads() -> list[int]:
+        return [lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"]
+
+    before = blas_threads()
+    inside: list[list[int]] = []
+    first_in, second_in, first_out = threading.Event(), threading.Event(), threading.Event()
+
+    def first() -> None:
+        with serial_blas():
+            inside.append(blas_threads())
+            first_in.set()
+            second_in.wait(0.5)  # serialized, the second cannot be in: leave first
+        first_out.set()
+
+    def second() -> None:
+        first_in.wait(10)
+        with serial_blas():
+            inside.append(blas_threads())
+            second_in.set()
+            first_out.wait(10)  # leave last
+
+    threads = [threading.Thread(target=first), threading.Thread(target=second)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(10)
+    assert before and inside == [[1] * len(before)] * 2
+    assert blas_threads() == before

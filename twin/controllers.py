@@ -78,9 +78,10 @@ def _blas_libraries() -> ThreadpoolController:
     return ThreadpoolController()
 
 
-_SERIAL_BLAS = threading.Lock()
+_SERIAL_BLAS = threading.RLock()
 """Held while BLAS is limited: the limit is the process's, so two threads limiting it at
-once would leave it at one thread (the second would restore the first's limit)."""
+once would leave it at one thread (the second would restore the first's limit). Reentrant:
+a limited block may hold another."""
 
 
 @contextlib.contextmanager
