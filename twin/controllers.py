@@ -89,11 +89,13 @@ def serial_blas() -> Iterator[None]:
     """A block in which BLAS runs on the calling thread only.
 
     OpenBLAS hands even the design's tiny problems (6×6 and 8×8) to its worker threads,
-    which then busy-wait for 2²⁸ CPU cycles (OpenBLAS's ``THREAD_TIMEOUT``, ~0.1 s)
-    before sleeping: about 70 ms of another core's CPU time after each design on a
-    2-core machine, taken from whatever else runs there (a study's other worker, the
-    rest of the run). Serial, the design gives the same bits (``tests/test_model.py``
-    compares it with python-control and ``scipy.signal``, which run unlimited).
+    which then busy-wait up to 2²⁸ CPU cycles (OpenBLAS's default ``THREAD_TIMEOUT``,
+    0.13 s at 2 GHz) before sleeping: on the shared 2-core machine the design's two SciPy
+    calls took 62 ms of the other threads' CPU time and 8.3 ms of the caller's, against
+    none and 2.4 ms serially (``lqr_design_ms`` of ``benchmarks/bench_pieces.py``): CPU
+    taken from whatever else runs there (a study's other worker, the rest of the run).
+    Serial, the design gives the same bits (``tests/test_model.py`` compares it with
+    python-control and ``scipy.signal``, which run unlimited).
     """
     with _SERIAL_BLAS, _blas_libraries().limit(limits=1, user_api="blas"):
         yield
