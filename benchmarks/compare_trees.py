@@ -26,9 +26,10 @@ run's difference.
 
 Each tree runs its own copy of ``--script``, so the copies must time the same work:
 ``bench_closed_loop.py``'s docstring says what its first run counts and why. On a busy
-machine a figure moves by ±10 % from one invocation to the next (the same stepping code
-in both trees, ``bare_rt_factor``, came out 0.90–1.09): give several invocations, or
-more ``--rounds``.
+machine (load average 10–14 on 2 cores) a figure moved by up to 20 % from one invocation
+to the next: the same stepping code in both trees, ``bare_rt_factor``, came out
+0.90–1.20 in six invocations of ``--rounds 3`` and ``5``. Give several invocations, and
+set each loop's figure against ``replay_rt_factor`` of the same tree.
 """
 
 from __future__ import annotations
