@@ -12,6 +12,8 @@ figure replays the same log with its true state removed, as a field log: the ref
 smoother (``telemetry.replay.reference``, timed alone as well) and then the same windows
 from the smoothed state. The smoother's CPU time over the plant replay's (process time,
 less sensitive to other load than wall time) is the figure to compare across machines.
+Plant replay also runs the reaction wheel's momentum balance
+(:mod:`telemetry.replay.balance`), timed alone and added to the field-log figure.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import time
 import numpy as np
 
 from telemetry.replay import plant
+from telemetry.replay.balance import fit_log
 from telemetry.replay.calibration import twin_calibration
 from telemetry.replay.parity import replay_estimator
 from telemetry.replay.reference import replay_reference
@@ -59,6 +62,9 @@ def main() -> None:
     smooth_wall, smooth_cpu = time.perf_counter() - t0, time.process_time() - c0
     pred_field = plant.predict(field, p, reference=(ref.states, ref.kind))
     field_wall = time.perf_counter() - t0
+    t1, c1 = time.perf_counter(), time.process_time()
+    fit_log(field, p, cal)
+    balance_wall, balance_cpu = time.perf_counter() - t1, time.process_time() - c1
     assert ref.kind == "smoothed"
     out = {"log_seconds": logged, "estimator_x_realtime": est_rt["warm"],
            "estimator_cold_x_realtime": est_rt["cold"],
@@ -67,7 +73,11 @@ def main() -> None:
            "plant_windows": len(pred.starts),
            "plant_field_x_realtime": pred_field.simulated_s / field_wall,
            "smoother_x_realtime": logged / smooth_wall,
-           "smoother_cpu_over_plant_cpu": smooth_cpu / plant_cpu}
+           "smoother_cpu_over_plant_cpu": smooth_cpu / plant_cpu,
+           "plant_field_balance_x_realtime": pred_field.simulated_s / (field_wall
+                                                                       + balance_wall),
+           "balance_x_realtime": logged / balance_wall,
+           "balance_cpu_over_plant_cpu": balance_cpu / plant_cpu}
     if args.json:
         print(json.dumps(out))
     else:
@@ -79,6 +89,10 @@ def main() -> None:
         print(f"plant replay as a field log: {out['plant_field_x_realtime']:6.1f} x real time "
               f"(smoothed reference; the smoother alone {out['smoother_x_realtime']:.0f} x, "
               f"{100 * out['smoother_cpu_over_plant_cpu']:.0f} % of plant replay's CPU time)")
+        print(f"  with the reaction wheel's momentum balance: "
+              f"{out['plant_field_balance_x_realtime']:6.1f} x real time (the balance alone "
+              f"{out['balance_x_realtime']:.0f} x, {100 * out['balance_cpu_over_plant_cpu']:.0f} "
+              "% of plant replay's CPU time)")
 
 
 if __name__ == "__main__":

@@ -167,18 +167,29 @@ def _between_rows(rate: np.ndarray, substeps: int) -> np.ndarray:
     return (left + (right - left) * frac).reshape(len(rate), -1)
 
 
+def _first_order(x: np.ndarray, a: float) -> np.ndarray:
+    """``y[:, i] = a y[:, i-1] + x[:, i]`` from ``y[:, -1] = 0`` along each row (what
+    ``scipy.signal.lfilter([1], [1, -a], x, axis=1)`` computes, without importing
+    scipy.signal, a second of a replay's start), as a scan: after the pass with shift
+    ``d``, ``y[:, i]`` holds the sum over the last ``2 d`` inputs."""
+    y = np.array(x, dtype=float)
+    d = 1
+    while d < y.shape[1]:
+        y[:, d:] = y[:, d:] + a ** d * y[:, :-d]
+        d *= 2
+    return y
+
+
 def _residuals(log_theta: np.ndarray, angle: np.ndarray, gyro: np.ndarray,
                drive: np.ndarray, gyro_fine: np.ndarray, inp: _Inputs) -> np.ndarray:
     """(W·L,) encoder-angle residuals at ``log_theta = (ln J_r, ln b)``, with each
     window's start angle and speed projected out. Linear in the data arguments (the
     bootstrap feeds them noise alone)."""
-    from scipy.signal import lfilter
-
     inertia, damping = math.exp(log_theta[0]), math.exp(log_theta[1])
     h, n = inp.physics_dt, inp.substeps
     keep = 1.0 - damping * h / inertia  # explicit Euler, as the Actuator's physics step
     forcing = (drive + damping * gyro_fine) * (h / inertia)
-    speed = lfilter([1.0], [1.0, -keep], forcing, axis=1)  # s[i+1], from s[0] = 0
+    speed = _first_order(forcing, keep)  # s[i+1], from s[0] = 0
     psi = np.concatenate([np.zeros((len(speed), 1)), np.cumsum(speed, axis=1) * h], axis=1)
     steps = drive.shape[1]
     free_speed = np.concatenate([[0.0], np.cumsum(keep ** np.arange(1, steps + 1)) * h])

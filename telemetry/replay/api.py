@@ -224,14 +224,14 @@ def replay(log: ReplayLog, mode: str, params: Params | None = None,
         if delay:
             notes.append(f"plant: duties delayed by the estimated lag, {delay / 1e3:.2f} ms")
         try:
-            m, table, n, pred = plantmode.run(rows, params, thresholds, t_s, delay_us=delay,
-                                              max_windows=max_windows,
-                                              calibration=prep.rebuilt.calibration,
-                                              rebuilt=prep.rebuilt, events=found,
-                                              reference=reference, on_window=on_window)
+            m, table, n, pred, rw_balance = plantmode.run(
+                rows, params, thresholds, t_s, delay_us=delay, max_windows=max_windows,
+                calibration=prep.rebuilt.calibration, rebuilt=prep.rebuilt, events=found,
+                reference=reference, on_window=on_window)
         except (plantmode.NoWindows, ReferenceUnavailable) as exc:
             raise ReplayError(str(exc)) from None
         extra["prediction"] = pred
+        extra["rw_balance"] = rw_balance
     elif mode == "estimator":
         from telemetry.replay import parity
 

@@ -41,8 +41,13 @@ CANDIDATES: tuple[str, ...] = tuple(
                                             "pitch_rate", "wheel_speed")
      for h in (50, 100, 200) for stat in ("fit_pct", "rmse")]
     + [f"sensors.{ch}.fit_pct" for ch in ("gyro_x", "gyro_y", "enc_rw", "enc_wheel")]
+    + [f"plant.rw_balance.{q}_{stat}" for q in ("inertia", "friction")
+       for stat in ("pct", "gap_pct")]
     + ["align.lag_ms"])
-"""Metrics a field-log threshold may gate."""
+"""Metrics a field-log threshold may gate: the plant predictions, the sensor
+comparison, the reaction wheel's momentum balance (:mod:`telemetry.replay.balance`: the
+estimate against the twin's, and the twin's value's distance outside the estimate's
+95 % interval), the lag."""
 MARGIN = 0.25
 """Threshold = worst nominal value, moved outward by this fraction of the nominal range."""
 MAX_GATES = 2
@@ -59,6 +64,12 @@ class Gate:
         if not math.isfinite(value):
             return True
         return value < self.threshold if self.at_least else abs(value) > self.threshold
+
+    def fails_log(self, metrics: dict[str, float]) -> bool:
+        """Whether a log's metric values fail this gate as replay would judge them: a
+        NaN value fails, an absent metric (one the log cannot have, e.g. the balance
+        of a log with too few usable windows) is not gated."""
+        return self.name in metrics and self.fails(metrics[self.name])
 
 
 PUSH_FOUND_S = 0.1
@@ -98,24 +109,35 @@ def population(kind: str, runs: Sequence[int], seconds: float,
 
 def choose_gates(nominal: list[dict[str, float]], changed: list[dict[str, float]],
                  candidates: Sequence[str] = CANDIDATES) -> list[Gate]:
-    """Greedy choice of gates on the calibration set (module docstring)."""
-    singles: list[tuple[Gate, np.ndarray]] = []
+    """Greedy choice of gates on the calibration set (module docstring).
+
+    A candidate's threshold comes from the nominal logs that have the metric (it is
+    left out when none has it, or when one has it non-finite: that log would fail).
+    Of two candidates that catch as many changed logs, the one with the larger
+    *clearance* goes first: the distance of the nearest caught changed log beyond the
+    threshold, in units of the nominal spread (how far a changed robot stays from the
+    gate, as robots as built spread)."""
+    singles: list[tuple[Gate, np.ndarray, float]] = []
     for name in candidates:
-        nom = np.array([m.get(name, math.nan) for m in nominal])
-        chg = np.array([m.get(name, math.nan) for m in changed])
-        if not np.all(np.isfinite(nom)):
+        nom = np.array([m[name] for m in nominal if name in m])
+        if not len(nom) or not np.all(np.isfinite(nom)):
             continue
         low = at_least(name)
         v = nom if low else np.abs(nom)
         spread = float(np.ptp(v))
         thr = float(v.min() - MARGIN * spread) if low else float(v.max() + MARGIN * spread)
         gate = Gate(name, thr, low, 0.0)
-        hits = np.array([gate.fails(float(c)) for c in chg])
-        singles.append((Gate(name, thr, low, float(hits.mean())), hits))
-    singles.sort(key=lambda g: -g[0].detection)
+        hits = np.array([gate.fails_log(c) for c in changed], dtype=bool)
+        beyond = [(thr - c[name]) if low else (abs(c[name]) - thr)
+                  for c, hit in zip(changed, hits, strict=True)
+                  if hit and math.isfinite(c[name])]
+        clearance = min(beyond) / spread if beyond and spread > 0 else 0.0
+        singles.append((Gate(name, thr, low, float(hits.mean()) if len(hits) else 0.0),
+                        hits, clearance))
+    singles.sort(key=lambda g: (-g[0].detection, -g[2]))
     chosen: list[Gate] = []
     caught = np.zeros(len(changed), dtype=bool)
-    for gate, hits in singles:
+    for gate, hits, _ in singles:
         if len(chosen) == MAX_GATES or caught.all():
             break
         if (hits & ~caught).any():
@@ -128,9 +150,11 @@ def rates(gates: Sequence[Gate], nominal: list[dict[str, float]],
           changed: list[dict[str, float]]) -> dict[str, float]:
     """False-alarm rate on ``nominal``, detection rate on ``changed``, for the gates; and
     how often the event detector found the push (``push_found``, over logs long enough
-    to have one) and reported one elsewhere (``spurious_per_log``)."""
+    to have one) and reported one elsewhere (``spurious_per_log``). A log without a
+    gated metric is judged as replay judges it (:meth:`Gate.fails_log`); how many logs
+    lacked one is ``without_a_gated_metric``."""
     def fails(m: dict[str, float]) -> bool:
-        return any(g.fails(m.get(g.name, math.nan)) for g in gates)
+        return any(g.fails_log(m) for g in gates)
 
     logs = [*nominal, *changed]
     pushes = [m["events.push_found"] for m in logs
@@ -138,6 +162,7 @@ def rates(gates: Sequence[Gate], nominal: list[dict[str, float]],
     return {"false_alarm": float(np.mean([fails(m) for m in nominal])),
             "detection": float(np.mean([fails(m) for m in changed])),
             "nominal_logs": len(nominal), "changed_logs": len(changed),
+            "without_a_gated_metric": sum(not all(g.name in m for g in gates) for m in logs),
             "push_found": float(np.mean(pushes)) if pushes else math.nan,
             "spurious_per_log": float(np.mean([m.get("events.spurious", 0.0) for m in logs]))}
 
@@ -150,9 +175,9 @@ def separation(nominal: list[dict[str, float]], changed: list[dict[str, float]],
     best first."""
     out: list[dict[str, float | str]] = []
     for name in candidates:
-        a = np.array([m.get(name, math.nan) for m in nominal])
-        b = np.array([m.get(name, math.nan) for m in changed])
-        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))) or not len(a):
+        a = np.array([m[name] for m in nominal if name in m])
+        b = np.array([m[name] for m in changed if name in m])
+        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))) or not (len(a) and len(b)):
             continue
         above = float(np.mean(b[:, None] > a[None, :]) + 0.5 * np.mean(b[:, None] == a[None, :]))
         out.append({"name": name, "separation": max(above, 1.0 - above),
@@ -271,7 +296,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"{key}: false alarms {100 * r['false_alarm']:.0f} % of "  # type: ignore[index]
                   f"{r['nominal_logs']}, detection {100 * r['detection']:.0f} % of "  # type: ignore[index]
                   f"{r['changed_logs']}; push found in {100 * r['push_found']:.0f} % of "  # type: ignore[index]
-                  f"the logs, {r['spurious_per_log']:.2f} spurious disturbances per log")  # type: ignore[index]
+                  f"the logs, {r['spurious_per_log']:.2f} spurious disturbances per log; "  # type: ignore[index]
+                  f"{r['without_a_gated_metric']} logs without a gated metric")  # type: ignore[index]
     return 0
 
 

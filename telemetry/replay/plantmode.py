@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
-from telemetry.replay import checks, plant, sensorcmp
+from telemetry.replay import balance, checks, plant, sensorcmp
 from telemetry.replay.calibration import Calibration
 from telemetry.replay.events import Events
 from telemetry.replay.metrics import Metric, Thresholds, error_stats
@@ -130,8 +131,11 @@ def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarra
         calibration: Calibration | None = None, rebuilt: Rebuilt | None = None,
         events: Events | None = None, reference: str = "auto",
         on_window: Callable[[int, int], None] | None = None,
-        ) -> tuple[list[Metric], dict[str, np.ndarray], list[str], plant.PlantPrediction]:
-    """Plant replay of a whole log: metrics, aligned table, notes, the raw prediction.
+        ) -> tuple[list[Metric], dict[str, np.ndarray], list[str], plant.PlantPrediction,
+                   dict[str, Any]]:
+    """Plant replay of a whole log: metrics, aligned table, notes, the raw prediction,
+    and the reaction wheel's momentum balance (:mod:`telemetry.replay.balance`: its
+    ``--json`` object; its metrics and note line are with the others).
 
     ``calibration``: the log's level calibration, removed from the logged gyro counts in
     the sensor comparison (:mod:`telemetry.replay.sensorcmp`) and from the readings the
@@ -199,6 +203,11 @@ def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarra
     metrics.append(thresholds.metric("plant.windows", float(len(pred.starts)), "-"))
     logged = rebuilt.logged if rebuilt is not None else None
     metrics += [thresholds.metric(*m) for m in reference_metrics(rows, ref, logged)]
+    bm, bnotes, bjson = balance.balance(
+        rows, params, thresholds, calibration=calibration, logged=logged,
+        fall_row=events.fall_row if events is not None else None)
+    metrics += bm
+    notes += bnotes
     if ref.note:
         notes.append(ref.note)
     readings = None
@@ -219,7 +228,8 @@ def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarra
                      + (f"corrected by the zero-rate offsets ({calibration.source})"
                            if calibration is not None
                         else "uncorrected (no calibration known: offsets show as bias)"))
-    return metrics, aligned_table(rows, pred, t_s, params, readings, ref.states), notes, pred
+    return (metrics, aligned_table(rows, pred, t_s, params, readings, ref.states), notes,
+            pred, bjson)
 
 
 def _disturbed(m: Metric, thresholds: Thresholds) -> Metric:

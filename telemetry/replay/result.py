@@ -67,7 +67,9 @@ class ReplayResult:
 
     def to_json(self) -> dict[str, Any]:
         """The ``--json`` contract: mode, passed, lag_ms, metrics, notes, ``columns``
-        (``{"used": [...], "rebuilt": [...]}``), consistency ``warnings``, and more."""
+        (``{"used": [...], "rebuilt": [...]}``), consistency ``warnings``, plant mode's
+        ``rw_balance`` (:func:`telemetry.replay.balance.to_json`, or ``{"reason": ...}``
+        when the balance could not run; None in the other modes), and more."""
         lag_ms = self.lag.lag_ms
         return {
             "mode": self.mode,
@@ -80,5 +82,6 @@ class ReplayResult:
             "columns": self.log_info.get("columns", {"used": [], "rebuilt": []}),
             "warnings": list(self.extra.get("warnings", [])),
             "events": self.events,
+            "rw_balance": self.extra.get("rw_balance"),
             "log": self.log_info,
         }
