@@ -13,7 +13,8 @@ smoother (``telemetry.replay.reference``, timed alone as well) and then the same
 from the smoothed state. The smoother's CPU time over the plant replay's (process time,
 less sensitive to other load than wall time) is the figure to compare across machines.
 Plant replay also runs the reaction wheel's momentum balance
-(:mod:`telemetry.replay.balance`), timed alone and added to the field-log figure.
+(:mod:`telemetry.replay.balance`), timed alone (a second time: the first call also
+imports SciPy's optimizer, once per process) and added to the field-log figure.
 """
 
 from __future__ import annotations
@@ -62,9 +63,12 @@ def main() -> None:
     smooth_wall, smooth_cpu = time.perf_counter() - t0, time.process_time() - c0
     pred_field = plant.predict(field, p, reference=(ref.states, ref.kind))
     field_wall = time.perf_counter() - t0
-    t1, c1 = time.perf_counter(), time.process_time()
-    fit_log(field, p, cal)
-    balance_wall, balance_cpu = time.perf_counter() - t1, time.process_time() - c1
+    balance_s = {}
+    for run in ("cold", "warm"):  # cold: SciPy's optimizer still to import
+        t1, c1 = time.perf_counter(), time.process_time()
+        fit_log(field, p, cal)
+        balance_s[run] = (time.perf_counter() - t1, time.process_time() - c1)
+    balance_wall, balance_cpu = balance_s["warm"]
     assert ref.kind == "smoothed"
     out = {"log_seconds": logged, "estimator_x_realtime": est_rt["warm"],
            "estimator_cold_x_realtime": est_rt["cold"],
@@ -77,6 +81,7 @@ def main() -> None:
            "plant_field_balance_x_realtime": pred_field.simulated_s / (field_wall
                                                                        + balance_wall),
            "balance_x_realtime": logged / balance_wall,
+           "balance_cold_x_realtime": logged / balance_s["cold"][0],
            "balance_cpu_over_plant_cpu": balance_cpu / plant_cpu}
     if args.json:
         print(json.dumps(out))
@@ -92,7 +97,8 @@ def main() -> None:
         print(f"  with the reaction wheel's momentum balance: "
               f"{out['plant_field_balance_x_realtime']:6.1f} x real time (the balance alone "
               f"{out['balance_x_realtime']:.0f} x, {100 * out['balance_cpu_over_plant_cpu']:.0f} "
-              "% of plant replay's CPU time)")
+              f"% of plant replay's CPU time; {out['balance_cold_x_realtime']:.0f} x with "
+              "SciPy's optimizer still to import)")
 
 
 if __name__ == "__main__":

@@ -96,12 +96,21 @@ def metrics_of(fit: WheelBalance, thresholds: Thresholds) -> list[Metric]:
     return out
 
 
+def _plus_minus(value: float, se: float) -> str:
+    """``value ± se`` with four significant digits of ``value``, ``se`` to the same
+    decimal place."""
+    if not (math.isfinite(value) and math.isfinite(se)) or value == 0.0:
+        return f"{value:.4g} ± {se:.2g}"
+    decimals = max(0, 3 - math.floor(math.log10(abs(value))))
+    return f"{value:.{decimals}f} ± {se:.{decimals}f}"
+
+
 def describe(fit: WheelBalance, source: str) -> str:
     """One line: both estimates with one standard error, against the twin's."""
     def part(label: str, which: str, unit: str) -> str:
         v, se = getattr(fit, which), getattr(fit, f"{which}_stderr")
         rel = 100.0 * (v / getattr(fit, f"nominal_{which}") - 1.0)
-        return f"{label} {v:.4g} ± {se:.2g} {unit} ({rel:+.1f} % vs the twin)"
+        return f"{label} {_plus_minus(v, se)} {unit} ({rel:+.1f} % vs the twin)"
 
     return (f"reaction wheel, from its momentum balance ({fit.windows} windows, "
             f"{fit.seconds:g} s; roll rate: {source}): "

@@ -1,7 +1,7 @@
 """Calibrate the field-log thresholds on a population of simulated robots.
 
-``python -m telemetry.replay.calibrate [-n N] [--seconds S] [--reference R] [--json]``
-makes N nominal
+``python -m telemetry.replay.calibrate [-n N] [--seconds S] [--reference R] [--json]
+[--dump FILE] [--populations FILE] [--held-out-from RUN]`` makes N nominal
 firmware-style logs (robots as built, :func:`telemetry.replay.firmware_example.built_robot`:
 a few percent on masses and inertias, tens of percent on friction; GY-86 noise and
 biases; the firmware's own estimate; a push near 8 s) and N changed-robot logs
@@ -15,11 +15,16 @@ encoder differences and the firmware's estimate).
 On the calibration set, per candidate metric (:data:`CANDIDATES`), the threshold is the
 worst nominal value less a margin of :data:`MARGIN` of the nominal spread (so every
 nominal calibration log passes it), and its detection rate is the fraction of changed
-logs beyond it. Metrics are added greedily, best detection first, while each raises the
-combined detection, up to :data:`MAX_GATES`. Then the held-out set gives the rates the
-docs quote: the false-alarm rate (nominal logs failing any chosen gate) and the detection
-rate (changed logs failing at least one). Progress goes to stderr; the result (chosen
-thresholds and both sets' rates) to stdout.
+logs beyond it. Metrics are added greedily, best detection first (ties: the larger
+clearance, :func:`choose_gates`), while each raises the combined detection, up to
+:data:`MAX_GATES`. A log without a gated metric (the reaction wheel's balance of a log
+that cannot give it) counts as replay judges it: not failed by the absence. Then the
+held-out set gives the rates the docs quote: the false-alarm rate (nominal logs failing
+any chosen gate) and the detection rate (changed logs failing at least one). Progress
+goes to stderr; the result (chosen thresholds and both sets' rates) to stdout.
+``--populations FILE`` takes every log's values from an earlier ``--dump`` instead of
+replaying; ``--held-out-from RUN`` replays the held-out set from run RUN on (with
+``--populations``: a fresh held-out set for the same calibration set).
 """
 
 from __future__ import annotations
@@ -41,13 +46,15 @@ CANDIDATES: tuple[str, ...] = tuple(
                                             "pitch_rate", "wheel_speed")
      for h in (50, 100, 200) for stat in ("fit_pct", "rmse")]
     + [f"sensors.{ch}.fit_pct" for ch in ("gyro_x", "gyro_y", "enc_rw", "enc_wheel")]
-    + [f"plant.rw_balance.{q}_{stat}" for q in ("inertia", "friction")
-       for stat in ("pct", "gap_pct")]
+    + [f"plant.rw_balance.{q}_pct" for q in ("inertia", "friction")]
     + ["align.lag_ms"])
 """Metrics a field-log threshold may gate: the plant predictions, the sensor
 comparison, the reaction wheel's momentum balance (:mod:`telemetry.replay.balance`: the
-estimate against the twin's, and the twin's value's distance outside the estimate's
-95 % interval), the lag."""
+estimate against the twin's), the lag. The balance's ``*_gap_pct`` (the twin's value's
+distance outside the estimate's 95 % interval) is reported, not a candidate: chosen in
+a first calibration run (it ties with ``inertia_pct`` on detection), its tolerance came
+out below the build spread and it failed 16 % of the held-out nominal logs
+(docs/replay.md)."""
 MARGIN = 0.25
 """Threshold = worst nominal value, moved outward by this fraction of the nominal range."""
 MAX_GATES = 2
@@ -187,18 +194,33 @@ def separation(nominal: list[dict[str, float]], changed: list[dict[str, float]],
 
 
 def calibrate(n: int, seconds: float, progress: Callable[[str], None] | None = None,
-              reference: str = "auto") -> dict[str, object]:
+              reference: str = "auto", populations: dict | None = None,
+              held_out_from: int | None = None) -> dict[str, object]:
     """The whole procedure (module docstring); JSON-ready. ``reference``: the plant
     replay's reference state (``"auto"``: the smoothed state for these logs;
-    ``"measured"`` calibrates :data:`~telemetry.replay.metrics.MEASURED_PLANT_THRESHOLDS`)."""
-    cal, held = range(n), range(n, 2 * n)
-    nom_c = population("nominal", cal, seconds, progress, reference)
-    chg_c = population("changed", cal, seconds, progress, reference)
+    ``"measured"`` calibrates :data:`~telemetry.replay.metrics.MEASURED_PLANT_THRESHOLDS`).
+    ``populations``: every log's metric values as a ``--dump`` wrote them, instead of
+    replaying the logs (the choice and the rates again, in seconds); ``held_out_from``:
+    the held-out set is runs ``held_out_from ..`` (default ``n``), replayed even with
+    ``populations`` (a fresh held-out set for a calibration set already replayed)."""
+    if populations is not None:
+        nom_c, chg_c = (populations["calibration"][k] for k in ("nominal", "changed"))
+        n = len(nom_c)
+    else:
+        cal = range(n)
+        nom_c = population("nominal", cal, seconds, progress, reference)
+        chg_c = population("changed", cal, seconds, progress, reference)
+    start = n if held_out_from is None else held_out_from
+    if populations is not None and held_out_from is None:
+        nom_h, chg_h = (populations["held_out"][k] for k in ("nominal", "changed"))
+    else:
+        held = range(start, start + n)
+        nom_h = population("nominal", held, seconds, progress, reference)
+        chg_h = population("changed", held, seconds, progress, reference)
     gates = choose_gates(nom_c, chg_c)
-    nom_h = population("nominal", held, seconds, progress, reference)
-    chg_h = population("changed", held, seconds, progress, reference)
     return {
         "n": n, "seconds": seconds, "reference": reference,
+        "held_out_runs": [start, start + n - 1],
         "profile": profile(gates),
         "gates": [{"name": g.name, "threshold": g.threshold,
                    "op": ">=" if g.at_least else "<=|x|",
@@ -273,8 +295,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = population_parser("python -m telemetry.replay.calibrate", __doc__.splitlines()[0])
     ap.add_argument("--reference", choices=("auto", "measured"), default="auto",
                     help="plant replay's reference state (auto: the smoothed state)")
+    ap.add_argument("--populations", metavar="FILE", help="the logs' metric values from "
+                    "an earlier --dump instead of replaying them (-n and --seconds are "
+                    "then the dump's)")
+    ap.add_argument("--held-out-from", type=int, metavar="RUN", help="held-out set: "
+                    "runs RUN .. RUN+N-1 (default N), replayed also with --populations")
     args = ap.parse_args(argv)
-    out = calibrate(args.n, args.seconds, stderr_progress("calibrate"), args.reference)
+    pops = None
+    if args.populations:
+        pops = json.loads(Path(args.populations).read_text(encoding="utf-8"))
+    out = calibrate(args.n, args.seconds, stderr_progress("calibrate"), args.reference, pops,
+                    args.held_out_from)
     take_populations(out, args.dump)
     if args.json:
         print(json.dumps(out))

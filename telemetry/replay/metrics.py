@@ -63,29 +63,28 @@ MEASURED_PLANT_THRESHOLDS: dict[str, float | bool] = {
     "plant.*": False,
     "sensors.*": False,
     "align.lag_ms": False,
-    "plant.rw_speed.h50ms.rmse": 0.1622,
-    "plant.rw_speed.h200ms.fit_pct": 57.5,
+    "plant.rw_balance.inertia_pct": 3.909,
 }
 """Defaults for logs without a true state (field logs; the reference rebuilt from the
 measurements, :func:`telemetry.replay.plant.reference_states`), calibrated by
-``python -m telemetry.replay.calibrate -n 25`` (:mod:`telemetry.replay.calibrate`) on
-simulated firmware logs of robots as built, against robots with a heavier reaction
-wheel and more wheel friction: the two gates that catch most changed robots while every
-nominal calibration log passes. They separate poorly; the rates and what limits them are
-in docs/replay.md."""
+``python -m telemetry.replay.calibrate -n 25 --reference measured``
+(:mod:`telemetry.replay.calibrate`) on simulated firmware logs of robots as built,
+against robots with a heavier reaction wheel and more wheel friction: the reaction
+wheel's inertia from its momentum balance (:mod:`telemetry.replay.balance`) within
+3.909 % of the twin's; it does not depend on the reference state, so both profiles
+gate it alike. Rates in docs/replay.md."""
 
 SMOOTHED_PLANT_THRESHOLDS: dict[str, float | bool] = {
     "plant.*": False,
     "sensors.*": False,
     "align.lag_ms": False,
-    "plant.wheel_speed.h50ms.fit_pct": 84.1,
-    "plant.wheel_speed.h100ms.fit_pct": 82.7,
+    "plant.rw_balance.inertia_pct": 3.909,
 }
 """Defaults for logs without a true state whose reference is the smoothed state
 (:func:`telemetry.replay.reference.replay_reference`, the default when the log has raw
 readings), calibrated as :data:`MEASURED_PLANT_THRESHOLDS` by
-``python -m telemetry.replay.calibrate -n 25`` (its default reference): held out, 8 %
-false alarms and 72 % detection (docs/replay.md)."""
+``python -m telemetry.replay.calibrate -n 25`` (its default reference): held out, 4 %
+false alarms and 100 % detection (docs/replay.md)."""
 
 MEASURED_CLOSED_LOOP_THRESHOLDS: dict[str, float | bool] = {
     "closed_loop.*.rel_diff": False,

@@ -196,13 +196,28 @@ def test_a_text_journal_carries_the_banner_calibration(tmp_path) -> None:
 @pytest.mark.parametrize(("mode", "expected"), [("plant", 4), ("estimator", 0),
                                                 ("closed-loop", 0)])
 def test_changed_robot_exit_codes_as_documented(capsys, tmp_path, mode, expected) -> None:
-    # docs/replay.md (Try it): plant replay from the smoothed reference catches this
-    # changed robot (its travel-wheel fit); its firmware is the nominal one, so estimator
-    # parity passes; closed-loop statistics gate gross differences only, and pass it
+    # docs/replay.md (Try it): plant replay catches this changed robot by its reaction
+    # wheel's momentum balance (the script drew it 17.9 % heavier); its firmware is the
+    # nominal one, so estimator parity passes; closed-loop statistics gate gross
+    # differences only, and pass it
     code, out, err = run_cli(capsys, "replay", str(CHANGED), "--columns", str(MAP),
                              "--mode", mode, "--out", str(tmp_path), "--json")
     res = json.loads(out)
     assert code == expected, (err, res["failed"])
     if mode == "plant":
-        assert set(res["failed"]) <= {"plant.wheel_speed.h50ms.fit_pct",
-                                      "plant.wheel_speed.h100ms.fit_pct"}
+        assert res["failed"] == ["plant.rw_balance.inertia_pct"]
+        run, _ = fe.make_log("changed", 0.1, 3)  # the shipped robot (seed 3)
+        lo, hi = res["rw_balance"]["inertia_ci95"]
+        assert lo <= run.robot["robot.rw_inertia"] <= hi
+
+
+def test_fallen_log_in_plant_mode_reports_the_fall_and_passes(capsys, tmp_path) -> None:
+    # docs/replay.md (Try it): a robot as built that was pushed over; the windows that
+    # reach the fall are left out, the balance uses the rows before it
+    code, out, err = run_cli(capsys, "replay", str(FALL), "--columns", str(MAP),
+                             "--mode", "plant", "--out", str(tmp_path), "--json")
+    res = json.loads(out)
+    assert code == 0, (err, res["failed"])
+    fell = res["events"]["fell_at_s"]
+    assert fell is not None
+    assert res["rw_balance"]["seconds"] <= fell

@@ -18,6 +18,7 @@ import pytest
 from telemetry.replay import Thresholds, from_table, load_log, plant, replay, write_report
 from telemetry.replay.calibration import twin_calibration
 from telemetry.replay.example import PERTURBATION, make_example
+from telemetry.replay.metrics import SMOOTHED_PLANT_THRESHOLDS
 from twin import runlog
 from twin.loop import simulate
 from twin.params import ParameterError, Params
@@ -115,7 +116,9 @@ def test_field_logs_nominal_passes_perturbed_fails(tmp_path):
     make_example(nominal, seed=11, perturbed=False)
     r = replay(load_log(nominal), "plant", NOMINAL)
     assert r.passed, [(m.name, m.value) for m in r.failed]
-    assert r.metric("plant.wheel_speed.h50ms.fit_pct").threshold == 84.1
+    gate = "plant.rw_balance.inertia_pct"
+    assert r.metric(gate).threshold == SMOOTHED_PLANT_THRESHOLDS[gate]
+    assert r.metric("plant.wheel_speed.h50ms.fit_pct").threshold is None
     assert r.metric("sensors.gyro_x.fit_pct").threshold is None
 
 
