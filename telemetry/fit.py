@@ -54,6 +54,7 @@ offsets.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import math
 import time
@@ -69,12 +70,19 @@ from twin import runlog
 from twin.params import COUPLINGS, ParameterError, ParameterInfo, Params
 
 if TYPE_CHECKING:
+    from telemetry.momentum import WheelBalance
+    from telemetry.replay.api import Prepared
     from telemetry.replay.logs import ReplayLog
     from twin.simulation import Simulation
 
 DEFAULT_FREE: tuple[str, ...] = ("robot.rw_inertia", "motor_rw.viscous_friction",
                                   "motor_wheel.viscous_friction")
 """Free parameters by default: the reaction wheel's inertia and both motors' friction."""
+METHODS: tuple[str, ...] = ("auto", "balance", "prediction")
+"""How :func:`fit` fits (its ``method``; module docstring)."""
+BALANCE_FREE: tuple[str, ...] = ("robot.rw_inertia", "motor_rw.viscous_friction")
+"""The parameters the reaction wheel's momentum balance (:mod:`telemetry.momentum`)
+determines, in the order of its covariance."""
 BOUNDS = (0.2, 5.0)
 """Allowed range of each physical free parameter, as a multiple of its nominal value."""
 OFFSET_BOUND = 20.0
@@ -182,6 +190,11 @@ class Estimate:
     jackknife, time order)."""
     quantile: float = Z95
     """Multiple of the standard error that makes the 95 % interval."""
+    method: str = "prediction"
+    """Which fit gave it: ``"prediction"`` (plant-replay windows) or ``"balance"`` (the
+    reaction wheel's momentum balance: ``stderr`` is its sensor-model bootstrap,
+    ``quantile`` the normal 1.96, and ``stderr_iid``, ``stderr_windows``,
+    ``stderr_held`` are NaN, ``null`` in JSON, ``window_sets`` empty)."""
 
     @property
     def ci95(self) -> tuple[float, float]:
@@ -190,9 +203,16 @@ class Estimate:
 
     def to_json(self) -> dict[str, Any]:
         return {"value": self.value, "stderr": self.stderr, "ci95": list(self.ci95),
-                "nominal": self.nominal, "unit": self.unit, "stderr_iid": self.stderr_iid,
-                "stderr_windows": self.stderr_windows, "stderr_held": self.stderr_held,
+                "nominal": self.nominal, "unit": self.unit, "method": self.method,
+                "stderr_iid": _number(self.stderr_iid),
+                "stderr_windows": _number(self.stderr_windows),
+                "stderr_held": _number(self.stderr_held),
                 "window_sets": list(self.window_sets)}
+
+
+def _number(x: float) -> float | None:
+    """``x``, or None (JSON ``null``) when it is not finite."""
+    return x if math.isfinite(x) else None
 
 
 @dataclass
@@ -216,8 +236,18 @@ class FitResult:
     correlation: list[list[float]] = field(default_factory=list)
     """Correlation matrix of the estimates, in :attr:`estimates` order."""
     condition_number: float = math.nan
+    """The larger of :attr:`condition_numbers`."""
     seconds: float = math.nan
-    """Log time the windows span [s] (first window start to last window end)."""
+    """Log time the prediction fit's windows span [s] (first window start to last window
+    end); with the balance alone, the log time in its windows."""
+    method: str = "prediction"
+    """The ``method`` asked for (:data:`METHODS`); each estimate says which gave it."""
+    condition_numbers: dict[str, float] = field(default_factory=dict)
+    """``{"balance": ..., "prediction": ...}``: each fit's design condition number."""
+    balance: dict[str, Any] | None = None
+    """The momentum balance's result when it ran: both its parameters' values and
+    covariance [SI], windows, seconds, encoder residual and quantization RMS [rad], the
+    roll rate's source, condition number."""
 
     def estimate(self, name: str) -> Estimate:
         """The estimate of ``name``."""
@@ -226,12 +256,16 @@ class FitResult:
     def to_json(self) -> dict[str, Any]:
         """``{"params": {NAME: {"value", "stderr", "ci95", "nominal", ...}}, ...}``."""
         return {
+            "method": self.method,
             "params": {e.name: e.to_json() for e in self.estimates},
             "identifiability": {"names": [e.name for e in self.estimates],
                                 "correlation": self.correlation,
-                                "condition_number": self.condition_number},
-            "cost_nominal": self.cost_nominal,
-            "cost": self.cost,
+                                "condition_number": _number(self.condition_number),
+                                "condition_numbers": {k: _number(v) for k, v in
+                                                      self.condition_numbers.items()}},
+            "balance": self.balance,
+            "cost_nominal": _number(self.cost_nominal),
+            "cost": _number(self.cost),
             "windows": self.windows,
             "seconds": self.seconds,
             "evaluations": self.evaluations,
@@ -245,10 +279,13 @@ class FitResult:
     def to_toml(self) -> str:
         """A full parameter file (``twin.params.load_params`` reads it), estimates noted
         (sensor offsets are properties of the log, not of the robot: comments only)."""
-        head = ["# Fitted by `telemetry fit` (least squares over plant-replay windows).",
-                f"# {self.windows} windows, cost {self.cost_nominal:.4g} -> {self.cost:.4g}"]
+        head = [f"# Fitted by `telemetry fit --method {self.method}` (the reaction wheel's "
+                "momentum balance and/or least squares over plant-replay windows)."]
+        if math.isfinite(self.cost):
+            head.append(f"# {self.windows} windows, cost {self.cost_nominal:.4g} -> "
+                        f"{self.cost:.4g}")
         head += [f"# {e.name} = {e.value:.6g} +- {e.stderr:.2g} {e.unit}, 95 % "
-                 f"[{e.ci95[0]:.6g}, {e.ci95[1]:.6g}] (nominal {e.nominal:.6g})"
+                 f"[{e.ci95[0]:.6g}, {e.ci95[1]:.6g}] (nominal {e.nominal:.6g}; {e.method})"
                  for e in self.estimates]
         head += [f"# WARNING {w}" for w in self.warnings]
         return "\n".join(head) + "\n\n" + self.params.to_toml()
@@ -339,75 +376,85 @@ def _fit_warnings(free: Sequence[str], theta: np.ndarray, lo: np.ndarray, hi: np
     return out
 
 
-def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFAULT_FREE, *,
-        windows: int = 90, horizon_ms: int = 100, max_nfev: int = 30,
-        reference: str = "auto", resmooth: bool = False,
-        held_tolerance: dict[str, float] | None = None,
-        on_evaluation: Callable[[int], None] | None = None) -> FitResult:
-    """Fit ``free`` parameters to ``log`` (module docstring).
+def _check_held_stderr(held_stderr: dict[str, float] | None, free: Sequence[str],
+                       base: Params) -> dict[str, float]:
+    """``held_stderr`` checked: held physical parameters with finite, non-negative
+    standard errors."""
+    allowed = {i.name for i in fittable(base)} - set(OFFSETS)
+    out: dict[str, float] = {}
+    for name, se in (held_stderr or {}).items():
+        if name in free:
+            raise FitError(f"{name}: free, so it cannot also be held with a standard error")
+        if name not in allowed:
+            raise FitError(f"{name}: not a fittable physical parameter, so it cannot be "
+                           "held with a standard error (telemetry fit --list)")
+        if not (isinstance(se, int | float) and math.isfinite(se) and se >= 0):
+            raise FitError(f"{name}: held standard error must be finite and >= 0, got {se!r}")
+        out[name] = float(se)
+    return out
 
-    Parameters
-    ----------
-    log
-        The log; its windows are chosen as in the plant replay.
-    params
-        Nominal parameters (the starting point and the fixed ones).
-    free
-        Dotted parameter names, e.g. ``motor_rw.torque_constant``, or sensor offsets
-        (:data:`OFFSETS`).
-    windows
-        Number of windows, spread evenly over the log's undisturbed stretches.
-    horizon_ms
-        Window length [ms].
-    max_nfev
-        Most residual evaluations of the optimizer (each finite-difference Jacobian
-        takes one more per free parameter).
-    reference
-        The state the windows start from and are scored on
-        (:func:`telemetry.replay.reference.replay_reference`): ``"auto"`` the log's true
-        state, else the RTS-smoothed state when the log has raw readings, else the
-        measured one (encoder differences over ±:data:`SPEED_BASELINE_ROWS` rows);
-        ``"true"``, ``"smoothed"``, ``"measured"``, ``"est"`` force one.
-    resmooth
-        With the smoothed reference, smooth the log again with the first fit's
-        parameters and fit once more (module docstring).
-    held_tolerance
-        Relative half-width of the uniform uncertainty of each parameter not freed
-        (default :data:`HELD_TOLERANCE_DOC`'s); ``{}``: the held ones are exact.
-    on_evaluation
-        Called with the count of residual evaluations after each one (a progress display).
 
-    Raises
-    ------
-    FitError
-        Unknown or non-fittable parameter, too few usable windows (the message says
-        why), a free set the log cannot identify (the message says which and why), or a
-        log the plant replay cannot use.
+def _wheel_balance(prep: Prepared, base: Params) -> tuple[WheelBalance, str]:
+    """The reaction wheel's momentum balance on the prepared log (:func:`fit`'s
+    ``method``), rows from the detected fall on left out; and where its roll rate came
+    from. Raises :class:`telemetry.momentum.BalanceError`."""
+    from telemetry.momentum import fit_wheel, roll_rate
+    from telemetry.replay import events
 
-    The log is prepared as for the plant replay
-    (:func:`telemetry.replay.api.prepare`): its sensor facts applied to ``params``,
-    missing columns rebuilt from its raw measurements, its signals checked against each
-    other; the notes say which columns were used and which rebuilt.
-    """
-    # Heavy imports here, so that ``telemetry --help`` and ``ports`` start fast.
+    rows = prep.rows
+    rate, source = roll_rate(rows, base, prep.rebuilt.calibration)
+    t_s = (rows["t_us"].astype(np.int64) - int(rows["t_us"][0])) * 1e-6
+    fall_row = events.detect_events(rows, t_s, base).fall_row
+    usable = np.ones(len(rows), dtype=bool)
+    if fall_row is not None:
+        usable[fall_row:] = False
+    return fit_wheel(rows, base, rate, usable=usable), source
+
+
+@dataclass
+class _Prediction:
+    """What the prediction fit (:func:`_prediction_fit`) hands back to :func:`fit`."""
+
+    estimates: list[Estimate]
+    params: Params
+    cost_nominal: float
+    cost: float
+    windows: int
+    evaluations: int
+    message: str
+    notes: list[str]
+    theta: np.ndarray
+    """Optimum in scaled units (value over :attr:`scale`)."""
+    lo: np.ndarray
+    hi: np.ndarray
+    scale: np.ndarray
+    cov: np.ndarray
+    """(P, P) covariance in scaled units: windows' sandwich plus held parameters'."""
+    cross: np.ndarray
+    """(P, B) covariance of the values [SI] with the balance parameters held in it."""
+    condition_number: float
+    span: float
+
+
+def _prediction_fit(prep: Prepared, base: Params, free: list[str], all_free: Sequence[str],
+                    *, windows: int, horizon_ms: int, max_nfev: int, reference: str,
+                    resmooth: bool, tolerance: dict[str, float],
+                    held_stderr: dict[str, float], balance_names: Sequence[str],
+                    balance_cov: np.ndarray | None,
+                    on_evaluation: Callable[[int], None] | None) -> _Prediction:
+    """Least squares over plant-replay windows (module docstring) of ``free`` from
+    ``base``. Held with an uncertainty: the :data:`HELD_TOLERANCE_DOC` parameters not in
+    ``all_free`` (relative ``tolerance``), those of ``held_stderr`` (absolute), and
+    ``balance_names`` (at ``base``'s values, with ``balance_cov`` [SI²])."""
     from scipy.optimize import least_squares
     from scipy.stats import t as student_t
 
     from telemetry.replay import checks, events, plant
-    from telemetry.replay.api import ReplayError, prepare
+    from telemetry.replay.api import ReplayError
     from telemetry.replay.reference import ReferenceUnavailable, replay_reference
     from twin.simulation import Simulation
 
-    try:
-        prep = prepare(log, params or Params(), "plant")
-    except ReplayError as exc:
-        raise FitError(str(exc)) from None
-    base = prep.params
     flat = base.flat()
-    free = list(dict.fromkeys(free))
-    if not free:
-        raise FitError("no free parameters")
-    _check_free(free, base)
     is_offset = np.array([n in OFFSETS for n in free])
     nominal = np.array([0.0 if n in OFFSETS else flat[n] for n in free], dtype=float)
     unit_of = {i.name: i.unit for i in fittable(base)}
@@ -470,7 +517,9 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
     def residuals(theta: np.ndarray) -> np.ndarray:
         return residuals_of(params_at(theta), theta * scale_p)
 
-    t0 = time.perf_counter()
+    held_tol = [n for n in tolerance if n not in all_free and n not in held_stderr
+                and not (n == "body_inertia" and "robot.body_rw_pitch_inertia" in all_free)]
+    held = [*held_tol, *held_stderr, *balance_names]
     try:
         r0 = residuals(theta0)
         # windows the nominal twin misses by far more than the others (an undetected
@@ -497,9 +546,6 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
                                     diff_step=1e-3, max_nfev=max_nfev, method="trf")
                 resmoothed = True
         theta, jac, r = res.x, res.jac, res.fun
-        tolerance = _held_tolerance() if held_tolerance is None else held_tolerance
-        held = [n for n in tolerance if n not in free
-                and not (n == "body_inertia" and "robot.body_rw_pitch_inertia" in free)]
         fitted = params_at(theta)
         h = 1e-2
         jac_held = np.column_stack(
@@ -508,12 +554,30 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
     finally:
         for s in sims.values():
             s.close()
-    wall = time.perf_counter() - t0
     n_w = len(starts)
     times = t_s[starts]
-    sd_held = np.array([tolerance[n] / math.sqrt(3.0) for n in held])  # uniform ± a
+    held_flat = fitted.flat()
+    if not held_stderr and not balance_names:
+        sd_held: np.ndarray = np.array([tolerance[n] / math.sqrt(3.0) for n in held])  # ± a
+    else:  # (Q, Q) covariance of the held parameters' relative errors
+        sd_held = np.zeros((len(held), len(held)))
+        for k, n in enumerate(held_tol):
+            sd_held[k, k] = (tolerance[n] / math.sqrt(3.0)) ** 2
+        for k, (n, se) in enumerate(held_stderr.items(), start=len(held_tol)):
+            sd_held[k, k] = (se / held_flat[n]) ** 2
+        if balance_names:
+            assert balance_cov is not None
+            b = slice(len(held) - len(balance_names), len(held))
+            v_b = np.array([held_flat[n] for n in balance_names])
+            sd_held[b, b] = balance_cov / np.outer(v_b, v_b)
     cov_w = fit_stats.hac_covariance(jac, r, times, HAC_BANDWIDTH_S)
     cov_h = fit_stats.consider_covariance(jac, jac_held, sd_held)
+    cross = np.zeros((len(free), len(balance_names)))
+    if balance_names:  # the optimum moves by -S δβ: cov(θ, β) = -S Σ_β
+        b = slice(len(held) - len(balance_names), len(held))
+        sens = fit_stats.consider_sensitivity(jac, jac_held[:, b])
+        v_b = np.array([held_flat[n] for n in balance_names])
+        cross = -(sens @ sd_held[b, b]) * scale_p[:, None] * v_b[None, :]
     blocks = min(JACKKNIFE_BLOCKS, n_w)
     block_of = np.arange(n_w) * blocks // n_w  # adjacent windows, time order
     sets = np.stack([theta + fit_stats.subset_estimate(jac, r, n_w, block_of != b)
@@ -532,30 +596,229 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
                           float(se_iid[i]), unit_of.get(n, ""), float(se_w[i]), float(se_h[i]),
                           tuple(float(v) for v in sets[:, i] * scale_p[i]), quantile)
                  for i, n in enumerate(free)]
-    cov = cov_w + cov_h
-    sd = np.sqrt(np.clip(np.diag(cov), 0, None))
-    sd = np.where(sd > 0, sd, 1.0)
-    corr = np.clip(cov / np.outer(sd, sd), -1.0, 1.0)
-    ident = fit_stats.identifiability(jac)
     span = float(t_s[min(len(rows) - 1, starts[-1] + steps)] - t_s[starts[0]])
-    notes = [*prep.notes, *(f"WARNING {w}" for w in prep.warnings),
-             f"{n_w} windows of {horizon_ms} ms over {span:.1f} s, scored on the "
+    notes = [f"{n_w} windows of {horizon_ms} ms over {span:.1f} s, scored on the "
              f"{kind} state" + (f"; {n_out} windows spanning a push or the fall left out"
                                 if n_out else "")
              + (f"; {n_outliers} windows the nominal twin misses by over {OUTLIER_RATIO:g}x "
                 "the median left out" if n_outliers else "")]
-    for source, (composite, share) in COUPLINGS.items():
-        if source in free and composite not in free:
-            notes.append(f"{composite} follows {source} by {share:g} of its change "
-                         "(twin.params.COUPLINGS)")
     if resmoothed:
         notes.append("reference smoothed again with the fitted parameters, and refitted")
-    if held:
-        notes.append(f"uncertainty includes {len(held)} held parameters' build tolerance")
-    warnings = [*prep.warnings, *_fit_warnings(free, theta, lo, hi, estimates, corr)]
-    return FitResult(estimates, fitted, 0.5 * float(r0 @ r0), float(res.cost), n_w,
-                     evaluations, wall, str(res.message), notes,
+    if held_tol:
+        notes.append(f"uncertainty includes {len(held_tol)} held parameters' build tolerance")
+    if held_stderr:
+        notes.append("uncertainty includes the given standard errors of held "
+                     + ", ".join(held_stderr))
+    if balance_names:
+        notes.append("uncertainty includes the momentum balance's standard errors of "
+                     + ", ".join(balance_names) + " (held at its values in the prediction fit)")
+    return _Prediction(estimates, fitted, 0.5 * float(r0 @ r0), float(res.cost), n_w,
+                       evaluations, str(res.message), notes, theta, lo, hi, scale_p,
+                       cov_w + cov_h, cross, fit_stats.identifiability(jac).condition_number,
+                       span)
+
+
+def _correlation(cov: np.ndarray) -> np.ndarray:
+    sd = np.sqrt(np.clip(np.diag(cov), 0, None))
+    sd = np.where(sd > 0, sd, 1.0)
+    return np.clip(cov / np.outer(sd, sd), -1.0, 1.0)
+
+
+def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFAULT_FREE, *,
+        method: str = "auto", windows: int = 90, horizon_ms: int = 100, max_nfev: int = 30,
+        reference: str = "auto", resmooth: bool = False,
+        held_tolerance: dict[str, float] | None = None,
+        held_stderr: dict[str, float] | None = None,
+        on_evaluation: Callable[[int], None] | None = None) -> FitResult:
+    """Fit ``free`` parameters to ``log`` (module docstring).
+
+    Parameters
+    ----------
+    log
+        The log; its windows are chosen as in the plant replay.
+    params
+        Nominal parameters (the starting point and the fixed ones).
+    free
+        Dotted parameter names, e.g. ``motor_rw.torque_constant``, or sensor offsets
+        (:data:`OFFSETS`).
+    method
+        :data:`METHODS`: ``"auto"`` the free parameters of :data:`BALANCE_FREE` from the
+        reaction wheel's momentum balance (:mod:`telemetry.momentum`), the others by the
+        prediction fit with the balance's values applied and its standard errors carried;
+        ``"balance"`` only :data:`BALANCE_FREE` may be free; ``"prediction"`` every free
+        parameter by the prediction fit (module docstring). Under ``"auto"`` a log the
+        balance cannot use (a backlash gearbox, too few windows, no roll rate) falls back
+        to the prediction fit for those parameters, with a warning.
+    windows
+        Number of windows, spread evenly over the log's undisturbed stretches
+        (prediction fit only; the balance uses every 0.5 s window of the log).
+    horizon_ms
+        Window length [ms] (prediction fit).
+    max_nfev
+        Most residual evaluations of the optimizer (each finite-difference Jacobian
+        takes one more per free parameter).
+    reference
+        The state the windows start from and are scored on
+        (:func:`telemetry.replay.reference.replay_reference`): ``"auto"`` the log's true
+        state, else the RTS-smoothed state when the log has raw readings, else the
+        measured one (encoder differences over ±:data:`SPEED_BASELINE_ROWS` rows);
+        ``"true"``, ``"smoothed"``, ``"measured"``, ``"est"`` force one.
+    resmooth
+        With the smoothed reference, smooth the log again with the first fit's
+        parameters and fit once more (module docstring).
+    held_tolerance
+        Relative half-width of the uniform uncertainty of each parameter not freed
+        (default :data:`HELD_TOLERANCE_DOC`'s); ``{}``: the held ones are exact.
+    held_stderr
+        Absolute standard error [the parameter's unit] of held physical parameters known
+        better than their build tolerance (e.g. a wheel weighed and measured); replaces
+        ``held_tolerance`` for those.
+    on_evaluation
+        Called with the count of residual evaluations after each one (a progress display).
+
+    Raises
+    ------
+    FitError
+        Unknown or non-fittable parameter, an unknown method, a parameter ``"balance"``
+        cannot fit or a log it cannot use, too few usable windows (the message says
+        why), a free set the log cannot identify (the message says which and why), or a
+        log the plant replay cannot use.
+
+    The log is prepared as for the plant replay
+    (:func:`telemetry.replay.api.prepare`): its sensor facts applied to ``params``,
+    missing columns rebuilt from its raw measurements, its signals checked against each
+    other; the notes say which columns were used and which rebuilt.
+    """
+    from telemetry.momentum import BalanceError
+    from telemetry.replay.api import ReplayError, prepare
+
+    if method not in METHODS:
+        raise FitError(f"method {method!r}: not one of {', '.join(METHODS)}")
+    try:
+        prep = prepare(log, params or Params(), "plant")
+    except ReplayError as exc:
+        raise FitError(str(exc)) from None
+    base = prep.params
+    flat = base.flat()
+    free = list(dict.fromkeys(free))
+    if not free:
+        raise FitError("no free parameters")
+    _check_free(free, base)
+    held_se = _check_held_stderr(held_stderr, free, base)
+    by_balance = [n for n in free if n in BALANCE_FREE] if method != "prediction" else []
+    if method == "balance" and len(by_balance) < len(free):
+        others = [n for n in free if n not in BALANCE_FREE]
+        raise FitError(f"method balance fits only {' and '.join(BALANCE_FREE)} (the "
+                       f"reaction wheel's momentum balance), not {', '.join(others)}; use "
+                       "--method auto or prediction")
+    notes = [*prep.notes, *(f"WARNING {w}" for w in prep.warnings)]
+    warnings = list(prep.warnings)
+    t0 = time.perf_counter()
+    balance: WheelBalance | None = None
+    if by_balance:
+        try:
+            balance, source = _wheel_balance(prep, base)
+        except BalanceError as exc:
+            if method == "balance":
+                raise FitError(str(exc)) from None
+            warnings.append(f"momentum balance not used ({exc}): {', '.join(by_balance)} "
+                            "from the prediction fit instead")
+            notes.append(f"WARNING {warnings[-1]}")
+            by_balance = []
+    bal_value: dict[str, float] = {}
+    bal_index: list[int] = []
+    if balance is not None:
+        bal_value = {"robot.rw_inertia": balance.inertia,
+                     "motor_rw.viscous_friction": balance.friction}
+        bal_index = [BALANCE_FREE.index(n) for n in by_balance]
+        notes += [f"momentum balance: {n}" for n in balance.notes]
+        notes.append(f"momentum balance: roll rate from {source}; encoder residual "
+                     f"{balance.residual_rms:.3g} rad RMS (quantization alone "
+                     f"{balance.quantization_rms:.3g})")
+    rest = [n for n in free if n not in by_balance]
+    try:
+        fit_base = base.replace({n: bal_value[n] for n in by_balance}) if by_balance else base
+    except ParameterError as exc:
+        raise FitError(f"the momentum balance's values are not valid parameters: {exc}"
+                       ) from None
+    bal_cov = balance.cov[np.ix_(bal_index, bal_index)] if balance is not None else None
+    pred = None
+    if rest:
+        tolerance = _held_tolerance() if held_tolerance is None else held_tolerance
+        pred = _prediction_fit(prep, fit_base, rest, free, windows=windows,
+                               horizon_ms=horizon_ms, max_nfev=max_nfev,
+                               reference=reference, resmooth=resmooth, tolerance=tolerance,
+                               held_stderr=held_se, balance_names=by_balance,
+                               balance_cov=bal_cov, on_evaluation=on_evaluation)
+    wall = time.perf_counter() - t0
+    unit_of = {i.name: i.unit for i in fittable(base)}
+    bal_estimates = {n: Estimate(n, bal_value[n], math.sqrt(bal_cov[k, k]), float(flat[n]),
+                                 math.nan, unit_of.get(n, ""), method="balance")
+                     for k, n in enumerate(by_balance)} if bal_cov is not None else {}
+    # nominal: the caller's value (J_br, when free, starts from the balance's coupling)
+    pred_estimates = {e.name: e if e.name in OFFSETS else
+                      dataclasses.replace(e, nominal=float(flat[e.name]))
+                      for e in pred.estimates} if pred is not None else {}
+    estimates = [bal_estimates.get(n) or pred_estimates[n] for n in free]
+    # the joint covariance [SI²] in ``free`` order: the balance's block, the prediction
+    # fit's block and their cross terms (the prediction moves with the balance's errors)
+    index = {n: k for k, n in enumerate(free)}
+    if pred is not None and not by_balance:
+        corr = _correlation(pred.cov)  # as the prediction fit's scaled units give it
+    else:
+        cov = np.zeros((len(free), len(free)))
+        ib = [index[n] for n in by_balance]
+        cov[np.ix_(ib, ib)] = bal_cov
+        if pred is not None:
+            ip = [index[n] for n in rest]
+            cov[np.ix_(ip, ip)] = pred.cov * np.outer(pred.scale, pred.scale)
+            cov[np.ix_(ip, ib)] = pred.cross
+            cov[np.ix_(ib, ip)] = pred.cross.T
+        corr = _correlation(cov)
+    conditions: dict[str, float] = {}
+    if balance is not None:
+        conditions["balance"] = balance.condition_number
+    if pred is not None:
+        conditions["prediction"] = pred.condition_number
+    theta = np.array([e.value / e.nominal if n in bal_value else math.nan
+                      for n, e in zip(free, estimates, strict=True)])
+    lo, hi = np.full(len(free), -math.inf), np.full(len(free), math.inf)
+    if pred is not None:
+        ip = [index[n] for n in rest]
+        theta[ip], lo[ip], hi[ip] = pred.theta, pred.lo, pred.hi
+    if pred is not None:
+        notes += pred.notes
+    for src, (composite, share) in COUPLINGS.items():
+        if src in free and composite not in free:
+            notes.append(f"{composite} follows {src} by {share:g} of its change "
+                         "(twin.params.COUPLINGS)")
+    if by_balance:
+        notes.append(f"{', '.join(by_balance)} from the reaction wheel's momentum balance"
+                     + (f"; {', '.join(rest)} from the prediction fit with them applied"
+                        if rest else " (no prediction fit)"))
+    else:
+        notes.append(f"{', '.join(free)} from the prediction fit")
+    warnings += _fit_warnings(free, theta, lo, hi, estimates, corr)
+    balance_json = None
+    if balance is not None:
+        balance_json = {"names": list(BALANCE_FREE), "values": [balance.inertia,
+                                                                balance.friction],
+                        "covariance": balance.cov.tolist(), "windows": balance.windows,
+                        "seconds": balance.seconds, "residual_rms": balance.residual_rms,
+                        "quantization_rms": balance.quantization_rms,
+                        "roll_rate": source, "condition_number": balance.condition_number}
+    if pred is not None:
+        return FitResult(estimates, pred.params, pred.cost_nominal, pred.cost, pred.windows,
+                         pred.evaluations, wall, pred.message, notes,
+                         prep.rebuilt.columns_json("plant"), warnings, corr.tolist(),
+                         max(conditions.values()), pred.span, method, conditions,
+                         balance_json)
+    assert balance is not None
+    return FitResult(estimates, fit_base, math.nan, math.nan, balance.windows, 0, wall,
+                     f"momentum balance over {balance.windows} windows", notes,
                      prep.rebuilt.columns_json("plant"), warnings, corr.tolist(),
-                     ident.condition_number, span)
+                     balance.condition_number, balance.seconds, method, conditions,
+                     balance_json)
+
 
 make_callable(__name__)  # telemetry.fit(...) is telemetry.api.fit (telemetry/frontdoor.py)

@@ -1,9 +1,10 @@
 """How often ``telemetry fit``'s 95 % intervals cover the truth, on simulated field logs.
 
 ``python -m telemetry.fit_coverage [--logs N] [--seconds S] [--windows W] [--seed K]
-[--reference R] [--json]`` fits ``N`` firmware-style logs (:mod:`telemetry.replay.firmware_example`:
-the sensed closed loop printed as a firmware prints it, decoded through its column map,
-with a push near 8 s) of robots whose parameters are known:
+[--reference R] [--method M] [--json]`` fits ``N`` firmware-style logs
+(:mod:`telemetry.replay.firmware_example`: the sensed closed loop printed as a firmware
+prints it, decoded through its column map, with a push near 8 s) of robots
+whose parameters are known:
 
 * every parameter of :data:`~telemetry.replay.firmware_example.BUILD_SPREAD` drawn as a
   robot as built (the parts the fit does not free are not Table I either);
@@ -13,9 +14,12 @@ with a push near 8 s) of robots whose parameters are known:
   calibration), noise and quantization.
 
 Each log is fitted from Table I (with the column map's sensor facts) with
-:data:`telemetry.fit.DEFAULT_FREE` free, and the script reports, per parameter, the
-fraction of the 95 % intervals that contain the truth, the median relative error and
-the median relative interval half-width. Deterministic for one ``--seed``.
+:data:`telemetry.fit.DEFAULT_FREE` free and ``--method`` (``telemetry fit``'s, default
+``auto``: the reaction wheel's inertia and friction from its momentum balance, the wheel
+friction by the prediction fit), and the script reports, per parameter, the fraction of
+the 95 % intervals that contain the truth, the median relative error, the median
+relative interval half-width and which method gave it; a log on which ``auto`` fell
+back from the balance is listed. Deterministic for one ``--seed``.
 """
 
 from __future__ import annotations
@@ -49,19 +53,26 @@ class Coverage:
     rel_halfwidths: dict[str, list[float]] = field(default_factory=dict)
     failed: list[str] = field(default_factory=list)
     """Logs the fit refused, with the reason (they count as not covered)."""
+    methods: dict[str, dict[str, int]] = field(default_factory=dict)
+    """Per parameter: how many logs each method (``"balance"``, ``"prediction"``) gave it."""
+    fallbacks: list[str] = field(default_factory=list)
+    """Logs on which the momentum balance was not used, with the fit's warning."""
 
     def fraction(self, name: str) -> float:
         """Fraction of the logs whose interval covered the truth (refusals count as misses)."""
         return self.covered.get(name, 0) / self.logs if self.logs else float("nan")
 
     def to_json(self) -> dict[str, object]:
-        return {"logs": self.logs, "failed": self.failed, "params": {
-            n: {"coverage": self.fraction(n),
+        return {"logs": self.logs, "failed": self.failed, "fallbacks": self.fallbacks,
+                "params": {n: self._param_json(n) for n in self.covered}}
+
+    def _param_json(self, n: str) -> dict[str, object]:
+        return {"coverage": self.fraction(n), "covered": self.covered[n],
+                "methods": self.methods.get(n, {}),
                 "median_abs_rel_error": float(np.median(np.abs(self.rel_errors[n])))
                 if self.rel_errors.get(n) else None,
                 "median_rel_halfwidth": float(np.median(self.rel_halfwidths[n]))
                 if self.rel_halfwidths.get(n) else None}
-            for n in self.covered}}
 
 
 def robot_of(index: int, seed: int) -> dict[str, float]:
@@ -82,24 +93,29 @@ def robot_of(index: int, seed: int) -> dict[str, float]:
 
 def run(logs: int, seconds: float, windows: int, seed: int,
         on_log: Callable[[int, dict[str, object]], None] | None = None,
-        reference: str = "auto") -> Coverage:
-    """Fit ``logs`` simulated logs (module docstring) and count the covered intervals."""
+        reference: str = "auto", method: str = "auto") -> Coverage:
+    """Fit ``logs`` simulated logs (module docstring) and count the covered intervals;
+    ``on_log(i, row)`` gets each log's per-parameter value, truth, interval, hit and
+    method."""
     from telemetry.fit import DEFAULT_FREE, FitError, fit
     from telemetry.replay.firmware_example import field_log, logged_params
 
     cov = Coverage(covered={n: 0 for n in DEFAULT_FREE},
                    rel_errors={n: [] for n in DEFAULT_FREE},
-                   rel_halfwidths={n: [] for n in DEFAULT_FREE})
+                   rel_halfwidths={n: [] for n in DEFAULT_FREE},
+                   methods={n: {} for n in DEFAULT_FREE})
     for i in range(logs):
         robot = robot_of(i, seed)
         log, _ = field_log("nominal", seconds, seed * 10_000 + i, robot=robot)
         cov.logs += 1
         try:
-            result = fit(log, logged_params(), DEFAULT_FREE, windows=windows,
-                         reference=reference)
+            result = fit(log, logged_params(), DEFAULT_FREE, method=method,
+                         windows=windows, reference=reference)
         except FitError as exc:
             cov.failed.append(f"log {i}: {exc}")
             continue
+        cov.fallbacks += [f"log {i}: {w}" for w in result.warnings
+                          if w.startswith("momentum balance not used")]
         row: dict[str, object] = {}
         for e in result.estimates:
             truth = robot[e.name]
@@ -108,8 +124,9 @@ def run(logs: int, seconds: float, windows: int, seed: int,
             cov.covered[e.name] += int(hit)
             cov.rel_errors[e.name].append(e.value / truth - 1.0)
             cov.rel_halfwidths[e.name].append((high - e.value) / truth)
+            cov.methods[e.name][e.method] = cov.methods[e.name].get(e.method, 0) + 1
             row[e.name] = {"value": e.value, "truth": truth, "ci95": [low, high],
-                           "covered": hit}
+                           "covered": hit, "method": e.method}
         if on_log is not None:
             on_log(i, row)
     return cov
@@ -124,6 +141,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--reference", default="auto",
                     help="the fit's reference state (telemetry fit --reference)")
+    ap.add_argument("--method", choices=("auto", "balance", "prediction"), default="auto",
+                    help="the fit's method (telemetry fit --method)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
 
@@ -133,16 +152,21 @@ def main(argv: Sequence[str] | None = None) -> int:
                           for n, r in row.items())
         print(f"log {i + 1}/{args.logs}: {cells}", file=sys.stderr)
 
-    cov = run(args.logs, args.seconds, args.windows, args.seed, progress, args.reference)
+    cov = run(args.logs, args.seconds, args.windows, args.seed, progress, args.reference,
+              args.method)
     if args.json:
         print(json.dumps(cov.to_json()))
     else:
         for name, doc in cov.to_json()["params"].items():  # type: ignore[union-attr]
-            print(f"{name}: 95 % intervals cover the truth in {doc['coverage']:.0%} of "
-                  f"{cov.logs} logs; median |error| {doc['median_abs_rel_error']:.1%}, "
-                  f"median half-width {doc['median_rel_halfwidth']:.1%}")
+            methods = ", ".join(f"{m} {k}" for m, k in doc["methods"].items())
+            print(f"{name}: 95 % intervals cover the truth in {doc['coverage']:.1%} "
+                  f"({doc['covered']} of {cov.logs} logs); median |error| "
+                  f"{doc['median_abs_rel_error']:.1%}, median half-width "
+                  f"{doc['median_rel_halfwidth']:.1%} ({methods})")
         for f in cov.failed:
             print(f"refused: {f}")
+        for f in cov.fallbacks:
+            print(f"fell back: {f}")
     return 0
 
 

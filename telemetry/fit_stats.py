@@ -13,7 +13,8 @@ residuals ``r`` at the optimum; :mod:`telemetry.fit` calls it.
   plain cluster sandwich over single windows ignores.
 * :func:`consider_covariance`: what the parameters that are *not* free contribute. A held
   parameter ``β`` known to ±σ moves the optimum by ``-A⁻¹ Jᵀ J_β δβ``; its covariance is
-  that sensitivity times σ² (a "consider" covariance, Schmidt's consider parameters).
+  that sensitivity times σ² (a "consider" covariance, Schmidt's consider parameters);
+  held parameters estimated together (another fit's covariance Σ) give ``S Σ Sᵀ``.
 * :func:`subset_estimate`: the optimum of a subset of windows by one Gauss–Newton step
   from the full optimum (no new simulation), to compare window sets.
 * :func:`identifiability`: correlation matrix of the free parameters from ``A⁻¹`` and
@@ -64,13 +65,24 @@ def hac_covariance(jac: np.ndarray, r: np.ndarray, times_s: np.ndarray,
     return a_inv @ meat @ a_inv
 
 
+def consider_sensitivity(jac: np.ndarray, jac_held: np.ndarray) -> np.ndarray:
+    """``S = A⁻¹ Jᵀ J_β`` (P, Q): a held parameter's error δβ moves the optimum by
+    ``-S δβ`` (module docstring); ``jac_held`` (N, Q) is d r / d β."""
+    return np.linalg.pinv(jac.T @ jac) @ jac.T @ jac_held
+
+
 def consider_covariance(jac: np.ndarray, jac_held: np.ndarray, sd_held: np.ndarray
                         ) -> np.ndarray:
-    """Covariance of the free parameters from held ones known to ``sd_held`` (module
-    docstring); ``jac_held`` (N, Q) is d r / d β in the units of ``sd_held``."""
+    """Covariance of the free parameters from held ones (module docstring):
+    ``S diag(sd²) Sᵀ`` for independent held parameters known to ``sd_held`` (Q,), or
+    ``S Σ Sᵀ`` when ``sd_held`` is their (Q, Q) covariance Σ (held parameters estimated
+    together, e.g. by another fit); ``jac_held`` (N, Q) is d r / d β in the units of
+    ``sd_held``."""
     if jac_held.shape[1] == 0:
         return np.zeros((jac.shape[1], jac.shape[1]))
-    sens = np.linalg.pinv(jac.T @ jac) @ jac.T @ jac_held  # (P, Q)
+    sens = consider_sensitivity(jac, jac_held)  # (P, Q)
+    if np.ndim(sd_held) == 2:
+        return sens @ sd_held @ sens.T
     return (sens * sd_held**2) @ sens.T
 
 

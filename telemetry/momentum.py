@@ -58,6 +58,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from telemetry import fit_stats
 from telemetry.replay.align import contiguous_segments
 from telemetry.replay.calibration import Calibration
 from telemetry.replay.plant import filter_history
@@ -109,6 +110,10 @@ class WheelBalance:
     quantization_rms: float
     """What the encoder's quantization alone would leave [rad] (one count / √12)."""
     notes: list[str] = field(default_factory=list)
+    condition_number: float = math.nan
+    """Condition number of the least-squares design (Jacobian of the residuals in
+    (ln J_r, ln b), unit-norm columns): 1 for independent effects, large when the log
+    determines mostly a combination of J_r and the damping."""
 
     @property
     def inertia_stderr(self) -> float:
@@ -345,11 +350,13 @@ def fit_wheel(rows: np.ndarray, params: Params, roll_rate: np.ndarray, *,
     cov = to_si @ cov_x @ to_si
     q = 2.0 * math.pi / params.encoders.rw_counts_per_rev
     length = inp.angle.shape[1]
+    condition = fit_stats.identifiability(jac).condition_number
     notes.insert(0, f"{len(inp.starts)} windows of {length * inp.control_dt:g} s")
     return WheelBalance(inertia, damping - emf_damping, cov, params.robot.rw_inertia,
                         params.motor_rw.viscous_friction, len(inp.starts),
                         len(inp.starts) * length * inp.control_dt,
-                        float(np.sqrt(np.mean(sol.fun ** 2))), q / math.sqrt(12.0), notes)
+                        float(np.sqrt(np.mean(sol.fun ** 2))), q / math.sqrt(12.0), notes,
+                        condition)
 
 
 def _bootstrap_cov(x: np.ndarray, inp: _Inputs, params: Params, step: np.ndarray,

@@ -154,7 +154,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
         with progress_bar(None, desc="fit", unit="evaluation",
                           enabled=not args.no_progress) as bar, warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # non-finite values are reported
-            result = fit(log, args.free, params, windows=args.windows,
+            result = fit(log, args.free, params, method=args.method, windows=args.windows,
                          horizon_ms=args.horizon_ms, reference=args.reference,
                          on_evaluation=None if bar.disable else lambda n: bar.update(1))
     except FitError as exc:
@@ -168,20 +168,21 @@ def cmd_fit(args: argparse.Namespace) -> int:
         for e in result.estimates:
             low, high = e.ci95
             print(f"{e.name} = {e.value:.6g} +- {e.stderr:.2g} {e.unit}, 95 % "
-                  f"[{low:.6g}, {high:.6g}]  (nominal {e.nominal:.6g})")
+                  f"[{low:.6g}, {high:.6g}]  (nominal {e.nominal:.6g}; {e.method})")
         for note in result.notes:
             print(f"  {note}", file=sys.stderr)
         for warning in result.warnings:
             print(f"  WARNING {warning}", file=sys.stderr)
-        print(f"fit: cost {result.cost_nominal:.4g} -> {result.cost:.4g}, "
-              f"{result.evaluations} evaluations, {result.wall_s:.1f} s; wrote {out}",
-              file=sys.stderr)
+        done = (f"cost {result.cost_nominal:.4g} -> {result.cost:.4g}, "
+                f"{result.evaluations} evaluations" if result.evaluations else
+                f"{result.message}")
+        print(f"fit: {done}, {result.wall_s:.1f} s; wrote {out}", file=sys.stderr)
     return 0
 
 
 def add_commands(sub: Any) -> None:
     """Register ``replay`` and ``fit`` on the ``telemetry`` subparsers."""
-    from telemetry.fit import DEFAULT_FREE
+    from telemetry.fit import DEFAULT_FREE, METHODS
     from telemetry.replay.reference import REFERENCES
     from telemetry.replay.result import MODES
 
@@ -226,6 +227,13 @@ def add_commands(sub: Any) -> None:
     ft.add_argument("--columns", help="TOML column map for a printf-CSV log")
     ft.add_argument("--params", help="nominal parameter TOML (default: Table I)")
     ft.add_argument("--out", default="runs/fit/params.toml", help="fitted parameter TOML")
+    ft.add_argument("--method", choices=METHODS, default="auto",
+                    help="auto (default): robot.rw_inertia and motor_rw.viscous_friction "
+                    "from the reaction wheel's momentum balance (encoder, gyro, duties, "
+                    "battery; no body parameter enters), the other free parameters by "
+                    "the prediction fit with those applied; balance: only those two; "
+                    "prediction: every free parameter by least squares over plant-replay "
+                    "windows (docs/fitting.md)")
     ft.add_argument("--windows", type=int, default=90, help="plant-replay windows")
     ft.add_argument("--horizon-ms", type=int, default=100, help="window length [ms]")
     ft.add_argument("--reference", choices=REFERENCES, default="auto",
