@@ -176,12 +176,13 @@ def fit(log: ReplayLog | str | Path, free: Sequence[str] | None = None,
         An opened log or a path.
     free
         Dotted parameter names to fit (default :data:`telemetry.fit.DEFAULT_FREE`: the
-        reaction wheel's inertia and both motors' friction; ``telemetry fit --list``).
+        reaction wheel's inertia and both motors' friction, or with ``method="balance"``
+        the reaction wheel's two; ``telemetry fit --list``).
     params
         Nominal parameters, or a TOML file's path; None: the defaults.
     **options
-        Passed to :func:`telemetry.fit.fit` (``windows``, ``horizon_ms``, ``max_nfev``,
-        ``on_evaluation``).
+        Passed to :func:`telemetry.fit.fit` (``method``: ``"auto"``, ``"balance"`` or
+        ``"prediction"``; ``windows``, ``horizon_ms``, ``max_nfev``, ``on_evaluation``).
 
     Returns
     -------
@@ -189,7 +190,6 @@ def fit(log: ReplayLog | str | Path, free: Sequence[str] | None = None,
         ``.estimates`` (value, standard error, nominal per parameter), ``.params``
         (the fitted parameter set), ``.to_toml()``.
     """
-    from telemetry.fit import DEFAULT_FREE
     from telemetry.fit import fit as run_fit
 
-    return run_fit(_as_log(log), _as_params(params), free or DEFAULT_FREE, **options)
+    return run_fit(_as_log(log), _as_params(params), free or None, **options)

@@ -104,6 +104,14 @@ OUTLIER_RATIO = 20.0
 is left out (an unexplained push, or a stretch the reference gets wrong)."""
 JACKKNIFE_BLOCKS = 6
 """Blocks of adjacent windows for the block jackknife (module docstring)."""
+BALANCE_RESIDUAL_RATIO = 1.3
+"""The momentum balance's encoder residual above this many times what the encoder's
+quantization alone leaves draws a warning: the balance's model (a rigid gearbox, Table
+I's motor constants) does not describe the log, and its interval, which counts the
+sensors' noise only, is too narrow. Measured: 1.00 on
+``examples/logs/firmware-changed.csv`` (the model holds), 1.81 on
+``examples/logs/perturbed-rw-inertia.journal`` (a 0.5° backlash the parameters do not
+have: J_r 8 % high)."""
 STRONG_CORRELATION = 0.95
 POOR_REL_STDERR = 0.5
 Z95 = 1.959964
@@ -624,7 +632,7 @@ def _correlation(cov: np.ndarray) -> np.ndarray:
     return np.clip(cov / np.outer(sd, sd), -1.0, 1.0)
 
 
-def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFAULT_FREE, *,
+def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] | None = None, *,
         method: str = "auto", windows: int = 90, horizon_ms: int = 100, max_nfev: int = 30,
         reference: str = "auto", resmooth: bool = False,
         held_tolerance: dict[str, float] | None = None,
@@ -640,7 +648,8 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
         Nominal parameters (the starting point and the fixed ones).
     free
         Dotted parameter names, e.g. ``motor_rw.torque_constant``, or sensor offsets
-        (:data:`OFFSETS`).
+        (:data:`OFFSETS`); None: :data:`DEFAULT_FREE` (:data:`BALANCE_FREE` with
+        ``method="balance"``).
     method
         :data:`METHODS`: ``"auto"`` the free parameters of :data:`BALANCE_FREE` from the
         reaction wheel's momentum balance (:mod:`telemetry.momentum`), the others by the
@@ -700,6 +709,8 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
         raise FitError(str(exc)) from None
     base = prep.params
     flat = base.flat()
+    if free is None:
+        free = BALANCE_FREE if method == "balance" else DEFAULT_FREE
     free = list(dict.fromkeys(free))
     if not free:
         raise FitError("no free parameters")
@@ -735,6 +746,13 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] = DEFA
         notes.append(f"momentum balance: roll rate from {source}; encoder residual "
                      f"{balance.residual_rms:.3g} rad RMS (quantization alone "
                      f"{balance.quantization_rms:.3g})")
+        ratio = balance.residual_rms / balance.quantization_rms
+        if not ratio <= BALANCE_RESIDUAL_RATIO:
+            warnings.append(f"momentum balance: encoder residual {ratio:.2f}x what "
+                            "quantization alone leaves: the log does not follow its model "
+                            "and its intervals are too narrow (a gearbox with backlash? "
+                            "give actuation.backlash_rw_deg in --params and the prediction "
+                            "fit is used; other motor constants than the parameters'?)")
     rest = [n for n in free if n not in by_balance]
     try:
         fit_base = base.replace({n: bal_value[n] for n in by_balance}) if by_balance else base

@@ -25,10 +25,12 @@ back from the balance is listed. Deterministic for one ``--seed``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -57,6 +59,22 @@ class Coverage:
     """Per parameter: how many logs each method (``"balance"``, ``"prediction"``) gave it."""
     fallbacks: list[str] = field(default_factory=list)
     """Logs on which the momentum balance was not used, with the fit's warning."""
+
+    def merged(self, other: Coverage) -> Coverage:
+        """This population and ``other`` (another range of ``--first``) as one."""
+        names = list(dict.fromkeys([*self.covered, *other.covered]))
+        methods = {n: dict(self.methods.get(n, {})) for n in names}
+        for n in names:
+            for m, k in other.methods.get(n, {}).items():
+                methods[n][m] = methods[n].get(m, 0) + k
+        return Coverage(self.logs + other.logs,
+                        {n: self.covered.get(n, 0) + other.covered.get(n, 0) for n in names},
+                        {n: [*self.rel_errors.get(n, []), *other.rel_errors.get(n, [])]
+                         for n in names},
+                        {n: [*self.rel_halfwidths.get(n, []),
+                             *other.rel_halfwidths.get(n, [])] for n in names},
+                        [*self.failed, *other.failed], methods,
+                        [*self.fallbacks, *other.fallbacks])
 
     def fraction(self, name: str) -> float:
         """Fraction of the logs whose interval covered the truth (refusals count as misses)."""
@@ -93,10 +111,12 @@ def robot_of(index: int, seed: int) -> dict[str, float]:
 
 def run(logs: int, seconds: float, windows: int, seed: int,
         on_log: Callable[[int, dict[str, object]], None] | None = None,
-        reference: str = "auto", method: str = "auto") -> Coverage:
-    """Fit ``logs`` simulated logs (module docstring) and count the covered intervals;
-    ``on_log(i, row)`` gets each log's per-parameter value, truth, interval, hit and
-    method."""
+        reference: str = "auto", method: str = "auto", first: int = 0) -> Coverage:
+    """Fit ``logs`` simulated logs (module docstring), population members ``first`` to
+    ``first + logs - 1``, and count the covered intervals; ``on_log(i, row)`` gets each
+    log's per-parameter value, truth, interval, hit and method. Each member's robot and
+    log depend on its index and ``seed`` only, so ranges run apart and merged
+    (:meth:`Coverage.merged`) give the figures of one run."""
     from telemetry.fit import DEFAULT_FREE, FitError, fit
     from telemetry.replay.firmware_example import field_log, logged_params
 
@@ -104,7 +124,7 @@ def run(logs: int, seconds: float, windows: int, seed: int,
                    rel_errors={n: [] for n in DEFAULT_FREE},
                    rel_halfwidths={n: [] for n in DEFAULT_FREE},
                    methods={n: {} for n in DEFAULT_FREE})
-    for i in range(logs):
+    for i in range(first, first + logs):
         robot = robot_of(i, seed)
         log, _ = field_log("nominal", seconds, seed * 10_000 + i, robot=robot)
         cov.logs += 1
@@ -143,6 +163,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="the fit's reference state (telemetry fit --reference)")
     ap.add_argument("--method", choices=("auto", "balance", "prediction"), default="auto",
                     help="the fit's method (telemetry fit --method)")
+    ap.add_argument("--first", type=int, default=0, metavar="K",
+                    help="start at population member K (run ranges apart, then --merge)")
+    ap.add_argument("--dump", metavar="FILE", help="also write the counts and every log's "
+                    "errors as JSON, for --merge")
+    ap.add_argument("--merge", nargs="+", metavar="FILE",
+                    help="fit nothing: report the --dump files of ranges run apart as one")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
 
@@ -150,10 +176,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         cells = ", ".join(f"{n.split('.')[-2] if n.count('.') else n}.{n.split('.')[-1]} "
                           f"{'in' if r['covered'] else 'OUT'}"  # type: ignore[index]
                           for n, r in row.items())
-        print(f"log {i + 1}/{args.logs}: {cells}", file=sys.stderr)
+        print(f"log {i + 1}/{args.first + args.logs}: {cells}", file=sys.stderr, flush=True)
 
-    cov = run(args.logs, args.seconds, args.windows, args.seed, progress, args.reference,
-              args.method)
+    if args.merge:
+        cov = Coverage()
+        for path in args.merge:
+            cov = cov.merged(Coverage(**json.loads(Path(path).read_text(encoding="utf-8"))))
+    else:
+        cov = run(args.logs, args.seconds, args.windows, args.seed, progress,
+                  args.reference, args.method, args.first)
+    if args.dump:
+        Path(args.dump).write_text(json.dumps(dataclasses.asdict(cov)), encoding="utf-8")
     if args.json:
         print(json.dumps(cov.to_json()))
     else:

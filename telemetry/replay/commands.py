@@ -182,7 +182,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
 
 def add_commands(sub: Any) -> None:
     """Register ``replay`` and ``fit`` on the ``telemetry`` subparsers."""
-    from telemetry.fit import DEFAULT_FREE, METHODS
+    from telemetry.fit import BALANCE_FREE, DEFAULT_FREE, METHODS
     from telemetry.replay.reference import REFERENCES
     from telemetry.replay.result import MODES
 
@@ -223,7 +223,8 @@ def add_commands(sub: Any) -> None:
     ft.add_argument("--list", action="store_true",
                     help="list the fittable parameters (name, nominal, unit, meaning)")
     ft.add_argument("--free", nargs="+", metavar="NAME",
-                    help=f"dotted parameter names (default: {' '.join(DEFAULT_FREE)})")
+                    help=f"dotted parameter names (default: {' '.join(DEFAULT_FREE)}; "
+                    f"with --method balance: {' '.join(BALANCE_FREE)})")
     ft.add_argument("--columns", help="TOML column map for a printf-CSV log")
     ft.add_argument("--params", help="nominal parameter TOML (default: Table I)")
     ft.add_argument("--out", default="runs/fit/params.toml", help="fitted parameter TOML")

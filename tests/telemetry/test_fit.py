@@ -11,6 +11,7 @@ not move the prediction) are refused.
 from __future__ import annotations
 
 import json
+import math
 import tomllib
 
 import numpy as np
@@ -33,14 +34,21 @@ def perturbed_rows() -> np.ndarray:
     return simulate(p, seconds=4.0).rows
 
 
-def test_fit_recovers_perturbation_within_its_interval(perturbed_rows):
-    r = fit(from_table(perturbed_rows), NOMINAL, list(TRUTH), windows=10)
+@pytest.mark.parametrize("method", ["prediction", "auto"])
+def test_fit_recovers_perturbation_within_its_interval(perturbed_rows, method):
+    r = fit(from_table(perturbed_rows), NOMINAL, list(TRUTH), method=method, windows=10)
+    # both free parameters are the momentum balance's: "auto" fits them by it alone
+    expected = "balance" if method == "auto" else "prediction"
     for e in r.estimates:
         truth = TRUTH[e.name]
+        assert e.method == expected
         assert e.stderr > 0
         assert e.ci95[0] <= truth <= e.ci95[1], (e, truth)
         assert abs(e.value - truth) < 0.25 * abs(truth - e.nominal)
-    assert r.cost < 0.2 * r.cost_nominal
+    if method == "prediction":
+        assert r.cost < 0.2 * r.cost_nominal
+    else:  # no prediction fit ran, so there is no prediction cost to compare
+        assert r.evaluations == 0 and math.isnan(r.cost)
     # J_br followed J_r by half its change (twin.params.COUPLINGS): the body's own moment
     # is Table I's
     assert r.params.robot.body_pitch_inertia == pytest.approx(NOMINAL.robot.body_pitch_inertia)
@@ -50,12 +58,15 @@ def test_fit_cli_json_and_toml(perturbed_rows, tmp_path, capsys):
     log = tmp_path / "log.csv"
     write_csv(perturbed_rows, log)
     out = tmp_path / "fitted.toml"
+    # the prediction fit's interval is checked here (Student t over jackknife blocks);
+    # the default "auto" would take J_r from the momentum balance (test_fit_methods.py)
     code = main(["fit", str(log), "--free", "robot.rw_inertia", "--windows", "6",
-                 "--out", str(out), "--json"])
+                 "--method", "prediction", "--out", str(out), "--json"])
     assert code == 0
     doc = json.loads(capsys.readouterr().out)
     est = doc["params"]["robot.rw_inertia"]
     assert set(est) >= {"value", "stderr", "ci95", "nominal"}
+    assert est["method"] == doc["method"] == "prediction"
     assert est["nominal"] == 0.013472
     low, high = est["ci95"]
     assert low < est["value"] < high

@@ -4,12 +4,11 @@ The coverage figure itself (docs/fitting.md) comes from the full run of
 ``python -m telemetry.fit_coverage``; two logs cannot measure a 95 % rate, so this test
 checks what the figure rests on: the robots really differ from Table I in the free
 parameters and in the held ones, consistently (J_br follows J_r), every log is fitted
-or its refusal recorded, and the counts add up.
+by the default method (which parameter by which method), a hit is an interval holding
+the robot's true value, and the counts add up to the per-log hits.
 """
 
 from __future__ import annotations
-
-import math
 
 from telemetry import fit_coverage
 from telemetry.fit import DEFAULT_FREE
@@ -31,11 +30,35 @@ def test_population_robots_are_changed_and_consistent():
 
 
 def test_small_population_runs_and_counts_add_up():
-    cov = fit_coverage.run(logs=2, seconds=5.0, windows=8, seed=1)
-    assert cov.logs == 2
+    rows: dict[int, dict] = {}
+    cov = fit_coverage.run(logs=2, seconds=5.0, windows=8, seed=1,
+                           on_log=lambda i, row: rows.__setitem__(i, row))
+    assert cov.logs == 2 and not cov.failed and not cov.fallbacks
+    assert sorted(rows) == [0, 1]
     doc = cov.to_json()
     for name in DEFAULT_FREE:
-        frac = cov.fraction(name)
-        assert 0.0 <= frac <= 1.0 and not math.isnan(frac)
-        assert len(cov.rel_errors[name]) + len(cov.failed) == 2
-        assert doc["params"][name]["coverage"] == frac
+        hits = 0
+        for row in rows.values():
+            r = row[name]
+            low, high = r["ci95"]
+            assert low < r["value"] < high
+            assert r["covered"] == (low <= r["truth"] <= high)
+            hits += r["covered"]
+        # the counts are the per-log hits, and the fraction is of all logs
+        assert cov.covered[name] == hits
+        assert doc["params"][name]["coverage"] == cov.fraction(name) == hits / 2
+        assert len(cov.rel_errors[name]) == 2
+    # the default method: the reaction wheel's two from its momentum balance, the
+    # wheel's friction from the prediction fit
+    assert cov.methods == {"robot.rw_inertia": {"balance": 2},
+                           "motor_rw.viscous_friction": {"balance": 2},
+                           "motor_wheel.viscous_friction": {"prediction": 2}}
+    # no estimate is far outside its interval: 1.5 half-widths is 2.9 standard errors
+    # of the balance's normal interval and 3.9 of the prediction fit's Student t one (5
+    # degrees of freedom); six estimates all inside that, if the intervals are honest,
+    # fail together less than 2 % of the time (on 5 s logs without the push at 8 s the
+    # balance's J_r interval is some ±40 % wide: little to see before the push)
+    for row in rows.values():
+        for name, r in row.items():
+            half = r["ci95"][1] - r["value"]
+            assert abs(r["value"] - r["truth"]) < 1.5 * half, (name, r)
