@@ -110,11 +110,12 @@ def robot_of(index: int, seed: int) -> dict[str, float]:
 
 
 def run(logs: int, seconds: float, windows: int, seed: int,
-        on_log: Callable[[int, dict[str, object]], None] | None = None,
+        on_log: Callable[[int, dict[str, object], Coverage], None] | None = None,
         reference: str = "auto", method: str = "auto", first: int = 0) -> Coverage:
     """Fit ``logs`` simulated logs (module docstring), population members ``first`` to
-    ``first + logs - 1``, and count the covered intervals; ``on_log(i, row)`` gets each
-    log's per-parameter value, truth, interval, hit and method. Each member's robot and
+    ``first + logs - 1``, and count the covered intervals; ``on_log(i, row, counts)``
+    gets each log's per-parameter value, truth, interval, hit and method, and the counts
+    so far. Each member's robot and
     log depend on its index and ``seed`` only, so ranges run apart and merged
     (:meth:`Coverage.merged`) give the figures of one run."""
     from telemetry.fit import DEFAULT_FREE, FitError, fit
@@ -133,6 +134,8 @@ def run(logs: int, seconds: float, windows: int, seed: int,
                          windows=windows, reference=reference)
         except FitError as exc:
             cov.failed.append(f"log {i}: {exc}")
+            if on_log is not None:
+                on_log(i, {}, cov)
             continue
         cov.fallbacks += [f"log {i}: {w}" for w in result.warnings
                           if w.startswith("momentum balance not used")]
@@ -148,7 +151,7 @@ def run(logs: int, seconds: float, windows: int, seed: int,
             row[e.name] = {"value": e.value, "truth": truth, "ci95": [low, high],
                            "covered": hit, "method": e.method}
         if on_log is not None:
-            on_log(i, row)
+            on_log(i, row, cov)
     return cov
 
 
@@ -172,7 +175,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
 
-    def progress(i: int, row: dict[str, object]) -> None:
+    def progress(i: int, row: dict[str, object], cov: Coverage) -> None:
+        if args.dump:  # after every log, so an interrupted run keeps what it did
+            Path(args.dump).write_text(json.dumps(dataclasses.asdict(cov)), encoding="utf-8")
         cells = ", ".join(f"{n.split('.')[-2] if n.count('.') else n}.{n.split('.')[-1]} "
                           f"{'in' if r['covered'] else 'OUT'}"  # type: ignore[index]
                           for n, r in row.items())

@@ -32,7 +32,7 @@ def test_population_robots_are_changed_and_consistent():
 def test_small_population_runs_and_counts_add_up():
     rows: dict[int, dict] = {}
     cov = fit_coverage.run(logs=2, seconds=5.0, windows=8, seed=1,
-                           on_log=lambda i, row: rows.__setitem__(i, row))
+                           on_log=lambda i, row, _: rows.__setitem__(i, row))
     assert cov.logs == 2 and not cov.failed and not cov.fallbacks
     assert sorted(rows) == [0, 1]
     doc = cov.to_json()
@@ -62,3 +62,27 @@ def test_small_population_runs_and_counts_add_up():
         for name, r in row.items():
             half = r["ci95"][1] - r["value"]
             assert abs(r["value"] - r["truth"]) < 1.5 * half, (name, r)
+
+
+def test_ranges_run_apart_merge_into_one_report(tmp_path, capsys):
+    """``--first``/``--dump`` ranges and ``--merge``: the counts and errors add up."""
+    import dataclasses
+    import json
+
+    a = fit_coverage.Coverage(2, {"p": 1}, {"p": [0.01, -0.03]}, {"p": [0.02, 0.02]},
+                              [], {"p": {"balance": 2}}, [])
+    b = fit_coverage.Coverage(2, {"p": 2}, {"p": [0.0, 0.02]}, {"p": [0.04, 0.04]},
+                              ["log 3: refused"], {"p": {"balance": 1}}, ["log 2: fell"])
+    m = a.merged(b)
+    assert m.logs == 4 and m.fraction("p") == 0.75
+    assert m.rel_errors["p"] == [0.01, -0.03, 0.0, 0.02]
+    assert m.methods == {"p": {"balance": 3}} and m.failed == ["log 3: refused"]
+    paths = []
+    for k, cov in enumerate((a, b)):
+        paths.append(tmp_path / f"{k}.json")
+        paths[-1].write_text(json.dumps(dataclasses.asdict(cov)))
+    assert fit_coverage.main(["--merge", *map(str, paths), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["logs"] == 4 and doc["params"]["p"]["coverage"] == 0.75
+    assert doc["params"]["p"]["median_abs_rel_error"] == 0.015  # of 0.01 0.03 0.0 0.02
+    assert doc["fallbacks"] == ["log 2: fell"]

@@ -84,8 +84,8 @@ def test_auto_carries_the_balance_uncertainty_into_the_prediction_fit(changed):
 
 
 def test_balance_refuses_a_parameter_it_does_not_fit(perturbed_rows):
-    with pytest.raises(FitError, match="method balance fits only robot.rw_inertia and "
-                       "motor_rw.viscous_friction .*not motor_wheel.viscous_friction"):
+    with pytest.raises(FitError, match=r"method balance fits only robot\.rw_inertia and "
+                       r"motor_rw\.viscous_friction .*not motor_wheel\.viscous_friction"):
         fit(from_table(perturbed_rows), NOMINAL, ["robot.rw_inertia",
                                                   "motor_wheel.viscous_friction"],
             method="balance")
