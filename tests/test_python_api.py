@@ -79,6 +79,10 @@ def test_results_have_named_fields(page_namespace):
     fitted = page_namespace["fitted"]
     # The log's robot has +15 % J_r (docs/replay.md): the fit moves it up from nominal.
     assert fitted.estimates[0].value > fitted.estimates[0].nominal
+    # ... and a 0.5 deg gearbox backlash (telemetry/replay/example.py) the nominal
+    # parameters lack: the momentum balance warns that its model does not hold
+    assert fitted.estimates[0].method == "balance"
+    assert any(w.startswith("momentum balance: encoder residual") for w in fitted.warnings)
 
 
 def test_import_twin_and_telemetry_stay_light():
