@@ -1,8 +1,21 @@
-"""Fit the twin's physical parameters to a log by least squares over plant-replay windows.
+"""Fit the twin's physical parameters to a log: the momentum balance and the prediction fit.
 
-The residuals are the plant replay's k-step prediction errors (:mod:`telemetry.replay.plant`)
-from the replay's reference state (:func:`telemetry.replay.reference.replay_reference`:
-on a field log, the RTS-smoothed state) at every step of every window, each channel
+Methods (:data:`METHODS`, ``telemetry fit --method``): ``"balance"`` takes the
+reaction wheel's inertia J_r and its motor's friction B_vr (:data:`BALANCE_FREE`) from
+the wheel's own angular-momentum balance (:func:`telemetry.momentum.fit_wheel`: encoder,
+gyro x, duties, battery; no body parameter enters, the motor constants are taken as
+known); ``"prediction"`` fits every free parameter by least squares over plant-replay
+windows (below); ``"auto"`` (the default) takes the free ones of
+:data:`BALANCE_FREE` from the balance, applies them (coupled parameters follow), and fits
+the others by prediction with the balance's parameters held at its values, their
+covariance entering the held parameters' "consider" covariance in place of a build
+tolerance. A log the balance cannot use falls back, under ``"auto"``, to the prediction
+fit with a warning. Each :class:`Estimate` says which method gave it.
+
+The prediction fit's residuals are the plant replay's k-step prediction errors
+(:mod:`telemetry.replay.plant`) from the replay's reference state
+(:func:`telemetry.replay.reference.replay_reference`: on a field log, the RTS-smoothed
+state) at every step of every window, each channel
 divided by the spread of its logged values (so a rad/s channel and a rad channel weigh
 alike), stacked; scipy's
 ``least_squares`` (trust-region reflective, finite-difference Jacobian) moves the free
