@@ -1,7 +1,8 @@
 """How often ``telemetry fit``'s 95 % intervals cover the truth, on simulated field logs.
 
 ``python -m telemetry.fit_coverage [--logs N] [--seconds S] [--windows W] [--seed K]
-[--reference R] [--method M] [--json]`` fits ``N`` firmware-style logs
+[--reference R] [--method M] [--first K] [--dump FILE] [--json]`` (or ``--merge FILE
+...``: ranges run apart, reported as one) fits ``N`` firmware-style logs
 (:mod:`telemetry.replay.firmware_example`: the sensed closed loop printed as a firmware
 prints it, decoded through its column map, with a push near 8 s) of robots
 whose parameters are known:
