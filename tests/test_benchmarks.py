@@ -76,6 +76,15 @@ def test_bench_fit_runs_and_reports_its_figures():
         capture_output=True, text=True, timeout=300, check=True, cwd=ROOT,
     )
     result = json.loads(out.stdout.strip().splitlines()[-1])
-    assert {"wall_s", "cpu_s", "log_s_per_cpu_s", "evaluations"} <= set(result)
-    # at most the 6 asked for (the fit leaves out windows a push spoils)
-    assert result["log_seconds"] == 4.0 and 3 <= result["windows"] <= 6
+    assert result["log_seconds"] == 4.0
+    # one row per method, the default method first (the ratios are to its CPU time)
+    assert list(result["methods"]) == ["auto", "prediction"]
+    for method, row in result["methods"].items():
+        assert {"wall_s", "cpu_s", "log_s_per_cpu_s", "evaluations",
+                "cpu_ratio_to_first"} <= set(row)
+        # at most the 6 asked for (the fit leaves out windows a push spoils)
+        assert 3 <= row["windows"] <= 6
+        # auto: the reaction wheel's two from the momentum balance (docs/fitting.md)
+        assert row["by"]["robot.rw_inertia"] == ("balance" if method == "auto"
+                                                 else "prediction")
+    assert result["methods"]["auto"]["cpu_ratio_to_first"] == 1.0
