@@ -47,16 +47,20 @@ which (1) leaves out) are left out: after a fit with only b free (the body at Ta
 and after each refit, a window whose residual RMS exceeds :data:`REJECT_MEDIAN_RMS` times
 the median window's is dropped.
 
-Standard error: a parametric requantization bootstrap, the error source that dominates
-(measured: with 10⁶ counts per revolution instead of the logged 1000, the error of B_w
-falls from ~1.5 % to ~0.1 % RMS): each replicate re-rounds the fitted wheel angle to the
-encoder's counts with a random phase per window, and the linearized fit maps the new
-rounding errors to parameter changes (their SD is the standard error). The interval uses
-the normal quantile.
+Standard error: a parametric requantization bootstrap. The encoder's rounding is the
+error that dominates (``python -m telemetry.wheel_balance_coverage --counts 1000000``
+runs the same robots with finer encoders; the error of B_w then nearly vanishes, so
+what (3) leaves out costs little): each replicate re-rounds the fitted wheel angle to
+the encoder's counts with a random phase per window, and the linearized fit maps the
+new rounding errors to parameter changes (their SD is the standard error; a nonlinear
+refit per replicate gives the same SD and no bias). The interval uses the normal
+quantile. Not in it: the closed loop feeds the rounded counts back into the duty, so the
+input is correlated with the rounding; the small positive bias this leaves (about 1 %
+of B_w on the firmware logs, shrinking with finer encoders) is measured, not corrected.
 
 What the pitch-plane model leaves out (roll and yaw, the convex rim's rolling radius
-(R − r) cos φ + r, the gyro y axis read as the pitch rate) is measured by
-``python -m telemetry.wheel_balance`` (see its docstring).
+(R − r) cos φ + r, the gyro y axis read as the pitch rate) is inside the finer-encoder
+figure of ``python -m telemetry.wheel_balance_coverage --counts 1000000``.
 """
 
 from __future__ import annotations

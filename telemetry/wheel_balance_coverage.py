@@ -1,14 +1,16 @@
 """How well the wheel balance (:mod:`telemetry.wheel_balance`) finds B_w, on simulated logs.
 
 ``python -m telemetry.wheel_balance_coverage [-n N] [--seconds S] [--window W]
-[--body k|both] [--first-run R] [--json] [--dump FILE]`` fits N nominal and N changed
+[--body k|both] [--first-run R] [--counts C] [--json] [--dump FILE]`` fits N nominal and N changed
 firmware-style logs (:func:`telemetry.replay.firmware_example.field_log`, runs
 ``R..R+N-1``: the sensed closed loop printed as a firmware prints it, decoded through its
 column map; robots as built, or with 30-60 % more wheel friction; a push near 8 s) from
 Table I with the column map's sensor facts, and prints per kind: the relative error of
 B_w (RMS, mean), the median relative standard error, and the fraction of 95 % intervals
 that contain the true B_w (refused logs count as misses), for the bootstrap standard
-error the fit reports and, for comparison, the per-window sandwich. Deterministic.
+error the fit reports and, for comparison, the per-window sandwich. ``--counts C`` runs
+the same robots with encoders of C counts per revolution instead (what limits the
+method: the encoder's rounding). Deterministic.
 """
 
 from __future__ import annotations
@@ -23,26 +25,41 @@ import numpy as np
 KINDS: tuple[str, ...] = ("nominal", "changed")
 
 
+def simulated_log(kind: str, seconds: float, run: int, counts: int | None):
+    """``(log, params, FirmwareRun)``: the firmware log of ``kind`` and ``run``, or with
+    ``counts`` the same robot and run with encoders of ``counts`` per revolution, as a
+    run-log table (the printed CSV's column map knows only its own encoders)."""
+    from telemetry.replay import firmware_example as fe
+
+    if counts is None:
+        log, fw = fe.field_log(kind, seconds, run)
+        return log, fe.logged_params(), fw
+    encoders = {"encoders.rw_counts_per_rev": counts, "encoders.wheel_counts_per_rev": counts}
+    robot = {**fe.KINDS[kind](np.random.default_rng([run, 0xB0B])), **encoders}  # make_log's draw
+    log, fw = fe.field_log(kind, seconds, run, schema="run-log", robot=robot)
+    return log, fe.logged_params().replace(encoders), fw
+
+
 def population(n: int, seconds: float = 12.0, window_s: float = 1.0, body: str = "k",
-               first_run: int = 0, progress: Callable[[str], None] | None = None
-               ) -> dict[str, object]:
-    """Fit ``n`` logs of each kind (module docstring); returns the summary per kind and
-    the per-log values under ``"populations"``."""
+               first_run: int = 0, progress: Callable[[str], None] | None = None,
+               counts: int | None = None) -> dict[str, object]:
+    """Fit ``n`` logs of each kind (module docstring; ``counts``: :func:`simulated_log`);
+    returns the summary per kind and the per-log values under ``"populations"``."""
     from scipy.stats import norm
 
-    from telemetry.replay.firmware_example import field_log, logged_params
     from telemetry.wheel_balance import WheelBalanceError, fit_wheel_friction
 
     q = float(norm.ppf(0.975))
-    out: dict[str, object] = {"window_s": window_s, "body": body, "seconds": seconds}
+    out: dict[str, object] = {"window_s": window_s, "body": body, "seconds": seconds,
+                              "counts": counts}
     pops: dict[str, list[dict[str, object]]] = {}
     for kind in KINDS:
         per: list[dict[str, object]] = []
         for run in range(first_run, first_run + n):
-            log, fw = field_log(kind, seconds, run)
+            log, params, fw = simulated_log(kind, seconds, run, counts)
             truth = float(fw.robot["motor_wheel.viscous_friction"])
             try:
-                f = fit_wheel_friction(log, logged_params(), window_s, body)  # type: ignore[arg-type]
+                f = fit_wheel_friction(log, params, window_s, body)  # type: ignore[arg-type]
             except WheelBalanceError as exc:
                 per.append({"run": run, "truth": truth, "error": str(exc)})
                 continue
@@ -81,19 +98,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--body", choices=("k", "both"), default="k",
                     help="k: A held at Table I (default); both: A fitted too")
     ap.add_argument("--first-run", type=int, default=0)
+    ap.add_argument("--counts", type=int, help="encoder counts per revolution of the "
+                    "simulated robots (default: the firmware logs' own, printed CSV); "
+                    "another value makes run-log tables of the same robots and runs")
     args = ap.parse_args(argv)
-    if args.n < 1 or args.seconds <= 0 or args.window <= 0:
-        print("wheel_balance_coverage: -n, --seconds and --window must be positive",
-              file=sys.stderr)
+    if args.n < 1 or args.seconds <= 0 or args.window <= 0 or (
+            args.counts is not None and args.counts < 1):
+        print("wheel_balance_coverage: -n, --seconds, --window and --counts must be "
+              "positive", file=sys.stderr)
         return 2
     out = population(args.n, args.seconds, args.window, args.body, args.first_run,
-                     stderr_progress("wheel balance"))
+                     stderr_progress("wheel balance"), args.counts)
     take_populations(out, args.dump)
     if args.json:
         print(json.dumps(out))
         return 0
+    enc = "" if args.counts is None else f", {args.counts} counts/rev (run-log tables)"
     print(f"B_w from the wheel balance, body={args.body}, {args.window:g} s windows, "
-          f"{args.seconds:g} s logs, runs {args.first_run}..{args.first_run + args.n - 1}")
+          f"{args.seconds:g} s logs, runs {args.first_run}..{args.first_run + args.n - 1}{enc}")
     for kind in KINDS:
         s = out[kind]
         assert isinstance(s, dict)

@@ -6,7 +6,8 @@ population's figures (error RMS ~2-3 %, coverage ~90 %) come from
 ``python -m telemetry.wheel_balance_coverage -n 30``. One log cannot measure a rate, so
 the bounds here are loose but fail if the method breaks: the estimate within 10 % of the
 truth (the population's worst log is off by 12 %, its RMS is 3 %), the push's window left
-out, and a shorter log refused with one clear message.
+out, a shorter log refused with one clear message, and eq. 1 itself holding on the run's
+true state.
 """
 
 from __future__ import annotations
@@ -75,3 +76,25 @@ def test_coverage_script_rejects_bad_options(capsys):
     assert wheel_balance_coverage.main(["-n", "0"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "must be positive" in err[0]
+
+
+def test_pitch_plane_balance_holds_on_the_true_state(changed_log):
+    """Eq. 1 on the run's true state and its logged mean motor torque per period: away
+    from the push (an external force, which eq. 1 leaves out) the momentum change matches
+    the torque impulse to 1 % of the impulses' spread, roll, yaw and rim included
+    (measured: ~0.1 %); within the push it does not."""
+    from twin.params import Params
+
+    _, fw = changed_log
+    rows = fw.rows
+    rb = Params().replace(fw.robot).robot
+    a = rb.wheel_inertia + rb.total_mass * rb.wheel_radius ** 2
+    r_beta = rb.wheel_radius * (rb.body_mass * rb.body_com_height + rb.rw_mass * rb.rw_height)
+    momentum = a * rows["true_wheel_speed"] + r_beta * np.cos(rows["true_pitch"]) * rows[
+        "true_pitch_rate"]
+    impulse = rows["torque_wheel"][:-1] * Params().timing.control_dt
+    residual = impulse - np.diff(momentum)
+    t = np.arange(len(impulse)) * Params().timing.control_dt
+    quiet = np.abs(t - fw.push_t_s) > 0.5
+    assert np.std(residual[quiet]) < 0.01 * np.std(impulse[quiet])
+    assert np.abs(np.sum(residual[~quiet])) > 10 * np.abs(np.sum(residual[quiet]))
