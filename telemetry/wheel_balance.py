@@ -72,6 +72,7 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
+from twin.imu import INT16_MAX, INT16_MIN
 from twin.motor import Actuator, MotorLaw
 from twin.params import Params
 
@@ -125,6 +126,8 @@ class WheelData:
     """Battery voltage per row [V]."""
     segments: list[tuple[int, int]]
     """Runs of rows at the control period, [start, stop)."""
+    saturated: np.ndarray
+    """Rows where a gyro axis reads its full-scale limit (the rate is not known)."""
 
     @property
     def count(self) -> float:
@@ -153,6 +156,10 @@ def wheel_data(rows: np.ndarray, params: Params, gyro_offset_y: float = 0.0) -> 
               "battery_v"):
         if not np.all(np.isfinite(rows[c].astype(float))):
             raise WheelBalanceError(f"the wheel balance needs a finite {c} column")
+    if params.actuation.backlash_wheel_deg > 0:
+        raise WheelBalanceError("the wheel balance needs a rigid travel-wheel gearbox: with "
+                                "backlash the encoder sits on a motor rotor eq. 1 does not "
+                                "describe")
     sub = params.timing.substeps
     act = Actuator(params)
     law = act.laws[1]
@@ -164,8 +171,10 @@ def wheel_data(rows: np.ndarray, params: Params, gyro_offset_y: float = 0.0) -> 
     rate_steps = np.interp(np.arange(n * sub) / sub, np.arange(n), rate)
     angle = (rows["enc_wheel"].astype(np.int64).astype(float) * 2.0 * math.pi
              / params.encoders.wheel_counts_per_rev)
+    gyro = np.column_stack([rows[c] for c in ("imu_gx", "imu_gy", "imu_gz")])
+    saturated = np.any((gyro >= INT16_MAX) | (gyro <= INT16_MIN), axis=1)
     return WheelData(params, law, force, rate, rate_steps, angle, duty, volt,
-                     segments(rows["t_us"], params.timing.control_dt))
+                     segments(rows["t_us"], params.timing.control_dt), saturated)
 
 
 def windows(data: WheelData, window_s: float) -> list[tuple[int, int]]:
@@ -174,7 +183,7 @@ def windows(data: WheelData, window_s: float) -> list[tuple[int, int]]:
     Each segment is cut into as many equal windows as fit (the remainder spread over
     them); a window where the electrical torque could reach the gearbox limit (its bound
     g (V |u| + Ke |ω|), ω from the encoder's differences plus one count per period, not
-    below the limit) is left out.
+    below the limit) or a gyro axis reads its full scale is left out.
     """
     dt = data.params.timing.control_dt
     sub = data.params.timing.substeps
@@ -188,7 +197,7 @@ def windows(data: WheelData, window_s: float) -> list[tuple[int, int]]:
         for s, e in itertools.pairwise(edges):
             u = min(1.0, float(np.abs(data.duty[s * sub:e * sub]).max()))
             bound = law.gain * (data.voltage[s:e].max() * u + law.emf * speed[s:e].max())
-            if bound < law.limit:
+            if bound < law.limit and not data.saturated[s:e].any():
                 out.append((s, e))
     return out
 

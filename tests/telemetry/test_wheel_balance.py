@@ -98,3 +98,10 @@ def test_pitch_plane_balance_holds_on_the_true_state(changed_log):
     quiet = np.abs(t - fw.push_t_s) > 0.5
     assert np.std(residual[quiet]) < 0.01 * np.std(impulse[quiet])
     assert np.abs(np.sum(residual[~quiet])) > 10 * np.abs(np.sum(residual[quiet]))
+
+
+def test_backlash_gearbox_is_refused(changed_log):
+    log, _ = changed_log
+    params = logged_params().replace({"actuation.backlash_wheel_deg": 1.0})
+    with pytest.raises(wheel_balance.WheelBalanceError, match="rigid travel-wheel gearbox"):
+        wheel_balance.fit_wheel_friction(log, params)
