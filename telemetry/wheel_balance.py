@@ -54,7 +54,12 @@ what (3) leaves out costs little): each replicate re-rounds the fitted wheel ang
 the encoder's counts with a random phase per window, and the linearized fit maps the
 new rounding errors to parameter changes (their SD is the standard error; a nonlinear
 refit per replicate gives the same SD and no bias). The interval uses the normal
-quantile. Not in it: the closed loop feeds the rounded counts back into the duty, so the
+quantile. Measured (``python -m telemetry.wheel_balance_coverage``): the error of B_w
+is 1.4-3.4 % RMS, but the intervals cover the truth in only 65-93 % of the logs
+depending on the set of runs (runs 0-29: 90 % / 93 % nominal / changed; runs 30-49:
+65 % / 75 %): most misses are logs where the screening left no window out, so a push's
+window stayed in and pulled b down beyond the interval, which does not allow for it.
+Not in it either: the closed loop feeds the rounded counts back into the duty, so the
 input is correlated with the rounding; the small positive bias this leaves (about 1 %
 of B_w on the firmware logs, shrinking with finer encoders) is measured, not corrected.
 

@@ -2,12 +2,11 @@
 GY-86 model, printed and decoded through its column map).
 
 Expected values: the true B_w is the drawn robot's (``FirmwareRun.robot``); the
-population's figures (error RMS ~2-3 %, coverage ~90 %) come from
-``python -m telemetry.wheel_balance_coverage -n 30``. One log cannot measure a rate, so
-the bounds here are loose but fail if the method breaks: the estimate within 10 % of the
-truth (the population's worst log is off by 12 %, its RMS is 3 %), the push's window left
-out, a shorter log refused with one clear message, and eq. 1 itself holding on the run's
-true state.
+populations' figures (error RMS 1.4-3.4 %, coverage 65-93 % by set of runs) come from
+``python -m telemetry.wheel_balance_coverage``. One log cannot measure a rate, so the
+bounds here are loose but fail if the method breaks: the estimate within 10 % of the
+truth (the worst logs are off by ~12 %), the push's window left out, a shorter log
+refused with one clear message, and eq. 1 itself holding on the run's true state.
 """
 
 from __future__ import annotations
