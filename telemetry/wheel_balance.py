@@ -52,16 +52,17 @@ error that dominates (``python -m telemetry.wheel_balance_coverage --counts 1000
 runs the same robots with finer encoders; the error of B_w then nearly vanishes, so
 what (3) leaves out costs little): each replicate re-rounds the fitted wheel angle to
 the encoder's counts with a random phase per window, and the linearized fit maps the
-new rounding errors to parameter changes (their SD is the standard error; a nonlinear
-refit per replicate gives the same SD and no bias). The interval uses the normal
-quantile. Measured (``python -m telemetry.wheel_balance_coverage``): the error of B_w
-is 1.4-3.4 % RMS, but the intervals cover the truth in only 65-93 % of the logs
+new rounding errors to parameter changes (their SD is the standard error). The
+interval uses the normal quantile. Measured
+(``python -m telemetry.wheel_balance_coverage``): the error of B_w is 1.4-3.4 % RMS,
+but the intervals cover the truth in only 65-93 % of the logs
 depending on the set of runs (runs 0-29: 90 % / 93 % nominal / changed; runs 30-49:
-65 % / 75 %): most misses are logs where the screening left no window out, so a push's
-window stayed in and pulled b down beyond the interval, which does not allow for it.
-Not in it either: the closed loop feeds the rounded counts back into the duty, so the
-input is correlated with the rounding; the small positive bias this leaves (about 1 %
-of B_w on the firmware logs, shrinking with finer encoders) is measured, not corrected.
+65 % / 75 %). Two kinds of misses: logs where the screening left no window out (a
+push's window stayed in and pulled b down; 6 of the 12 held-out misses), and positive
+errors a few standard errors large, from a bias the bootstrap does not see: about +1 %
+of B_w on the firmware logs, smaller with finer encoders (``--counts``), presumably
+because the closed loop feeds the rounded counts back into the duty (the input is then
+correlated with the rounding, which the bootstrap holds fixed). Measured, not corrected.
 
 What the pitch-plane model leaves out (roll and yaw, the convex rim's rolling radius
 (R − r) cos φ + r, the gyro y axis read as the pitch rate) is inside the finer-encoder
