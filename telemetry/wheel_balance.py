@@ -78,6 +78,7 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
+from telemetry.replay.align import contiguous_segments
 from twin.imu import INT16_MAX, INT16_MIN
 from twin.motor import Actuator, MotorLaw
 from twin.params import Params
@@ -141,16 +142,6 @@ class WheelData:
         return 2.0 * math.pi / self.params.encoders.wheel_counts_per_rev
 
 
-def segments(t_us: np.ndarray, dt: float) -> list[tuple[int, int]]:
-    """[start, stop) row ranges without a gap of 1.5 control periods ``dt`` [s] or more
-    (lost rows) and with time moving on."""
-    d = np.diff(np.asarray(t_us, dtype=np.int64)) * 1e-6
-    br = np.nonzero((d >= 1.5 * dt) | (d <= 0))[0]
-    starts = np.concatenate([[0], br + 1])
-    stops = np.concatenate([br + 1, [len(t_us)]])
-    return [(int(a), int(b)) for a, b in zip(starts, stops, strict=True) if b > a]
-
-
 def wheel_data(rows: np.ndarray, params: Params, gyro_offset_y: float = 0.0) -> WheelData:
     """The balance's signals from prepared rows (``telemetry.replay.api.prepare``).
 
@@ -180,7 +171,9 @@ def wheel_data(rows: np.ndarray, params: Params, gyro_offset_y: float = 0.0) -> 
     gyro = np.column_stack([rows[c] for c in ("imu_gx", "imu_gy", "imu_gz")])
     saturated = np.any((gyro >= INT16_MAX) | (gyro <= INT16_MIN), axis=1)
     return WheelData(params, law, force, rate, rate_steps, angle, duty, volt,
-                     segments(rows["t_us"], params.timing.control_dt), saturated)
+                     [(seg.start, seg.stop) for seg in contiguous_segments(
+                         rows["t_us"], params.timing.control_dt_us, rows["seq"])],
+                     saturated)
 
 
 def windows(data: WheelData, window_s: float) -> list[tuple[int, int]]:
