@@ -87,23 +87,12 @@ def test_a_push_added_during_the_run_is_the_scenarios_push():
 
 
 @pytest.mark.skipif(shutil.which("Xvfb") is None, reason="no Xvfb (virtual X display)")
-def test_the_window_opens_and_runs_under_a_virtual_display(tmp_path):
+def test_the_window_opens_and_runs_under_a_virtual_display(tmp_path, display):
     # the whole --gui path (window, panels off, camera, text, keyboard and mouse polls)
-    # on a real X server; exit 0 is a run that balanced to the end
-    read, write = os.pipe()
-    xvfb = subprocess.Popen(["Xvfb", "-displayfd", str(write), "-screen", "0",
-                             "800x600x24"], pass_fds=(write,),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    os.close(write)
-    try:
-        with os.fdopen(read) as fd:
-            display = fd.readline().strip()
-        env = {**os.environ, "DISPLAY": f":{display}", "PYTHONPATH": str(ROOT)}
-        out = subprocess.run([sys.executable, "-m", "twin", "simulate", "--gui",
-                              "--seconds", "0.5", "--out", str(tmp_path), "--json"],
-                             capture_output=True, text=True, timeout=120, env=env, cwd=ROOT)
-        assert out.returncode == 0, out.stderr[-2000:]
-        assert (tmp_path / "run.csv").exists()
-    finally:
-        xvfb.terminate()
-        xvfb.wait(timeout=10)
+    # on a real X server (tests/conftest.py); exit 0 is a run that balanced to the end
+    env = {**os.environ, "DISPLAY": display, "PYTHONPATH": str(ROOT)}
+    out = subprocess.run([sys.executable, "-m", "twin", "simulate", "--gui",
+                          "--seconds", "0.5", "--out", str(tmp_path), "--json"],
+                         capture_output=True, text=True, timeout=120, env=env, cwd=ROOT)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert (tmp_path / "run.csv").exists()

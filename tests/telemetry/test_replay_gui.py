@@ -19,7 +19,6 @@ import subprocess
 import sys
 import textwrap
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -141,22 +140,6 @@ def test_the_help_names_the_default_window():
                           capture_output=True, text=True, timeout=60,
                           env={**os.environ, "PYTHONPATH": str(ROOT)}, cwd=ROOT)
     assert f"the first {DEFAULT_SECONDS:g} s" in " ".join(proc.stdout.split())
-
-
-@pytest.fixture()
-def display() -> Iterator[str]:
-    """A virtual X display's name (``:N``) for the duration of a test."""
-    read, write = os.pipe()
-    xvfb = subprocess.Popen(["Xvfb", "-displayfd", str(write), "-screen", "0",
-                             "800x600x24"], pass_fds=(write,),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    os.close(write)
-    try:
-        with os.fdopen(read) as fd:
-            yield f":{fd.readline().strip()}"
-    finally:
-        xvfb.terminate()
-        xvfb.wait(timeout=10)
 
 
 WATCH = """
