@@ -417,19 +417,17 @@ def _check_held_stderr(held_stderr: dict[str, float] | None, free: Sequence[str]
 
 def _wheel_balance(prep: Prepared, base: Params) -> tuple[WheelBalance, str]:
     """The reaction wheel's momentum balance on the prepared log (:func:`fit`'s
-    ``method``), rows from the detected fall on left out; and where its roll rate came
-    from. Raises :class:`telemetry.momentum.BalanceError`."""
-    from telemetry.momentum import fit_wheel, roll_rate
-    from telemetry.replay import events
+    ``method``), as plant replay computes it (:func:`telemetry.replay.balance.fit_log`:
+    rows from the detected fall on left out, gyro columns the log did not carry not
+    taken for a still gyro); and where its roll rate came from. Raises
+    :class:`telemetry.momentum.BalanceError`."""
+    from telemetry.replay import balance, events
 
     rows = prep.rows
-    rate, source = roll_rate(rows, base, prep.rebuilt.calibration)
     t_s = (rows["t_us"].astype(np.int64) - int(rows["t_us"][0])) * 1e-6
     fall_row = events.detect_events(rows, t_s, base).fall_row
-    usable = np.ones(len(rows), dtype=bool)
-    if fall_row is not None:
-        usable[fall_row:] = False
-    return fit_wheel(rows, base, rate, usable=usable), source
+    return balance.fit_log(rows, base, prep.rebuilt.calibration, prep.rebuilt.logged,
+                           fall_row)
 
 
 @dataclass
