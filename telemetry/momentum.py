@@ -68,10 +68,10 @@ from twin.params import Params
 
 WINDOW_S = 0.5
 """Window length [s]: long against the wheel's time constant (J_r / b ≈ 21 ms for
-Table I) and the low-pass's (33 ms), short enough that a log gives many. On 30
-simulated nominal firmware logs of 12 s, J_r's RMS error was 0.83 % with 0.5 s windows,
-1.0 % with 0.3 s and 1.1 % with 1 s (each window's start angle and speed cost two
-unknowns; longer windows lose more log at the stretches' ends)."""
+Table I) and the low-pass's (33 ms), short enough that a log gives many (each window's
+start angle and speed cost two unknowns; longer windows lose more log at the
+stretches' ends). The accuracy it gives is measured by ``python -m
+telemetry.fit_coverage`` (docs/fitting.md, *Coverage*)."""
 MIN_WINDOWS = 3
 SETTLE_TIME_CONSTANTS = 5.0
 """Windows start this many duty low-pass time constants into each contiguous stretch of
