@@ -370,7 +370,9 @@ def _refuse_unidentifiable(free: Sequence[str], jac: np.ndarray) -> None:
             raise FitError(f"cannot identify {name}: it does not change the predicted "
                            "motion of these windows; leave it out of --free")
     if not ident.condition_number <= MAX_CONDITION:
-        corr = np.abs(ident.correlation - np.eye(len(free)))
+        # upper triangle: the pair named in the order of ``free`` (the matrix is
+        # symmetric only to rounding, which must not decide the message)
+        corr = np.triu(np.abs(ident.correlation), k=1)
         i, j = np.unravel_index(int(np.argmax(corr)), corr.shape)
         raise FitError(f"cannot identify {free[i]} and {free[j]} together: their effects "
                        f"on the predicted motion are nearly the same (correlation "
