@@ -153,7 +153,7 @@ def test_dlqr_and_zoh_are_python_controls_and_scipys_bit_for_bit(model):
     import control
     from scipy.signal import cont2discrete
 
-    from twin.controllers import dlqr, zoh
+    from twin.controllers import dlqr, serial_blas, zoh
 
     ts = Params().timing.control_dt
     phi, gamma = zoh(model.A, model.B, ts)
@@ -161,6 +161,10 @@ def test_dlqr_and_zoh_are_python_controls_and_scipys_bit_for_bit(model):
                                            ts, method="zoh")
     assert np.array_equal(phi, phi_ref) and np.array_equal(gamma, gamma_ref)
     q, r = bryson_weights(Params().lqr)
-    k_ref, p_ref, _ = control.dlqr(phi, gamma, q, r)
+    # dlqr runs BLAS on one thread (twin.controllers.serial_blas); a multithreaded BLAS
+    # sums in another order and changes the last bits of the near-zero cross terms, so
+    # the reference runs on one thread too.
+    with serial_blas():
+        k_ref, p_ref, _ = control.dlqr(phi, gamma, q, r)
     k, p = dlqr(phi, gamma, q, r)
     assert np.array_equal(k, np.asarray(k_ref)) and np.array_equal(p, np.asarray(p_ref))

@@ -151,14 +151,15 @@ def dlqr(phi: np.ndarray, gamma: np.ndarray, q: np.ndarray,
 
     P solves ``P = Φᵀ P Φ − Φᵀ P Γ (R + Γᵀ P Γ)⁻¹ Γᵀ P Φ + Q`` (SciPy's DARE) and
     ``K = (R + Γᵀ P Γ)⁻¹ Γᵀ P Φ``; the cost of the closed loop from x₀ is x₀ᵀ P x₀.
-    The computation python-control's ``dlqr`` makes: ``tests/test_model.py`` checks the
-    two agree bit for bit. SciPy is called directly because importing python-control
+    The computation python-control's ``dlqr`` makes, with SciPy's ``solve`` for K as it
+    uses (NumPy's ``solve`` links another BLAS build and can differ in the last bit):
+    ``tests/test_model.py`` checks the two agree bit for bit. SciPy is called directly because importing python-control
     takes over a second (it imports SciPy's signal module and matplotlib), longer than
     a whole 10 s run of the twin.
     """
     with serial_blas():
         p = scipy.linalg.solve_discrete_are(phi, gamma, q, r)
-    k = np.linalg.solve(r + gamma.T @ p @ gamma, gamma.T @ p @ phi)
+        k = scipy.linalg.solve(gamma.T @ p @ gamma + r, gamma.T @ p @ phi)
     return k, p
 
 
