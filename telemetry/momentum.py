@@ -35,9 +35,11 @@ residual is the encoder's quantization (floor of the angle) and the gyro's noise
 Uncertainty, from the sensors' error model rather than from the few windows that carry
 most of the information (a quiet window says little, the release and a push say much):
 a parametric bootstrap redraws the encoder's quantization of the fitted angle (a
-uniform phase per window) and the gyro's white noise (``imu.gyro_noise_sigma``), each
-draw mapped to the estimates by one linearized least-squares step; the gyro's scale
-tolerance (``imu.gyro_scale_tolerance``, uniform) adds its own term. The 95 % interval
+uniform phase per window), the gyro's white noise (``imu.gyro_noise_sigma``) and the
+logged supply voltage's noise (estimated from the log, :func:`supply_reading_noise`:
+the drive is computed from that reading), each draw mapped to the estimates by one
+linearized least-squares step; the gyro's scale tolerance
+(``imu.gyro_scale_tolerance``, uniform) adds its own term. The 95 % interval
 is ± 1.96 standard errors. ``python -m telemetry.fit_coverage`` measures how often it
 covers the truth (docs/fitting.md).
 
@@ -152,6 +154,12 @@ class _Inputs:
     """(W, (L-1)·n) electrical drive Kt/R V clip(u_f) at each physics step [N m]."""
     gyro_fine: np.ndarray
     """(W, (L-1)·n) body rate about x at each physics step [rad/s]."""
+    drive_per_volt: np.ndarray
+    """(W, (L-1)·n) the drive's change per volt of supply reading, Kt/R clip(u_f)
+    [N m/V]: how an error of the logged battery voltage enters."""
+    supply_noise: float
+    """White noise of the logged supply reading [V] (:func:`supply_reading_noise`; 0
+    when the nominal supply stands in)."""
     starts: np.ndarray
     substeps: int
     physics_dt: float
@@ -218,12 +226,16 @@ def _window_inputs(rows: np.ndarray, params: Params, roll_rate: np.ndarray,
     segments = contiguous_segments(rows["t_us"], t.control_dt_us, rows["seq"])
     filtered = filter_history(duty, segments, actuator)[:, 0]
     volts = np.asarray(rows["battery_v"], dtype=float)
-    if not np.all(np.isfinite(volts)):
+    if np.all(np.isfinite(volts)):
+        supply_noise = supply_reading_noise(volts)
+    else:
         notes.append(f"supply {params.motor_rw.supply_voltage:g} V (the log has no "
                      "finite battery_v)")
         volts = np.full(len(rows), params.motor_rw.supply_voltage)
+        supply_noise = 0.0
     supply = np.repeat(volts, n)
-    drive = law.gain * supply * np.clip(filtered, -1.0, 1.0)
+    per_volt = law.gain * np.clip(filtered, -1.0, 1.0)
+    drive = supply * per_volt
     counts = np.asarray(rows["enc_rw"], dtype=float)
     angle = counts * (2.0 * math.pi / params.encoders.rw_counts_per_rev)
     ok = usable & np.isfinite(angle) & np.isfinite(roll_rate) & np.isfinite(
@@ -259,7 +271,24 @@ def _window_inputs(rows: np.ndarray, params: Params, roll_rate: np.ndarray,
     fine_of = st[:, None] * n + np.arange((length - 1) * n)[None, :]
     gyro = roll_rate[rows_of]
     return _Inputs(angle[rows_of] - angle[st][:, None], gyro, drive[fine_of],
-                   _between_rows(gyro, n), st, n, h, dt), notes
+                   _between_rows(gyro, n), per_volt[fine_of], supply_noise, st, n, h,
+                   dt), notes
+
+
+def supply_reading_noise(volts: np.ndarray) -> float:
+    """White noise of a logged supply voltage [V], from its successive differences.
+
+    The battery's own voltage moves slowly next to the 10 ms rows, so the difference of
+    neighbouring readings is the reading's noise twice over: σ = MAD(Δv) · 1.4826 / √2
+    (the median absolute deviation, robust to the few real steps under load). A reading
+    quantized coarser than its noise gives 0 here; its rounding is then below the
+    quantization the encoder leaves.
+    """
+    diff = np.diff(np.asarray(volts, dtype=float))
+    if len(diff) < 2:
+        return 0.0
+    mad = float(np.median(np.abs(diff - np.median(diff))))
+    return 1.4826 * mad / math.sqrt(2.0)
 
 
 def roll_rate(rows: np.ndarray, params: Params, calibration: Calibration | None
@@ -338,6 +367,8 @@ def fit_wheel(rows: np.ndarray, params: Params, roll_rate: np.ndarray, *,
     step = np.linalg.pinv(jac)  # one linearized least-squares step per data perturbation
     x = sol.x
     cov_x = _bootstrap_cov(x, inp, params, step, draws, seed)
+    if inp.supply_noise > 0:
+        cov_x = cov_x + _supply_cov(x, inp, step, draws, seed)
     tol = params.imu.gyro_scale_tolerance
     if tol > 0:  # the gyro's scale error: uniform ± tol, its effect is linear in it
         zero = np.zeros_like(inp.drive)
@@ -357,6 +388,23 @@ def fit_wheel(rows: np.ndarray, params: Params, roll_rate: np.ndarray, *,
                         len(inp.starts) * length * inp.control_dt,
                         float(np.sqrt(np.mean(sol.fun ** 2))), q / math.sqrt(12.0), notes,
                         condition)
+
+
+def _supply_cov(x: np.ndarray, inp: _Inputs, step: np.ndarray, draws: int, seed: int
+                ) -> np.ndarray:
+    """Covariance of (ln J_r, ln b) from the supply reading's noise: each draw adds
+    white noise of :attr:`_Inputs.supply_noise` to every row's reading (held over the
+    row's physics steps, as the drive holds it), all draws evaluated as one stack of
+    windows. Its own generator (a child of ``seed``), so the other draws are unchanged."""
+    rng = np.random.default_rng([seed, 1])
+    w, length = inp.angle.shape
+    volts = rng.normal(0.0, inp.supply_noise, (draws * w, length - 1))
+    drive = np.repeat(volts, inp.substeps, axis=1) * np.tile(inp.drive_per_volt, (draws, 1))
+    zero_rows = np.zeros((draws * w, length))
+    zero_fine = np.zeros_like(drive)
+    r = _residuals(x, zero_rows, zero_rows, drive, zero_fine, inp).reshape(draws, -1)
+    shifts = r @ step.T
+    return np.cov(shifts, rowvar=False)
 
 
 def _bootstrap_cov(x: np.ndarray, inp: _Inputs, params: Params, step: np.ndarray,

@@ -153,9 +153,9 @@ def dlqr(phi: np.ndarray, gamma: np.ndarray, q: np.ndarray,
     ``K = (R + Γᵀ P Γ)⁻¹ Γᵀ P Φ``; the cost of the closed loop from x₀ is x₀ᵀ P x₀.
     The computation python-control's ``dlqr`` makes, with SciPy's ``solve`` for K as it
     uses (NumPy's ``solve`` links another BLAS build and can differ in the last bit):
-    ``tests/test_model.py`` checks the two agree bit for bit. SciPy is called directly because importing python-control
-    takes over a second (it imports SciPy's signal module and matplotlib), longer than
-    a whole 10 s run of the twin.
+    ``tests/test_model.py`` checks the two agree bit for bit. SciPy is called directly
+    because importing python-control takes over a second (it imports SciPy's signal
+    module and matplotlib), longer than a whole 10 s run of the twin.
     """
     with serial_blas():
         p = scipy.linalg.solve_discrete_are(phi, gamma, q, r)

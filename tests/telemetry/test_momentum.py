@@ -83,3 +83,30 @@ def test_nominal_robot_is_within_build_spread():
     # as built: J_r within ±3 % of Table I (firmware_example.BUILD_SPREAD)
     assert abs(fit.inertia_ratio - 1.0) < 0.035
     assert math.isclose(fit.inertia, robot["robot.rw_inertia"], rel_tol=0.02)
+
+
+def test_supply_reading_noise_is_recovered_from_the_log():
+    # firmware_example prints the battery with BATTERY_ADC_NOISE_MV of white ADC noise
+    # (then rounds to 1 mV); the estimate must find it, not the battery's slow change.
+    from telemetry.momentum import supply_reading_noise
+    from telemetry.replay.firmware_example import BATTERY_ADC_NOISE_MV
+
+    rng = np.random.default_rng(5)
+    sagging = np.linspace(12.3, 11.9, 3000)  # a battery running down over 30 s
+    reading = np.round(sagging + rng.normal(0.0, BATTERY_ADC_NOISE_MV * 1e-3, 3000), 3)
+    assert supply_reading_noise(reading) == pytest.approx(BATTERY_ADC_NOISE_MV * 1e-3,
+                                                          rel=0.1)
+    assert supply_reading_noise(sagging) < 1e-6
+
+
+def test_a_noisier_supply_reading_widens_the_interval(changed):
+    # The drive is computed from the logged voltage, so its noise is part of the error.
+    prep, rate, _ = changed
+    quiet = prep.rows.copy()
+    quiet["battery_v"] = np.mean(quiet["battery_v"])
+    noisy = prep.rows.copy()
+    noisy["battery_v"] = noisy["battery_v"] + np.random.default_rng(2).normal(
+        0.0, 0.2, len(noisy))
+    se_quiet = fit_wheel(quiet, prep.params, rate, draws=50).inertia_stderr
+    se_noisy = fit_wheel(noisy, prep.params, rate, draws=50).inertia_stderr
+    assert se_noisy > 1.5 * se_quiet
