@@ -18,8 +18,10 @@ Each log is fitted from Table I (with the column map's sensor facts) with
 :data:`telemetry.fit.DEFAULT_FREE` free and ``--method`` (``telemetry fit``'s, default
 ``auto``: the reaction wheel's inertia and friction from its momentum balance, the wheel
 friction by the prediction fit), and the script reports, per parameter, the fraction of
-the 95 % intervals that contain the truth, the median relative error, the median
-relative interval half-width and which method gave it; a log on which ``auto`` fell
+the 95 % intervals that contain the truth (with the binomial interval the
+population's size allows), the median relative error, the median relative interval
+half-width, the errors over their stated standard errors (mean and RMS) and which
+method gave it; a log on which ``auto`` fell
 back from the balance is listed. Deterministic for one ``--seed``.
 """
 
@@ -28,6 +30,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -60,6 +63,10 @@ class Coverage:
     """Per parameter: how many logs each method (``"balance"``, ``"prediction"``) gave it."""
     fallbacks: list[str] = field(default_factory=list)
     """Logs on which the momentum balance was not used, with the fit's warning."""
+    z_scores: dict[str, list[float]] = field(default_factory=dict)
+    """Per parameter: (fitted − true) / stated standard error, per log. Honest standard
+    errors give mean 0 and RMS 1; a mean away from 0 is a bias the interval does not
+    count, an RMS above 1 an error larger than stated."""
 
     def merged(self, other: Coverage) -> Coverage:
         """This population and ``other`` (another range of ``--first``) as one."""
@@ -75,18 +82,36 @@ class Coverage:
                         {n: [*self.rel_halfwidths.get(n, []),
                              *other.rel_halfwidths.get(n, [])] for n in names},
                         [*self.failed, *other.failed], methods,
-                        [*self.fallbacks, *other.fallbacks])
+                        [*self.fallbacks, *other.fallbacks],
+                        {n: [*self.z_scores.get(n, []), *other.z_scores.get(n, [])]
+                         for n in names})
 
     def fraction(self, name: str) -> float:
         """Fraction of the logs whose interval covered the truth (refusals count as misses)."""
         return self.covered.get(name, 0) / self.logs if self.logs else float("nan")
+
+    def interval(self, name: str) -> tuple[float, float]:
+        """Clopper–Pearson 95 % interval of the coverage fraction: what the population's
+        size allows one to say about the intervals' true coverage."""
+        from scipy.stats import beta
+
+        k, n = self.covered.get(name, 0), self.logs
+        if n == 0:
+            return (math.nan, math.nan)
+        low = float(beta.ppf(0.025, k, n - k + 1)) if k > 0 else 0.0
+        high = float(beta.ppf(0.975, k + 1, n - k)) if k < n else 1.0
+        return (low, high)
 
     def to_json(self) -> dict[str, object]:
         return {"logs": self.logs, "failed": self.failed, "fallbacks": self.fallbacks,
                 "params": {n: self._param_json(n) for n in self.covered}}
 
     def _param_json(self, n: str) -> dict[str, object]:
+        z = np.asarray(self.z_scores.get(n, []), dtype=float)
         return {"coverage": self.fraction(n), "covered": self.covered[n],
+                "coverage_ci95": list(self.interval(n)),
+                "z_mean": float(np.mean(z)) if len(z) else None,
+                "z_rms": float(np.sqrt(np.mean(z ** 2))) if len(z) else None,
                 "methods": self.methods.get(n, {}),
                 "median_abs_rel_error": float(np.median(np.abs(self.rel_errors[n])))
                 if self.rel_errors.get(n) else None,
@@ -125,7 +150,8 @@ def run(logs: int, seconds: float, windows: int, seed: int,
     cov = Coverage(covered={n: 0 for n in DEFAULT_FREE},
                    rel_errors={n: [] for n in DEFAULT_FREE},
                    rel_halfwidths={n: [] for n in DEFAULT_FREE},
-                   methods={n: {} for n in DEFAULT_FREE})
+                   methods={n: {} for n in DEFAULT_FREE},
+                   z_scores={n: [] for n in DEFAULT_FREE})
     for i in range(first, first + logs):
         robot = robot_of(i, seed)
         log, _ = field_log("nominal", seconds, seed * 10_000 + i, robot=robot)
@@ -148,6 +174,7 @@ def run(logs: int, seconds: float, windows: int, seed: int,
             cov.covered[e.name] += int(hit)
             cov.rel_errors[e.name].append(e.value / truth - 1.0)
             cov.rel_halfwidths[e.name].append((high - e.value) / truth)
+            cov.z_scores[e.name].append((e.value - truth) / e.stderr)
             cov.methods[e.name][e.method] = cov.methods[e.name].get(e.method, 0) + 1
             row[e.name] = {"value": e.value, "truth": truth, "ci95": [low, high],
                            "covered": hit, "method": e.method}
@@ -198,10 +225,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     else:
         for name, doc in cov.to_json()["params"].items():  # type: ignore[union-attr]
             methods = ", ".join(f"{m} {k}" for m, k in doc["methods"].items())
+            low, high = doc["coverage_ci95"]
+            z = (f"; error / stated standard error: mean {doc['z_mean']:+.2f}, RMS "
+                 f"{doc['z_rms']:.2f}" if doc["z_mean"] is not None else "")
             print(f"{name}: 95 % intervals cover the truth in {doc['coverage']:.1%} "
-                  f"({doc['covered']} of {cov.logs} logs); median |error| "
+                  f"({doc['covered']} of {cov.logs} logs; binomial 95 % interval "
+                  f"{low:.1%}–{high:.1%}); median |error| "
                   f"{doc['median_abs_rel_error']:.1%}, median half-width "
-                  f"{doc['median_rel_halfwidth']:.1%} ({methods})")
+                  f"{doc['median_rel_halfwidth']:.1%} ({methods}){z}")
         for f in cov.failed:
             print(f"refused: {f}")
         for f in cov.fallbacks:

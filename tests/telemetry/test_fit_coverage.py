@@ -48,6 +48,11 @@ def test_small_population_runs_and_counts_add_up():
         assert cov.covered[name] == hits
         assert doc["params"][name]["coverage"] == cov.fraction(name) == hits / 2
         assert len(cov.rel_errors[name]) == 2
+        # error over stated standard error, per log, from the same estimate
+        for z, row in zip(cov.z_scores[name], rows.values(), strict=True):
+            assert (z > 0) == (row[name]["value"] > row[name]["truth"])
+        low, high = doc["params"][name]["coverage_ci95"]  # Clopper-Pearson, n = 2
+        assert 0.0 <= low <= cov.fraction(name) <= high <= 1.0 and high - low > 0.5
     # the default method: the reaction wheel's two from its momentum balance, the
     # wheel's friction from the prediction fit
     assert cov.methods == {"robot.rw_inertia": {"balance": 2},
