@@ -409,19 +409,29 @@ def _supply_cov(x: np.ndarray, inp: _Inputs, step: np.ndarray, draws: int, seed:
 
 def _bootstrap_cov(x: np.ndarray, inp: _Inputs, params: Params, step: np.ndarray,
                    draws: int, seed: int) -> np.ndarray:
-    """Covariance of (ln J_r, ln b) from redrawn quantization and gyro noise."""
+    """Covariance of (ln J_r, ln b) from redrawn quantization and gyro noise.
+
+    A draw's data enter :func:`_residuals` linearly and alike in every window (no drive,
+    the same start angle and speed projected out), so a window's residuals are
+    ``angle @ A + gyro @ G`` with (L, L) matrices read off :func:`_residuals` at unit
+    inputs: two small products per draw instead of integrating each draw at the physics
+    step. (Equal to evaluating each draw by :func:`_residuals` up to rounding.)
+    """
     rng = np.random.default_rng(seed)
     q = 2.0 * math.pi / params.encoders.rw_counts_per_rev
     sigma = params.imu.gyro_noise_sigma
     fitted = inp.angle - _residuals(x, inp.angle, inp.gyro, inp.drive, inp.gyro_fine,
                                     inp).reshape(inp.angle.shape)
     w, length = inp.angle.shape
-    zero = np.zeros_like(inp.drive)
+    unit, none = np.eye(length), np.zeros((length, length))
+    zero = np.zeros((length, inp.drive.shape[1]))
+    of_angle = _residuals(x, unit, none, zero, zero, inp).reshape(length, length)
+    of_gyro = _residuals(x, none, unit, zero, _between_rows(unit, inp.substeps),
+                         inp).reshape(length, length)
     shifts = np.empty((draws, 2))
     for d in range(draws):
         phase = rng.uniform(0.0, 1.0, (w, 1))
         quantized = np.floor(fitted / q + phase) * q - fitted
         noise = rng.normal(0.0, sigma, (w, length)) if sigma > 0 else np.zeros((w, length))
-        fine = _between_rows(noise, inp.substeps)
-        shifts[d] = step @ _residuals(x, quantized, noise, zero, fine, inp)
+        shifts[d] = step @ (quantized @ of_angle + noise @ of_gyro).ravel()
     return np.cov(shifts, rowvar=False)

@@ -14,9 +14,19 @@ import math
 import numpy as np
 import pytest
 
-from telemetry.momentum import BalanceError, fit_wheel, roll_rate
+from telemetry.momentum import (
+    WINDOW_S,
+    BalanceError,
+    _between_rows,
+    _bootstrap_cov,
+    _residuals,
+    _window_inputs,
+    fit_wheel,
+    roll_rate,
+)
 from telemetry.replay.api import prepare
 from telemetry.replay.firmware_example import field_log, logged_params
+from twin.motor import Actuator
 
 
 def _prepared(kind: str, run: int, seconds: float = 12.0):
@@ -55,6 +65,35 @@ def test_same_seed_same_result_and_the_interval_is_not_degenerate(changed):
     assert a.inertia == b.inertia and np.array_equal(a.cov, b.cov)
     # quantization of 1000-count encoders over ~10 windows: a few tenths of a percent
     assert 0.001 < a.inertia_stderr / a.inertia < 0.05
+
+
+def test_the_bootstrap_is_each_draw_through_the_residuals(changed):
+    """The bootstrap maps a draw to its residuals by two (L, L) matrices read off
+    _residuals; the same draws (the same generator stream), each integrated by
+    _residuals at the physics step, give the same covariance up to rounding."""
+    prep, rate, _ = changed
+    params = prep.params
+    inp, _ = _window_inputs(prep.rows, params, rate, np.ones(len(prep.rows), dtype=bool),
+                            WINDOW_S)
+    law = Actuator(params).laws[0]
+    x = np.log([params.robot.rw_inertia,
+                law.gain * law.emf + params.motor_rw.viscous_friction])
+    step = np.random.default_rng(7).normal(size=(2, inp.angle.size))
+    draws, seed = 30, 4
+    q = 2.0 * math.pi / params.encoders.rw_counts_per_rev
+    sigma = params.imu.gyro_noise_sigma
+    assert sigma > 0
+    fitted = inp.angle - _residuals(x, inp.angle, inp.gyro, inp.drive, inp.gyro_fine,
+                                    inp).reshape(inp.angle.shape)
+    rng = np.random.default_rng(seed)
+    shifts = []
+    for _ in range(draws):
+        quantized = np.floor(fitted / q + rng.uniform(0.0, 1.0, (len(fitted), 1))) * q - fitted
+        noise = rng.normal(0.0, sigma, fitted.shape)
+        shifts.append(step @ _residuals(x, quantized, noise, np.zeros_like(inp.drive),
+                                        _between_rows(noise, inp.substeps), inp))
+    np.testing.assert_allclose(_bootstrap_cov(x, inp, params, step, draws, seed),
+                               np.cov(shifts, rowvar=False), rtol=1e-9)
 
 
 def test_a_wrong_gyro_scale_moves_the_estimate_by_little(changed):
