@@ -42,7 +42,7 @@ from telemetry.replay.align import contiguous_segments
 from twin import runlog
 from twin.motor import Actuator
 from twin.params import Params
-from twin.simulation import Simulation, SimulationError
+from twin.simulation import BodyMotion, JointState, Simulation, SimulationError
 
 HORIZONS_MS: tuple[int, ...] = (10, 50, 100, 200)
 """Prediction horizons [ms] (docs/paper-check.md, "Replaying an unstable plant")."""
@@ -245,38 +245,41 @@ def predict_windows(rows: np.ndarray, params: Params, starts: np.ndarray, steps:
     omega_b = np.full((len(starts), steps + 1, 3), np.nan)
     joints = np.full((len(starts), steps + 1, 2), np.nan)
 
-    def sense(w: int, k: int) -> None:
-        kin = sim.body_kinematics()
-        omega_b[w, k] = kin.rotation.T @ kin.omega
-        joints[w, k] = actuator.motor_angles(sim.joint_angles())
+    def sense(w: int, k: int, body: BodyMotion, joint_state: JointState) -> None:
+        """What the twin's gyro and encoders read, from the reads the state is made of."""
+        omega_b[w, k] = np.array(body.rotation).reshape(3, 3).T @ np.array(body.omega)
+        joints[w, k] = actuator.motor_angles(joint_state)
 
     shift = delay_us / params.timing.physics_dt_us  # physics steps
+    duty_rows = duty.tolist()  # Python floats: the physics-step loop indexes a list
     t0 = time.perf_counter()
     try:
-        for w, s in enumerate(starts):
+        for w, s in enumerate(starts.tolist()):
             sim.restore_built()
             sim.reset(x_ref[s])
             # the delayed input is the held duties ceil(shift) physics steps later: the
             # filters start where they were after the input step before the window's first
             last = s * n_sub - 1 - math.ceil(shift)
             start_state = history[last] if last >= segment_start[s] * n_sub else (0.0, 0.0)
-            actuator.reset(sim.joint_state(), (float(start_state[0]), float(start_state[1])))
+            at_start = sim.joint_state()
+            actuator.reset(at_start, (float(start_state[0]), float(start_state[1])))
             pred[w, 0] = x_ref[s]
-            sense(w, 0)
+            sense(w, 0, sim.body_motion(), at_start)
             try:
                 for k in range(steps):
                     sum_rw = sum_wheel = 0.0
                     for i in range(n_sub):
                         j = (k * n_sub + i) - shift  # physics step, delayed
                         kk = s + math.floor(j / n_sub) if shift else s + k
-                        d_rw, d_wheel = duty[max(kk, 0)].tolist()
+                        d_rw, d_wheel = duty_rows[max(kk, 0)]
                         tau_rw, tau_wheel = actuator.apply(sim, d_rw, d_wheel, supply)
                         sim.step()
                         sum_rw += tau_rw
                         sum_wheel += tau_wheel
                     torques[w, k] = (sum_rw / n_sub, sum_wheel / n_sub)
-                    pred[w, k + 1] = sim.true_state()
-                    sense(w, k + 1)
+                    body, joint_state = sim.body_motion(), sim.joint_state()
+                    pred[w, k + 1] = sim.true_state(body, joint_state)
+                    sense(w, k + 1, body, joint_state)
             except SimulationError:
                 skipped["sim_error"] = skipped.get("sim_error", 0) + 1
             if on_window is not None:
