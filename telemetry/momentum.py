@@ -395,14 +395,21 @@ def _supply_cov(x: np.ndarray, inp: _Inputs, step: np.ndarray, draws: int, seed:
     """Covariance of (ln J_r, ln b) from the supply reading's noise: each draw adds
     white noise of :attr:`_Inputs.supply_noise` to every row's reading (held over the
     row's physics steps, as the drive holds it), all draws evaluated as one stack of
-    windows. Its own generator (a child of ``seed``), so the other draws are unchanged."""
+    windows. Its own generator (a child of ``seed``), so the other draws are unchanged.
+
+    The drive enters :func:`_residuals` linearly and alike in every window, so a
+    window's residuals are ``drive @ D`` with the ((L-1)·n, L) matrix D read off
+    :func:`_residuals` at unit drives: one product instead of integrating every draw at
+    the physics step (equal to that up to rounding)."""
     rng = np.random.default_rng([seed, 1])
     w, length = inp.angle.shape
     volts = rng.normal(0.0, inp.supply_noise, (draws * w, length - 1))
     drive = np.repeat(volts, inp.substeps, axis=1) * np.tile(inp.drive_per_volt, (draws, 1))
-    zero_rows = np.zeros((draws * w, length))
-    zero_fine = np.zeros_like(drive)
-    r = _residuals(x, zero_rows, zero_rows, drive, zero_fine, inp).reshape(draws, -1)
+    fine = inp.drive.shape[1]
+    none = np.zeros((fine, length))
+    of_drive = _residuals(x, none, none, np.eye(fine), np.zeros((fine, fine)),
+                          inp).reshape(fine, length)
+    r = (drive @ of_drive).reshape(draws, -1)
     shifts = r @ step.T
     return np.cov(shifts, rowvar=False)
 

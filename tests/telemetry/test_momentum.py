@@ -20,6 +20,7 @@ from telemetry.momentum import (
     _between_rows,
     _bootstrap_cov,
     _residuals,
+    _supply_cov,
     _window_inputs,
     fit_wheel,
     roll_rate,
@@ -67,18 +68,24 @@ def test_same_seed_same_result_and_the_interval_is_not_degenerate(changed):
     assert 0.001 < a.inertia_stderr / a.inertia < 0.05
 
 
-def test_the_bootstrap_is_each_draw_through_the_residuals(changed):
-    """The bootstrap maps a draw to its residuals by two (L, L) matrices read off
-    _residuals; the same draws (the same generator stream), each integrated by
-    _residuals at the physics step, give the same covariance up to rounding."""
-    prep, rate, _ = changed
+def _balance_point(prep, rate):
+    """The windows' data of ``prep``'s log and the Table I point (ln J_r, ln b)."""
     params = prep.params
     inp, _ = _window_inputs(prep.rows, params, rate, np.ones(len(prep.rows), dtype=bool),
                             WINDOW_S)
     law = Actuator(params).laws[0]
     x = np.log([params.robot.rw_inertia,
                 law.gain * law.emf + params.motor_rw.viscous_friction])
-    step = np.random.default_rng(7).normal(size=(2, inp.angle.size))
+    return inp, x, np.random.default_rng(7).normal(size=(2, inp.angle.size))
+
+
+def test_the_bootstrap_is_each_draw_through_the_residuals(changed):
+    """The bootstrap maps a draw to its residuals by two (L, L) matrices read off
+    _residuals; the same draws (the same generator stream), each integrated by
+    _residuals at the physics step, give the same covariance up to rounding."""
+    prep, rate, _ = changed
+    params = prep.params
+    inp, x, step = _balance_point(prep, rate)
     draws, seed = 30, 4
     q = 2.0 * math.pi / params.encoders.rw_counts_per_rev
     sigma = params.imu.gyro_noise_sigma
@@ -93,6 +100,26 @@ def test_the_bootstrap_is_each_draw_through_the_residuals(changed):
         shifts.append(step @ _residuals(x, quantized, noise, np.zeros_like(inp.drive),
                                         _between_rows(noise, inp.substeps), inp))
     np.testing.assert_allclose(_bootstrap_cov(x, inp, params, step, draws, seed),
+                               np.cov(shifts, rowvar=False), rtol=1e-9)
+
+
+def test_the_supply_draws_are_each_integrated_through_the_residuals(changed):
+    """The supply noise's draws go through one matrix read off _residuals; the same
+    draws integrated by _residuals at the physics step give the same covariance up to
+    rounding."""
+    prep, rate, _ = changed
+    inp, x, step = _balance_point(prep, rate)
+    assert inp.supply_noise > 0  # the firmware log's battery reading is noisy
+    draws, seed = 30, 4
+    w, length = inp.angle.shape
+    volts = np.random.default_rng([seed, 1]).normal(0.0, inp.supply_noise,
+                                                    (draws, w, length - 1))
+    shifts = []
+    for v in volts:
+        drive = np.repeat(v, inp.substeps, axis=1) * inp.drive_per_volt
+        zero = np.zeros_like(inp.angle)
+        shifts.append(step @ _residuals(x, zero, zero, drive, np.zeros_like(drive), inp))
+    np.testing.assert_allclose(_supply_cov(x, inp, step, draws, seed),
                                np.cov(shifts, rowvar=False), rtol=1e-9)
 
 
