@@ -14,7 +14,12 @@ from the smoothed state. The smoother's CPU time over the plant replay's (proces
 less sensitive to other load than wall time) is the figure to compare across machines.
 Plant replay also runs the reaction wheel's momentum balance
 (:mod:`telemetry.replay.balance`), timed alone (a second time: the first call also
-imports SciPy's optimizer, once per process) and added to the field-log figure.
+imports SciPy's optimizer, once per process) and added to the field-log figure. The
+twin's log reads a constant battery, so the balance's supply-noise term does not run on
+it; the firmware figure replays a shipped firmware log as ``telemetry replay --mode
+plant`` does (``examples/logs/firmware-nominal.csv`` with its column map: its noisy
+battery reading enters the balance's error), the smoother, the windows and the balance,
+after its decoding and rebuild (not timed).
 """
 
 from __future__ import annotations
@@ -22,10 +27,13 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from pathlib import Path
 
 import numpy as np
 
+from telemetry.api import open_log
 from telemetry.replay import plant
+from telemetry.replay.api import prepare
 from telemetry.replay.balance import fit_log
 from telemetry.replay.calibration import twin_calibration
 from telemetry.replay.parity import replay_estimator
@@ -34,6 +42,22 @@ from twin import runlog
 from twin.kalman_schedule import SCHEDULES
 from twin.loop import simulate
 from twin.params import Params
+
+FIRMWARE_LOG = Path(__file__).resolve().parent.parent / "examples/logs/firmware-nominal.csv"
+FIRMWARE_COLUMNS = FIRMWARE_LOG.with_name("firmware.columns.toml")
+
+
+def firmware_replay(params: Params) -> tuple[float, float]:
+    """Simulated seconds and wall seconds of the field-log plant replay of
+    :data:`FIRMWARE_LOG`: its reference smoother, windows and balance."""
+    prep = prepare(open_log(FIRMWARE_LOG, FIRMWARE_COLUMNS), params, "plant")
+    rows, cal = prep.rows, prep.rebuilt.calibration
+    t0 = time.perf_counter()
+    ref = replay_reference(rows, prep.params, "auto", cal)
+    pred = plant.predict(rows, prep.params, reference=(ref.states, ref.kind))
+    fit_log(rows, prep.params, cal, prep.rebuilt.logged)
+    assert ref.kind == "smoothed"
+    return pred.simulated_s, time.perf_counter() - t0
 
 
 def main() -> None:
@@ -69,6 +93,7 @@ def main() -> None:
         fit_log(field, p, cal)
         balance_s[run] = (time.perf_counter() - t1, time.process_time() - c1)
     balance_wall, balance_cpu = balance_s["warm"]
+    fw_seconds, fw_wall = firmware_replay(p)
     assert ref.kind == "smoothed"
     out = {"log_seconds": logged, "estimator_x_realtime": est_rt["warm"],
            "estimator_cold_x_realtime": est_rt["cold"],
@@ -82,7 +107,8 @@ def main() -> None:
                                                                        + balance_wall),
            "balance_x_realtime": logged / balance_wall,
            "balance_cold_x_realtime": logged / balance_s["cold"][0],
-           "balance_cpu_over_plant_cpu": balance_cpu / plant_cpu}
+           "balance_cpu_over_plant_cpu": balance_cpu / plant_cpu,
+           "plant_firmware_x_realtime": fw_seconds / fw_wall}
     if args.json:
         print(json.dumps(out))
     else:
@@ -99,6 +125,8 @@ def main() -> None:
               f"{out['balance_x_realtime']:.0f} x, {100 * out['balance_cpu_over_plant_cpu']:.0f} "
               f"% of plant replay's CPU time; {out['balance_cold_x_realtime']:.0f} x with "
               "SciPy's optimizer still to import)")
+        print(f"plant replay of {FIRMWARE_LOG.name} (smoothed reference, windows, balance): "
+              f"{out['plant_firmware_x_realtime']:6.1f} x real time")
 
 
 if __name__ == "__main__":
