@@ -394,23 +394,27 @@ def _supply_cov(x: np.ndarray, inp: _Inputs, step: np.ndarray, draws: int, seed:
                 ) -> np.ndarray:
     """Covariance of (ln J_r, ln b) from the supply reading's noise: each draw adds
     white noise of :attr:`_Inputs.supply_noise` to every row's reading (held over the
-    row's physics steps, as the drive holds it), all draws evaluated as one stack of
-    windows. Its own generator (a child of ``seed``), so the other draws are unchanged.
+    row's physics steps, as the drive holds it). Its own generator (a child of
+    ``seed``), so the other draws are unchanged.
 
-    The drive enters :func:`_residuals` linearly and alike in every window, so a
-    window's residuals are ``drive @ D`` with the ((L-1)·n, L) matrix D read off
-    :func:`_residuals` at unit drives: one product instead of integrating every draw at
-    the physics step (equal to that up to rounding)."""
+    The drive enters :func:`_residuals` linearly and alike in every window, so its
+    effect is the ((L-1)·n, L) matrix read off :func:`_residuals` at unit drives; a
+    volt on row i of window w then moves that window's residuals by the rows of i's
+    physics steps weighted by the window's drive per volt. One product per window
+    instead of integrating every draw at the physics step (equal to that up to
+    rounding), and no array of draws times physics steps.
+    """
     rng = np.random.default_rng([seed, 1])
     w, length = inp.angle.shape
+    n, fine = inp.substeps, inp.drive.shape[1]
     volts = rng.normal(0.0, inp.supply_noise, (draws * w, length - 1))
-    drive = np.repeat(volts, inp.substeps, axis=1) * np.tile(inp.drive_per_volt, (draws, 1))
-    fine = inp.drive.shape[1]
     none = np.zeros((fine, length))
     of_drive = _residuals(x, none, none, np.eye(fine), np.zeros((fine, fine)),
-                          inp).reshape(fine, length)
-    r = (drive @ of_drive).reshape(draws, -1)
-    shifts = r @ step.T
+                          inp).reshape(length - 1, n, length)
+    per_volt = np.einsum("wik,ikl->wil", inp.drive_per_volt.reshape(w, length - 1, n),
+                         of_drive)  # (W, L-1, L): a volt on each row, each window
+    r = np.matmul(volts.reshape(draws, w, 1, length - 1), per_volt)  # (draws, W, 1, L)
+    shifts = r.reshape(draws, -1) @ step.T
     return np.cov(shifts, rowvar=False)
 
 
