@@ -394,34 +394,55 @@ def _supply_cov(x: np.ndarray, inp: _Inputs, step: np.ndarray, draws: int, seed:
                 ) -> np.ndarray:
     """Covariance of (ln J_r, ln b) from the supply reading's noise: each draw adds
     white noise of :attr:`_Inputs.supply_noise` to every row's reading (held over the
-    row's physics steps, as the drive holds it), all draws evaluated as one stack of
-    windows. Its own generator (a child of ``seed``), so the other draws are unchanged."""
+    row's physics steps, as the drive holds it). Its own generator (a child of
+    ``seed``), so the other draws are unchanged.
+
+    The drive enters :func:`_residuals` linearly and alike in every window, so its
+    effect is the ((L-1)·n, L) matrix read off :func:`_residuals` at unit drives; a
+    volt on row i of window w then moves that window's residuals by the rows of i's
+    physics steps weighted by the window's drive per volt. One product per window
+    instead of integrating every draw at the physics step (equal to that up to
+    rounding), and no array of draws times physics steps.
+    """
     rng = np.random.default_rng([seed, 1])
     w, length = inp.angle.shape
+    n, fine = inp.substeps, inp.drive.shape[1]
     volts = rng.normal(0.0, inp.supply_noise, (draws * w, length - 1))
-    drive = np.repeat(volts, inp.substeps, axis=1) * np.tile(inp.drive_per_volt, (draws, 1))
-    zero_rows = np.zeros((draws * w, length))
-    zero_fine = np.zeros_like(drive)
-    r = _residuals(x, zero_rows, zero_rows, drive, zero_fine, inp).reshape(draws, -1)
-    shifts = r @ step.T
+    none = np.zeros((fine, length))
+    of_drive = _residuals(x, none, none, np.eye(fine), np.zeros((fine, fine)),
+                          inp).reshape(length - 1, n, length)
+    per_volt = np.einsum("wik,ikl->wil", inp.drive_per_volt.reshape(w, length - 1, n),
+                         of_drive)  # (W, L-1, L): a volt on each row, each window
+    r = np.matmul(volts.reshape(draws, w, 1, length - 1), per_volt)  # (draws, W, 1, L)
+    shifts = r.reshape(draws, -1) @ step.T
     return np.cov(shifts, rowvar=False)
 
 
 def _bootstrap_cov(x: np.ndarray, inp: _Inputs, params: Params, step: np.ndarray,
                    draws: int, seed: int) -> np.ndarray:
-    """Covariance of (ln J_r, ln b) from redrawn quantization and gyro noise."""
+    """Covariance of (ln J_r, ln b) from redrawn quantization and gyro noise.
+
+    A draw's data enter :func:`_residuals` linearly and alike in every window (no drive,
+    the same start angle and speed projected out), so a window's residuals are
+    ``angle @ A + gyro @ G`` with (L, L) matrices read off :func:`_residuals` at unit
+    inputs: two small products per draw instead of integrating each draw at the physics
+    step. (Equal to evaluating each draw by :func:`_residuals` up to rounding.)
+    """
     rng = np.random.default_rng(seed)
     q = 2.0 * math.pi / params.encoders.rw_counts_per_rev
     sigma = params.imu.gyro_noise_sigma
     fitted = inp.angle - _residuals(x, inp.angle, inp.gyro, inp.drive, inp.gyro_fine,
                                     inp).reshape(inp.angle.shape)
     w, length = inp.angle.shape
-    zero = np.zeros_like(inp.drive)
+    unit, none = np.eye(length), np.zeros((length, length))
+    zero = np.zeros((length, inp.drive.shape[1]))
+    of_angle = _residuals(x, unit, none, zero, zero, inp).reshape(length, length)
+    of_gyro = _residuals(x, none, unit, zero, _between_rows(unit, inp.substeps),
+                         inp).reshape(length, length)
     shifts = np.empty((draws, 2))
     for d in range(draws):
         phase = rng.uniform(0.0, 1.0, (w, 1))
         quantized = np.floor(fitted / q + phase) * q - fitted
         noise = rng.normal(0.0, sigma, (w, length)) if sigma > 0 else np.zeros((w, length))
-        fine = _between_rows(noise, inp.substeps)
-        shifts[d] = step @ _residuals(x, quantized, noise, zero, fine, inp)
+        shifts[d] = step @ (quantized @ of_angle + noise @ of_gyro).ravel()
     return np.cov(shifts, rowvar=False)
