@@ -115,6 +115,8 @@ class Coverage:
                 "methods": self.methods.get(n, {}),
                 "median_abs_rel_error": float(np.median(np.abs(self.rel_errors[n])))
                 if self.rel_errors.get(n) else None,
+                "mean_rel_error": float(np.mean(self.rel_errors[n]))
+                if self.rel_errors.get(n) else None,
                 "median_rel_halfwidth": float(np.median(self.rel_halfwidths[n]))
                 if self.rel_halfwidths.get(n) else None}
 
@@ -231,7 +233,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"{name}: 95 % intervals cover the truth in {doc['coverage']:.1%} "
                   f"({doc['covered']} of {cov.logs} logs; binomial 95 % interval "
                   f"{low:.1%}–{high:.1%}); median |error| "
-                  f"{doc['median_abs_rel_error']:.1%}, median half-width "
+                  f"{doc['median_abs_rel_error']:.1%}, mean error "
+                  f"{doc['mean_rel_error']:+.2%}, median half-width "
                   f"{doc['median_rel_halfwidth']:.1%} ({methods}){z}")
         for f in cov.failed:
             print(f"refused: {f}")
