@@ -176,3 +176,15 @@ def test_a_noisier_supply_reading_widens_the_interval(changed):
     se_quiet = fit_wheel(quiet, prep.params, rate, draws=50).inertia_stderr
     se_noisy = fit_wheel(noisy, prep.params, rate, draws=50).inertia_stderr
     assert se_noisy > 1.5 * se_quiet
+
+
+def test_a_gyro_zero_rate_offset_costs_nothing(changed):
+    # Issue 10's nuisance parameters: a biased gyro must not bias the inertia. A
+    # constant offset in the roll rate is a constant in the total speed s, whose decay
+    # the window's free start speed already spans (module docstring), so 2 deg/s (four
+    # times the GY-86 model's residual bias) moves neither estimate.
+    prep, rate, _ = changed
+    clean = fit_wheel(prep.rows, prep.params, rate, draws=20)
+    biased = fit_wheel(prep.rows, prep.params, rate + math.radians(2.0), draws=20)
+    assert abs(biased.inertia - clean.inertia) < 1e-6 * clean.inertia_stderr
+    assert abs(biased.friction - clean.friction) < 1e-6 * clean.friction_stderr
