@@ -399,6 +399,17 @@ def _fit_warnings(free: Sequence[str], theta: np.ndarray, lo: np.ndarray, hi: np
     return out
 
 
+REFERENCE_LEVEL = "offsets.pitch"
+"""With the smoothed reference, the prediction fit frees this offset of the reference's
+pitch even when not asked to, and leaves it out of the results (a note gives it): the
+smoothed pitch sits on the accelerometer's level, and the level calibration removed from
+it is an average of one second of readings, off by the accelerometer's noise over √n
+(about 0.04° on the GY-86). Nothing in the readings tells that error from a tilt the
+disturbance states hold up, and the windows restarted from it make the twin fall a
+little, which on a quiet log the wheel friction would absorb (docs/fitting.md,
+*The prediction fit*)."""
+
+
 def _check_held_stderr(held_stderr: dict[str, float] | None, free: Sequence[str],
                        base: Params) -> dict[str, float]:
     """``held_stderr`` checked: held physical parameters with finite, non-negative
@@ -475,6 +486,15 @@ def _prediction_fit(prep: Prepared, base: Params, free: list[str], all_free: Seq
     from telemetry.replay.reference import ReferenceUnavailable, replay_reference
     from twin.simulation import Simulation
 
+    rows = prep.rows
+    try:
+        chosen = replay_reference(rows, base, reference, prep.rebuilt.calibration)
+    except ReferenceUnavailable as exc:
+        raise FitError(str(exc)) from None
+    x_ref, kind = chosen.states, chosen.kind
+    reported = len(free)
+    if kind == "smoothed" and REFERENCE_LEVEL not in free:
+        free = [*free, REFERENCE_LEVEL]  # fitted, not reported (REFERENCE_LEVEL)
     flat = base.flat()
     is_offset = np.array([n in OFFSETS for n in free])
     nominal = np.array([0.0 if n in OFFSETS else flat[n] for n in free], dtype=float)
@@ -484,12 +504,6 @@ def _prediction_fit(prep: Prepared, base: Params, free: list[str], all_free: Seq
     lo = np.where(is_offset, -OFFSET_BOUND, BOUNDS[0])
     hi = np.where(is_offset, OFFSET_BOUND, BOUNDS[1])
     steps = max(1, round(horizon_ms * 1000 / base.timing.control_dt_us))
-    rows = prep.rows
-    try:
-        chosen = replay_reference(rows, base, reference, prep.rebuilt.calibration)
-    except ReferenceUnavailable as exc:
-        raise FitError(str(exc)) from None
-    x_ref, kind = chosen.states, chosen.kind
     if kind == "measured":  # the fit's own wheel speeds (SPEED_BASELINE_ROWS)
         x_ref, kind = plant.reference_states(rows, base, SPEED_BASELINE_ROWS)
     starts, _ = plant.window_starts(rows, base, steps, steps, (x_ref, kind))
@@ -552,7 +566,7 @@ def _prediction_fit(prep: Prepared, base: Params, free: list[str], all_free: Seq
         r0 = residuals(theta0)
         jac0 = np.column_stack([(residuals(theta0 + 1e-3 * np.eye(len(free))[i]) - r0) / 1e-3
                                 for i in range(len(free))])
-        _refuse_unidentifiable(free, jac0)
+        _refuse_unidentifiable(free[:reported], jac0[:, :reported])
         res = least_squares(residuals, theta0, bounds=(lo, hi), x_scale=1.0,
                             diff_step=1e-3, max_nfev=max_nfev, method="trf")
         if kind == "smoothed" and resmooth:
@@ -623,6 +637,11 @@ def _prediction_fit(prep: Prepared, base: Params, free: list[str], all_free: Seq
                                 if n_out else "")
              + (f"; {n_outliers} windows the nominal twin misses by over {OUTLIER_RATIO:g}x "
                 "the median left out" if n_outliers else "")]
+    if reported < len(free):
+        level = estimates[reported]
+        notes.append(f"the smoothed pitch's level fitted with them (not reported, "
+                     f"{REFERENCE_LEVEL}): {math.degrees(level.value):+.3f} deg ± "
+                     f"{math.degrees(level.quantile * level.stderr):.3f} (95 %)")
     if resmoothed:
         notes.append("reference smoothed again with the fitted parameters, and refitted")
     if held_tol:
@@ -633,10 +652,11 @@ def _prediction_fit(prep: Prepared, base: Params, free: list[str], all_free: Seq
     if balance_names:
         notes.append("uncertainty includes the momentum balance's standard errors of "
                      + ", ".join(balance_names) + " (held at its values in the prediction fit)")
-    return _Prediction(estimates, fitted, 0.5 * float(r0 @ r0), float(res.cost), n_w,
-                       evaluations, str(res.message), notes, theta, lo, hi, scale_p,
-                       cov_w + cov_h, cross, fit_stats.identifiability(jac).condition_number,
-                       span)
+    k = slice(0, reported)  # the nuisance level, if fitted, is left out of the results
+    return _Prediction(estimates[k], fitted, 0.5 * float(r0 @ r0), float(res.cost), n_w,
+                       evaluations, str(res.message), notes, theta[k], lo[k], hi[k],
+                       scale_p[k], (cov_w + cov_h)[k, k], cross[k],
+                       fit_stats.identifiability(jac).condition_number, span)
 
 
 def _correlation(cov: np.ndarray) -> np.ndarray:
