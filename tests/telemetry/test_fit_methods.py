@@ -166,3 +166,29 @@ def test_consider_covariance_with_a_full_covariance_matches_independent_spreads(
     full = np.outer(sd, sd)
     sens = fit_stats.consider_sensitivity(jac, jac_held) @ sd
     assert np.allclose(fit_stats.consider_covariance(jac, jac_held, full), np.outer(sens, sens))
+
+
+def test_a_level_calibration_error_does_not_move_the_wheel_friction():
+    """The smoothed pitch sits on the level calibration, which nothing in the readings
+    can check (telemetry.fit.REFERENCE_LEVEL): a calibration 0.1° off in pitch must
+    not move the fitted wheel friction (before the level was fitted it moved it by 22 %
+    on this log), and the note's fitted level moves by the 0.1°."""
+    from telemetry.fit import REFERENCE_LEVEL
+    from telemetry.replay.calibration import Calibration
+    from telemetry.replay.firmware_example import firmware_table
+
+    _, run = field_log("nominal", 12.0, 0, schema="run-log")
+    level, gyro = run.calibration
+    shift = math.radians(0.1)
+    results = [fit(from_table(firmware_table(run),
+                              calibration=Calibration(level + np.array([0.0, d]), gyro)),
+                   logged_params(), windows=30) for d in (0.0, shift)]
+    assert [e.name for e in results[1].estimates] == list(DEFAULT_FREE)
+    wheel = [r.estimate("motor_wheel.viscous_friction") for r in results]
+    assert wheel[1].value == pytest.approx(wheel[0].value, rel=0.01)
+    levels = []
+    for r in results:
+        note = next(n for n in r.notes if f"(not reported, {REFERENCE_LEVEL})" in n)
+        levels.append(float(note.split("): ")[1].split(" deg")[0]))
+    # a calibration that reads the level higher leaves the smoothed pitch lower
+    assert levels[1] - levels[0] == pytest.approx(-0.1, abs=0.01)
