@@ -28,7 +28,10 @@ Sensor offsets (:data:`OFFSETS`, item "nuisance parameters"): the rebuilt refere
 carries what is left of the gyro zero-rate offsets after the rebuild's estimate (still
 segment, header or mean) and the onboard estimate's level offset; freed (``--free
 offsets.gyro_x offsets.roll ...``) they are fitted with the physical parameters, the
-reference corrected by them before the twin starts from it and is scored on it.
+reference corrected by them before the twin starts from it and is scored on it. With the
+smoothed reference the pitch's level (:data:`REFERENCE_LEVEL`) is always fitted, and not
+reported: the level calibration's error sits in the smoothed pitch, and no reading
+separates it from a tilt.
 
 The smoothed reference (:mod:`telemetry.replay.reference`) is built on the twin's own
 model, so it may lean towards the parameters it was smoothed with; ``resmooth=True``
