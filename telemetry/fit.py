@@ -120,6 +120,14 @@ OUTLIER_RATIO = 20.0
 is left out (an unexplained push, or a stretch the reference gets wrong)."""
 JACKKNIFE_BLOCKS = 6
 """Blocks of adjacent windows for the block jackknife (module docstring)."""
+MIN_INTERVAL_WINDOWS = 5 * JACKKNIFE_BLOCKS
+"""A prediction fit over fewer windows than this warns that its intervals are not to be
+trusted: each of the jackknife's blocks then holds fewer than five 100 ms windows, the
+six window sets differ by a stretch or two that rarely reaches a push, and they can
+agree with each other while the log's stretches do not. On
+``examples/logs/firmware-changed.csv`` 12 windows gave the wheel friction 13 % low with
+an interval of ±3.6 % that misses the truth; 40 and 90 windows hold it
+(docs/fitting.md, *On the shipped firmware-style logs*)."""
 BALANCE_RESIDUAL_RATIO = 1.3
 """The momentum balance's encoder residual above this many times what the encoder's
 quantization alone leaves draws a warning: the balance's model (a rigid gearbox, Table
@@ -853,6 +861,11 @@ def fit(log: ReplayLog, params: Params | None = None, free: Sequence[str] | None
     else:
         notes.append(f"{', '.join(free)} from the prediction fit")
     warnings += _fit_warnings(free, theta, lo, hi, estimates, corr)
+    if pred is not None and pred.windows < MIN_INTERVAL_WINDOWS:
+        warnings.append(f"only {pred.windows} windows in the prediction fit: its intervals "
+                        f"rest on {min(JACKKNIFE_BLOCKS, pred.windows)} sets of a few "
+                        f"windows each and may be far too narrow (keep at least "
+                        f"{MIN_INTERVAL_WINDOWS}: --windows 40 or more)")
     balance_json = None
     if balance is not None:
         balance_json = {"names": list(BALANCE_FREE), "values": [balance.inertia,

@@ -139,3 +139,15 @@ def test_fitted_parameters_replay_better(perturbed_rows, tmp_path, capsys):
         metric = {m["name"]: m for m in doc["metrics"]}["plant.rw_speed.h100ms.fit_pct"]
         fits.append(metric["value"])
     assert fits[1] > fits[0], fits
+
+
+def test_too_few_windows_warn_that_the_intervals_are_not_to_be_trusted(perturbed_rows):
+    # The jackknife's six window sets need several windows each (fit.MIN_INTERVAL_WINDOWS);
+    # with 8 windows they are one or two windows apiece.
+    from telemetry.fit import MIN_INTERVAL_WINDOWS
+
+    few = fit(from_table(perturbed_rows), NOMINAL, ["robot.rw_inertia"], windows=8,
+              method="prediction")
+    assert few.windows < MIN_INTERVAL_WINDOWS
+    assert any(w.startswith(f"only {few.windows} windows in the prediction fit")
+               for w in few.warnings)
