@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from telemetry.output import read_parquet
@@ -80,7 +81,9 @@ def test_bad_inputs_get_one_line_and_an_exit_code(tmp_path: Path) -> None:
     msg = one_line_error(tlm("info", str(tmp_path / "missing.bin"), check=False), 2)
     assert "no such file" in msg
     garbage = tmp_path / "garbage.bin"
-    garbage.write_bytes(os.urandom(20000))
+    # Seeded, so the run is repeatable: random bytes whose first line happens to read
+    # as text (about 1 stream in 370, textlog.starts_with_text) get exit 2 instead.
+    garbage.write_bytes(np.random.default_rng(20000).bytes(20000))
     proc = tlm("info", str(garbage), "--json", check=False)
     assert proc.returncode == 1 and json.loads(proc.stdout)["frames"] == 0
     one_line_error(tlm("decode", str(garbage), "-o", str(tmp_path / "x.csv"), check=False), 1)
