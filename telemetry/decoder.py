@@ -416,7 +416,10 @@ class StreamDecoder:
                 st.commands_unmatched += 1
                 continue
             st.frames_by_type["command"] = st.frames_by_type.get("command", 0) + 1
-            if self.keep_rows and not self._fill(cmd):
+            if not self.keep_rows:  # no rows to pair with (telemetry info): count by status
+                if cmd.status & wire.STATUS_CALIBRATING:
+                    st.boot_frames += 1
+            elif not self._fill(cmd):
                 st.commands_unmatched += 1
 
     def _fill(self, cmd: wire.Command) -> bool:

@@ -75,10 +75,9 @@ def test_bad_commands_are_named(piece: bytes, reason: str) -> None:
         parse_command_frame(piece)
 
 
-def test_decoder_pairs_commands_and_keeps_the_firmwares_header() -> None:
-    # a hand-built firmware-in-the-loop stream: the twin's header, two sensor frames
-    # (one on the jig, one running), the firmware's answers and its own header
-    from telemetry.decoder import StreamDecoder
+def _hil_stream() -> list[bytes]:
+    """A hand-built firmware-in-the-loop stream: the twin's header, two sensor frames
+    (one on the jig, one running), the firmware's answers and its own header."""
     from telemetry.hil.protocol import command_frame, header_frame, sensor_frame
     from twin.sensing import Reading
 
@@ -89,10 +88,16 @@ def test_decoder_pairs_commands_and_keeps_the_firmwares_header() -> None:
                         {"cal_roll": 0.01, "cal_pitch": 0.02, "cal_gyro_x": 0.0,
                          "cal_gyro_y": 0.0}), seq=2, t_us=0)
     est = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5)
-    chunks = [header_frame(p), sensor_frame(1, 0, reading, 12.0),
-              command_frame(1, wire.STATUS_CALIBRATING, (0, 0), 100, seq=1, t_us=0),
-              fw_header, sensor_frame(2, 10000, reading, 12.0),
-              command_frame(2, wire.STATUS_ARMED, (50, -25), 100, seq=3, t_us=10000, est=est)]
+    return [header_frame(p), sensor_frame(1, 0, reading, 12.0),
+            command_frame(1, wire.STATUS_CALIBRATING, (0, 0), 100, seq=1, t_us=0),
+            fw_header, sensor_frame(2, 10000, reading, 12.0),
+            command_frame(2, wire.STATUS_ARMED, (50, -25), 100, seq=3, t_us=10000, est=est)]
+
+
+def test_decoder_pairs_commands_and_keeps_the_firmwares_header() -> None:
+    from telemetry.decoder import StreamDecoder
+
+    chunks = _hil_stream()
     dec = StreamDecoder()
     rows = []
     for chunk in chunks:  # one feed per frame, as a journal's records arrive
@@ -108,3 +113,15 @@ def test_decoder_pairs_commands_and_keeps_the_firmwares_header() -> None:
     assert st.boot_frames == 1 and st.commands_unmatched == 0
     assert st.events["seq_reset"].count == 0 and st.events["seq_gap"].count == 0
     assert [h.info.firmware for h in dec.headers] == ["unicycle-twin", "fw"]
+
+
+def test_decoder_counts_boot_frames_without_keeping_rows() -> None:
+    # telemetry info decodes without keeping rows: the boot-phase answer is still counted
+    from telemetry.decoder import StreamDecoder
+
+    dec = StreamDecoder(keep_rows=False)
+    for chunk in _hil_stream():
+        dec.feed(chunk)
+    dec.finish()
+    assert dec.stats.boot_frames == 1 and dec.stats.commands_unmatched == 0
+    assert dec.stats.frames_by_type == {"header": 2, "sample": 2, "command": 2}
