@@ -1,4 +1,4 @@
-"""The ``telemetry`` command: emulate, record, decode, info, export, ports, replay, fit.
+"""The ``telemetry`` command: emulate, record, decode, info, export, ports, replay, fit, hil.
 
 Each subcommand parses its arguments and calls one library function. Exit codes
 (:data:`EXIT_CODES`, the README's table): 0 success, 1 the input held no usable frame,
@@ -246,7 +246,8 @@ def parser() -> argparse.ArgumentParser:
     em.add_argument("--seconds", type=float_in(0.0, MAX_SECONDS, low_inclusive=False),
                     required=True, help=f"simulated seconds (at most {MAX_SECONDS:g})")
     em.add_argument("--seed", type=int_in(0, MAX_SEED), default=0)
-    em.add_argument("--baud", type=int_in(1, 100_000_000), default=115200)
+    em.add_argument("--baud", type=int_in(1, 100_000_000), default=115200,
+                    help="default 115200")
     em.add_argument("--speed", type=float_in(0.0, 1e6), default=1.0,
                     help="stream time per wall time; 0 = as fast as the baud allows")
     em.add_argument("--wait", type=float_in(0.0, 3600.0), default=0.0,
@@ -266,7 +267,8 @@ def parser() -> argparse.ArgumentParser:
 
     rec = sub.add_parser("record", help="record a serial port into a raw journal")
     rec.add_argument("--port", required=True, help="device path or pyserial URL")
-    rec.add_argument("--baud", type=int_in(1, 100_000_000), default=115200)
+    rec.add_argument("--baud", type=int_in(1, 100_000_000), default=115200,
+                     help="default 115200")
     rec.add_argument("--out", required=True, help="journal file (appended if it exists)")
     rec.add_argument("--seconds", type=float_in(0.0, MAX_RECORD_SECONDS, low_inclusive=False),
                      default=None, help="stop after this long (at most a week)")

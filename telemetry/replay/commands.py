@@ -227,7 +227,8 @@ def add_commands(sub: Any) -> None:
                     f"with --method balance: {' '.join(BALANCE_FREE)})")
     ft.add_argument("--columns", help="TOML column map for a printf-CSV log")
     ft.add_argument("--params", help="nominal parameter TOML (default: Table I)")
-    ft.add_argument("--out", default="runs/fit/params.toml", help="fitted parameter TOML")
+    ft.add_argument("--out", default="runs/fit/params.toml",
+                    help="fitted parameter TOML (default runs/fit/params.toml)")
     ft.add_argument("--method", choices=METHODS, default="auto",
                     help="auto (default): robot.rw_inertia and motor_rw.viscous_friction "
                     "from the reaction wheel's momentum balance (encoder, gyro, duties, "
