@@ -179,7 +179,7 @@ def test_a_noisier_supply_reading_widens_the_interval(changed):
 
 
 def test_a_gyro_zero_rate_offset_costs_nothing(changed):
-    # Issue 10's nuisance parameters: a biased gyro must not bias the inertia. A
+    # A nuisance parameter: a biased gyro must not bias the inertia. A
     # constant offset in the roll rate is a constant in the total speed s, whose decay
     # the window's free start speed already spans (module docstring), so 2 deg/s (four
     # times the GY-86 model's residual bias) moves neither estimate.

@@ -1,12 +1,12 @@
 """The offline reference smoother (telemetry/replay/reference.py) on twin logs whose truth
 the test knows.
 
-Expected values: issue 15 item 8 sets the goal, the rebuilt roll and pitch within 0.1°
-RMS of the truth. The rates cannot beat the gyro they come from by much (its white noise
-and its ±3 % scale error are not modelled), so the bound for them is the calibrated raw
-gyro's own error against the truth: the smoother must not make the rates worse than the
-sensor. Wheel speeds: at most the error of the encoder central differences the older
-reference used. The population figures (more seeds, a changed robot) are in
+Expected values: the goal is the rebuilt roll and pitch within 0.1° RMS of the truth.
+The rates cannot beat the gyro they come from by much (its white noise and its ±3 %
+scale error are not modelled), so the bound for them is the calibrated raw gyro's own
+error against the truth: the smoother must not make the rates worse than the sensor.
+Wheel speeds: at most the error of the encoder central differences the older reference
+used. The population figures (more seeds, a changed robot) are in
 docs/replay.md from ``benchmarks/smoother_accuracy.py``.
 """
 
@@ -36,7 +36,7 @@ P = Params()
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "examples/logs/perturbed-rw-inertia.journal"
 GOAL_DEG = 0.1
-"""Issue 15 item 8: the rebuilt angles within 0.1° RMS of the truth."""
+"""The goal: the rebuilt angles within 0.1° RMS of the truth."""
 
 
 def _release() -> Scenario:
