@@ -514,7 +514,12 @@ def _prediction_fit(prep: Prepared, base: Params, free: list[str], all_free: Seq
     theta0 = np.where(is_offset, 0.0, 1.0)
     lo = np.where(is_offset, -OFFSET_BOUND, BOUNDS[0])
     hi = np.where(is_offset, OFFSET_BOUND, BOUNDS[1])
-    steps = max(1, round(horizon_ms * 1000 / base.timing.control_dt_us))
+    if windows < 3:
+        raise FitError(f"windows: at least 3, got {windows}")
+    if horizon_ms * 1000 < base.timing.control_dt_us:
+        raise FitError(f"a window of {horizon_ms} ms is shorter than one control period "
+                       f"({base.timing.control_dt_us / 1000:g} ms)")
+    steps = round(horizon_ms * 1000 / base.timing.control_dt_us)
     if kind == "measured":  # the fit's own wheel speeds (SPEED_BASELINE_ROWS)
         x_ref, kind = plant.reference_states(rows, base, SPEED_BASELINE_ROWS)
     starts, _ = plant.window_starts(rows, base, steps, steps, (x_ref, kind))

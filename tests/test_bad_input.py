@@ -155,6 +155,29 @@ def test_record_refuses_a_negative_duration(tmp_path, capsys):
     assert "--seconds: must be in (0, 604800], got -1" in _one_line(capsys)
 
 
+FIT_LOG = ["examples/logs/firmware-nominal.csv", "--columns",
+           "examples/logs/firmware.columns.toml", "--no-progress"]
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["fit", *FIT_LOG, "--windows", "0"], "--windows: must be in [3, 1000000], got 0"),
+    (["fit", *FIT_LOG, "--horizon-ms", "-5"], "--horizon-ms: must be in [1, 3600000], got -5"),
+    (["fit", *FIT_LOG, "--horizon-ms", "5", "--method", "prediction"],
+     "a window of 5 ms is shorter than one control period (10 ms)"),
+    (["replay", *FIT_LOG, "--mode", "plant", "--max-windows", "0"],
+     "--max-windows: must be in [1, 1000000], got 0"),
+])
+def test_fit_and_replay_window_options_out_of_range_are_one_line_exit_2(tmp_path, capsys,
+                                                                      monkeypatch, args,
+                                                                      message):
+    """Once a numpy message (``--windows 0``, ``--max-windows -3``), a misleading one
+    (``--max-windows 0``), or a fit of "0 ms" windows that exited 0 (``--horizon-ms 0``)."""
+    monkeypatch.chdir(ROOT)
+    out = ["--out", str(tmp_path / ("fit.toml" if args[0] == "fit" else "r"))]
+    assert tcli.main([*args, *out]) == tcli.EXIT_INPUT
+    assert message in _one_line(capsys)
+
+
 def test_closed_loop_replay_of_infinities_is_exit_2(tmp_path, capsys):
     """Every float of the log infinite: there is no state to start the twin from."""
     f = tmp_path / "inf.csv"

@@ -184,6 +184,8 @@ def replay(log: ReplayLog, mode: str, params: Params | None = None,
     """
     if mode not in MODES:
         raise ReplayError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
+    if max_windows is not None and max_windows < 1:
+        raise ReplayError(f"max_windows: at least 1, got {max_windows}")
     params = params or Params()
     thresholds = thresholds or Thresholds()
     log = time_range(log, start_s, end_s)

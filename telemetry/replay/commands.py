@@ -13,6 +13,8 @@ import sys
 import warnings
 from typing import Any
 
+from twin.argtypes import int_in
+
 EXIT_THRESHOLD = 4
 """Replay ran, and at least one threshold failed."""
 
@@ -200,7 +202,8 @@ def add_commands(sub: Any) -> None:
                     "closed-loop modes)")
     rp.add_argument("--apply-lag", action="store_true",
                     help="plant: delay the duties by the estimated lag")
-    rp.add_argument("--max-windows", type=int, default=None, help="plant: at most N windows")
+    rp.add_argument("--max-windows", type=int_in(1, 1_000_000), default=None,
+                    help="plant: at most N windows")
     rp.add_argument("--start", type=float, default=None, metavar="S",
                     help="replay from S seconds after the log's first row")
     rp.add_argument("--end", type=float, default=None, metavar="S",
@@ -236,8 +239,10 @@ def add_commands(sub: Any) -> None:
                     "the prediction fit with those applied; balance: only those two; "
                     "prediction: every free parameter by least squares over plant-replay "
                     "windows (docs/fitting.md)")
-    ft.add_argument("--windows", type=int, default=90, help="plant-replay windows")
-    ft.add_argument("--horizon-ms", type=int, default=100, help="window length [ms]")
+    ft.add_argument("--windows", type=int_in(3, 1_000_000), default=90,
+                    help="plant-replay windows (at least 3)")
+    ft.add_argument("--horizon-ms", type=int_in(1, 3_600_000), default=100,
+                    help="window length [ms], at least one control period")
     ft.add_argument("--reference", choices=REFERENCES, default="auto",
                     help="state the windows start from and are scored on (as replay's)")
     ft.add_argument("--json", action="store_true")
