@@ -178,6 +178,19 @@ def test_fit_and_replay_window_options_out_of_range_are_one_line_exit_2(tmp_path
     assert message in _one_line(capsys)
 
 
+@pytest.mark.parametrize(("args", "message"), [
+    (["--port", "/dev/null", "--baud", "0"], "--baud: must be in [1, 100000000], got 0"),
+    (["--exec", "true {port}", "--timeout", "-1"], "--timeout: must be in (0, 3600], got -1"),
+    (["--exec", "true {port}", "--timeout", "nan"], "--timeout: must be a finite number"),
+    (["--exec", "true {port}", "--hold", "-1"], "--hold: must be in [0, 1000000], got -1"),
+])
+def test_hil_options_out_of_range_are_one_line_exit_2(tmp_path, capsys, args, message):
+    """Once exit 5, "the firmware failed" (a board at 0 baud, a wait of -1 s), or ignored."""
+    code = tcli.main(["hil", *args, "--seconds", "0.1", "--out", str(tmp_path / "h")])
+    assert code == tcli.EXIT_INPUT
+    assert message in _one_line(capsys)
+
+
 def test_closed_loop_replay_of_infinities_is_exit_2(tmp_path, capsys):
     """Every float of the log infinite: there is no state to start the twin from."""
     f = tmp_path / "inf.csv"

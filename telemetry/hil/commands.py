@@ -14,6 +14,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from twin.argtypes import float_in, int_in
+
 EXIT_OK, EXIT_FELL, EXIT_INPUT, EXIT_SIM, EXIT_FIRMWARE = 0, 1, 2, 3, 5
 
 
@@ -33,7 +35,8 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
                             "becomes its path) and run in lockstep")
     where.add_argument("--port", metavar="DEV", help="a board on this serial device, in "
                        "real time")
-    ap.add_argument("--baud", type=int, default=921600, help="with --port (default 921600)")
+    ap.add_argument("--baud", type=int_in(1, 100_000_000), default=921600,
+                    help="with --port (default 921600)")
     ap.add_argument("--seconds", type=float, default=10.0, help="simulated time [s]")
     ap.add_argument("--scenario", metavar="FILE.toml", help="initial condition and impulses")
     ap.add_argument("--params", metavar="FILE.toml", help="parameter overrides")
@@ -42,9 +45,9 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     ap.add_argument("--no-progress", action="store_true",
                     help="no progress bar on stderr (there is none unless it is a terminal)")
-    ap.add_argument("--timeout", type=float, default=10.0,
-                    help="lockstep: longest wait for one command, wall time [s]")
-    ap.add_argument("--hold", type=int, default=5,
+    ap.add_argument("--timeout", type=float_in(0.0, 3600.0, low_inclusive=False), default=10.0,
+                    help="lockstep: longest wait for one command, wall time [s] (default 10)")
+    ap.add_argument("--hold", type=int_in(0, 1_000_000), default=5,
                     help="real time: periods the last command is held before the motors "
                          "are switched off (default 5)")
 
