@@ -191,6 +191,18 @@ def test_hil_options_out_of_range_are_one_line_exit_2(tmp_path, capsys, args, me
     assert message in _one_line(capsys)
 
 
+@pytest.mark.parametrize("command", [["replay", "--mode", "plant"], ["fit"]])
+def test_a_bad_parameter_file_is_named_once(tmp_path, capsys, monkeypatch, command):
+    monkeypatch.chdir(ROOT)
+    bad = tmp_path / "p.toml"
+    bad.write_text("[robot]\nrw_mass = 1e-300\n")
+    out = ["--out", str(tmp_path / "o")]
+    code = tcli.main([command[0], *FIT_LOG, *command[1:], "--params", str(bad), *out])
+    line = _one_line(capsys)
+    assert code == tcli.EXIT_INPUT
+    assert line.count(str(bad)) == 1 and "robot.rw_mass: must be >= 0.001 kg" in line
+
+
 def test_closed_loop_replay_of_infinities_is_exit_2(tmp_path, capsys):
     """Every float of the log infinite: there is no state to start the twin from."""
     f = tmp_path / "inf.csv"

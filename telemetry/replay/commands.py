@@ -27,7 +27,9 @@ def _params(path: str | None) -> Any:
         return Params()
     try:
         return load_params(path)
-    except (ParameterError, OSError, ValueError) as exc:
+    except ParameterError as exc:  # its message names the file already
+        raise CliError(str(exc)) from None
+    except (OSError, ValueError) as exc:
         raise CliError(f"{path}: {exc}") from None
 
 
