@@ -117,13 +117,15 @@ def decode_file(
     Raises
     ------
     InputError
-        Missing or unreadable file, not a journal although it has a journal's magic, or a
+        Missing, empty or unreadable file, not a journal although it has a journal's magic, or a
         text log (file or journal) without a usable column map.
     """
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such file")
     try:
+        if path.stat().st_size == 0:
+            raise InputError(f"{path}: empty file: nothing was recorded into it")
         kind = sniff(path, column_map)
         if kind == "csv":
             return _decode_csv(path, column_map, on_rows, keep_rows)

@@ -80,6 +80,8 @@ def test_decode_csv_and_parquet_agree(stream_file: Path, tmp_path: Path) -> None
 def test_bad_inputs_get_one_line_and_an_exit_code(tmp_path: Path) -> None:
     msg = one_line_error(tlm("info", str(tmp_path / "missing.bin"), check=False), 2)
     assert "no such file" in msg
+    (tmp_path / "empty.bin").write_bytes(b"")
+    assert "empty file" in one_line_error(tlm("info", str(tmp_path / "empty.bin"), check=False), 2)
     garbage = tmp_path / "garbage.bin"
     # Seeded, so the run is repeatable: random bytes whose first line happens to read
     # as text (about 1 stream in 370, textlog.starts_with_text) get exit 2 instead.
