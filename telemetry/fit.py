@@ -526,7 +526,7 @@ def _prediction_fit(prep: Prepared, base: Params, free: list[str], all_free: Seq
     if not len(starts):
         raise FitError(checks.no_window_problem(rows, base, x_ref, steps, prep.rebuilt))
     t_s = (rows["t_us"].astype(np.int64) - int(rows["t_us"][0])) * 1e-6
-    found = events.detect_events(rows, t_s, base)
+    found = events.detect_events(rows, t_s, base, chosen.smoothed)
     excluded = found.excluded(len(rows))
     clean = np.array([not excluded[s : s + steps + 1].any() for s in starts], dtype=bool)
     n_out = int((~clean).sum())

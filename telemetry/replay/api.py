@@ -215,12 +215,24 @@ def replay(log: ReplayLog, mode: str, params: Params | None = None,
                      f"({drift.bins} one-second bins)")
     else:
         notes.append("clock: no host receive times in this log; drift not estimated")
-    found = events.detect_events(rows, t_s, params)
+    from telemetry.replay.reference import ReferenceUnavailable, replay_reference, try_smooth
+
+    chosen = None
+    if mode == "plant":  # its reference smooths the log: the events reuse that
+        try:
+            chosen = replay_reference(rows, params, reference, prep.rebuilt.calibration)
+        except ReferenceUnavailable as exc:
+            raise ReplayError(str(exc)) from None
+        smoothed = chosen.smoothed
+    else:
+        smoothed, smoother_note = try_smooth(rows, params, prep.rebuilt.calibration)
+        if smoother_note:
+            notes.append(smoother_note)
+    found = events.detect_events(rows, t_s, params, smoothed)
     notes.append(events.describe(found))
     extra: dict[str, object] = {}
     if mode == "plant":
         from telemetry.replay import plantmode
-        from telemetry.replay.reference import ReferenceUnavailable
 
         delay = lag.lag_us if apply_lag and math.isfinite(lag.lag_us) and lag.lag_us > 0 else 0.0
         if delay:
@@ -229,7 +241,7 @@ def replay(log: ReplayLog, mode: str, params: Params | None = None,
             m, table, n, pred, rw_balance = plantmode.run(
                 rows, params, thresholds, t_s, delay_us=delay, max_windows=max_windows,
                 calibration=prep.rebuilt.calibration, rebuilt=prep.rebuilt, events=found,
-                reference=reference, on_window=on_window)
+                reference=reference, chosen=chosen, on_window=on_window)
         except (plantmode.NoWindows, ReferenceUnavailable) as exc:
             raise ReplayError(str(exc)) from None
         extra["prediction"] = pred

@@ -7,17 +7,31 @@ from the measurements:
   reference the replay uses: :func:`telemetry.replay.plant.reference_states`) is past
   ``params.run.fall_angle_deg``; its time and axis are reported. Rows from there on are
   not gated (the robot is on the floor, or about to be).
-* **Disturbances** (pushes): a change of the body rates that the commanded duties do not
-  explain. With the twin's linearized model discretized at the control period
-  (:func:`twin.model.derived_model`, eqs. 23–29), the one-step residual of each rate,
+* **Disturbances** (pushes): a force the commanded duties do not explain. A log with raw
+  IMU readings has the reference smoother's generalized disturbance forces d on φ, θw
+  and ψ (:mod:`telemetry.replay.reference`, :mod:`telemetry.replay.axismodel`: random
+  walks the smoother fits to whatever the model and the duties leave unexplained). A
+  push is a burst of d a few control periods long; model error (a heavier wheel, more
+  friction) moves d with the motion, over the robot's own time scale. So each d is
+  measured from its running median over :data:`BASELINE_S` (over each smoothed segment)
+  and scaled by the robust spread (1.4826 × median absolute deviation) of that
+  difference over the log: :func:`disturbance_scores`. Rows where any of the three
+  exceeds :data:`PUSH_Z` spreads are disturbed.
+
+  A log without readings (a twin log with only the true state, a log that lacks the IMU
+  columns) has no smoother; there the one-step residual of the body rates against the
+  twin's linearized model discretized at the control period
+  (:func:`twin.model.derived_model`, eqs. 23–29) stands in:
   ``r[k] = x[k+1] - (Φ x[k] + Γ u[k])``, with the duties clipped to ±1 and the reaction
   wheel's through the eq. 1 low-pass (without it, every large duty step of a release
-  transient looks like a push), is scaled by its robust spread over the log
-  (1.4826 × median absolute deviation); rows where either rate's residual exceeds
-  :data:`PUSH_Z` spreads and :data:`MIN_PUSH_STEP` are disturbed. Disturbed rows less
-  than :data:`MERGE_S` apart are one disturbance, reported at its first row's time.
-  Model error and sensor noise set the spread, so a heavier wheel or more friction does
-  not look like a push.
+  transient looks like a push), scaled by its robust spread over the log
+  (:func:`rate_residuals`); rows where either rate's residual exceeds :data:`RATE_PUSH_Z`
+  spreads and :data:`MIN_PUSH_STEP` are disturbed.
+
+  Either way, disturbed rows less than :data:`MERGE_S` apart are one disturbance,
+  reported at its onset: its first row at half its peak score (:func:`onset`). Model
+  error and sensor noise set the spread, so a heavier wheel or more friction does not
+  look like a push.
 
 Replay then keeps windows that span a disturbance out of the gated metrics and reports
 them on their own (:mod:`telemetry.replay.plantmode`).
@@ -27,17 +41,33 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from scipy.ndimage import median_filter
 
 from telemetry.replay.align import contiguous_segments
 from telemetry.replay.plant import reference_states
 from twin import runlog
 from twin.params import Params
 
-PUSH_Z = 8.0
-"""Residual, in robust spreads, above which a row is disturbed."""
+if TYPE_CHECKING:
+    from telemetry.replay.reference import SmoothedReference
+
+PUSH_Z = 18.0
+"""A smoothed disturbance force's distance from its running median, in robust spreads,
+above which a row is disturbed. From ``python -m telemetry.replay.calibrate -n 25``'s
+calibration set (runs 0–24, nominal and changed robots, a 2–4 N push of 50 ms in each):
+away from the pushes the largest score was 9.0, at the pushes the smallest 35.6; the
+threshold is about their geometric mean (docs/replay.md, *Events*)."""
+BASELINE_S = 0.5
+"""Length of the running median a disturbance force is measured from [s]: ten times a
+50 ms push, so a push (and the smoother's spread of it over a few periods) is less than
+half the window and leaves the median alone; model error that follows the motion moves
+it."""
+RATE_PUSH_Z = 8.0
+"""Without a smoother: the rate residual, in robust spreads, above which a row is
+disturbed."""
 MIN_PUSH_STEP = 0.02
 """... and at least this large [rad/s per control period]. A push of 0.05 N s at the
 reaction wheel's height changes the roll rate by about 0.13 rad/s (that momentum times
@@ -47,12 +77,18 @@ residuals below 0.01 rad/s through a release from 5° with a 15 % heavier reacti
 (what a model error looks like)."""
 MERGE_S = 0.2
 """Disturbed rows closer than this [s] belong to one disturbance."""
+ONSET_FRACTION = 0.5
+"""A disturbance is reported at the first of its rows whose score reaches this fraction
+of its peak (its leading edge at half maximum): the smoother sees the whole log, so it
+spreads a large push's force a few periods back, where a 30 N push already passes
+:data:`PUSH_Z` 30 ms early; half its peak stays within a period of its start."""
 MARGIN_ROWS = 1
 """Rows either side of a disturbed row that count as disturbed too (the residual of row k
 spans rows k and k+1, and a push starts inside a control period)."""
 SETTLE_ROWS = 3
 """Rows at each contiguous segment's start that are not tested (the first differences
-there are one-sided, and the onboard filter may still settle)."""
+there are one-sided, the onboard filter and the smoother, which starts each segment
+from a vague prior, may still settle)."""
 
 _RATES = tuple(runlog.STATE_NAMES.index(s) for s in ("roll_rate", "pitch_rate"))
 _ANGLES = {s: runlog.STATE_NAMES.index(s) for s in ("roll", "pitch")}
@@ -135,30 +171,76 @@ def rate_residuals(x: np.ndarray, duty: np.ndarray, params: Params
     return z, size
 
 
-def detect_events(rows: np.ndarray, t_s: np.ndarray, params: Params) -> Events:
-    """Fall and disturbances of a log (module docstring); ``t_s`` is each row's time."""
+def disturbance_scores(smoothed: SmoothedReference, params: Params) -> np.ndarray:
+    """The smoothed generalized disturbance forces (d on φ, θw, ψ) as scores (n, 3):
+    each one's distance from its running median over :data:`BASELINE_S`, in robust
+    spreads of that distance over the rows :func:`detect_events` tests (module
+    docstring); NaN outside the smoothed segments.
+
+    The median window is padded at each segment's ends with the end value. The smoother
+    starts each segment from a vague prior, and its d can start far off and decay over
+    a few periods (after a lost row, d on φ from −4 N m in one calibration log); that
+    decay starts at the end value, so the padded median follows it and it is not called
+    a push (nor would a push in a segment's first few periods be).
+    """
+    d = smoothed.disturbance
+    width = 2 * (round(BASELINE_S / params.timing.control_dt) // 2) + 1  # odd, centred
+    burst = np.full(d.shape, np.nan)
+    tested = np.zeros(len(d), dtype=bool)
+    for seg in smoothed.segments:
+        burst[seg] = d[seg] - median_filter(d[seg], size=(width, 1), mode="nearest")
+        tested[seg.start + SETTLE_ROWS:seg.stop - 1] = True
+    z = np.full(d.shape, np.nan)
+    for j in range(d.shape[1]):
+        ok = tested & np.isfinite(burst[:, j])
+        if ok.sum() < 10:
+            continue
+        med = np.median(burst[ok, j])
+        spread = 1.4826 * np.median(np.abs(burst[ok, j] - med))
+        if spread > 0:
+            z[:, j] = np.abs(burst[:, j] - med) / spread
+    return z
+
+
+def onset(score: np.ndarray, first: int, last: int) -> int:
+    """The row a disturbance spanning rows ``first..last`` is reported at: the first
+    whose ``score`` (per row) is at least :data:`ONSET_FRACTION` of its peak there."""
+    span = score[first:last + 1]
+    return first + int(np.argmax(span >= ONSET_FRACTION * span.max()))
+
+
+def detect_events(rows: np.ndarray, t_s: np.ndarray, params: Params,
+                  smoothed: SmoothedReference | None = None) -> Events:
+    """Fall and disturbances of a log (module docstring); ``t_s`` is each row's time.
+    ``smoothed``: the log's smoothed reference (:func:`telemetry.replay.reference.smooth_reference`,
+    or :func:`~telemetry.replay.reference.try_smooth`), whose disturbance forces find the
+    pushes; None (a log without readings): the rate residual."""
     n = len(rows)
     if n == 0:
         return Events(disturbed=np.zeros(0, dtype=bool))
     x, _ = reference_states(rows, params)
     fall = detect_fall(x, params)
     end = fall[0] if fall is not None else n
-    duty = np.column_stack([rows["duty_rw"], rows["duty_wheel"]]).astype(float)
     testable = np.zeros(n, dtype=bool)
     for seg in contiguous_segments(rows["t_us"], params.timing.control_dt_us, rows["seq"]):
         testable[seg.start + SETTLE_ROWS:seg.stop - 1] = True
     testable[max(0, end - 1):] = False
-    z, size = rate_residuals(x, duty, params)
-    hit = testable & np.any((np.nan_to_num(z) > PUSH_Z)
-                            & (np.nan_to_num(size) > MIN_PUSH_STEP), axis=1)
+    if smoothed is not None:
+        score = np.nan_to_num(disturbance_scores(smoothed, params))
+        over = score > PUSH_Z
+    else:
+        duty = np.column_stack([rows["duty_rw"], rows["duty_wheel"]]).astype(float)
+        score, size = (np.nan_to_num(a) for a in rate_residuals(x, duty, params))
+        over = (score > RATE_PUSH_Z) & (size > MIN_PUSH_STEP)
+    hit = np.flatnonzero(testable & np.any(over, axis=1))
     disturbed = np.zeros(n, dtype=bool)
-    starts: list[float] = []
-    last_t = -math.inf
-    for k in np.flatnonzero(hit):
-        if t_s[k] - last_t > MERGE_S:
-            starts.append(float(t_s[k]))
-        last_t = float(t_s[k])
+    for k in hit:
         disturbed[max(0, k - MARGIN_ROWS):k + 2 + MARGIN_ROWS] = True
+    # disturbed rows closer than MERGE_S are one disturbance, reported at its onset
+    breaks = np.flatnonzero(np.diff(t_s[hit]) > MERGE_S) + 1
+    peak = np.where(over, score, 0.0).max(axis=1)  # rows' largest score over the threshold
+    starts = [float(t_s[onset(peak, int(c[0]), int(c[-1]))])
+              for c in np.split(hit, breaks) if len(c)]
     if fall is None:
         return Events(None, None, None, starts, disturbed)
     k, axis = fall

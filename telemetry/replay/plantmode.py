@@ -13,7 +13,7 @@ from telemetry.replay.calibration import Calibration
 from telemetry.replay.events import Events
 from telemetry.replay.metrics import Metric, Thresholds, error_stats
 from telemetry.replay.rebuild import Rebuilt
-from telemetry.replay.reference import reference_metrics, replay_reference
+from telemetry.replay.reference import ReplayReference, reference_metrics, replay_reference
 from twin import runlog
 from twin.params import Params
 
@@ -130,6 +130,7 @@ def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarra
         delay_us: float = 0.0, max_windows: int | None = None, stride: int | None = None,
         calibration: Calibration | None = None, rebuilt: Rebuilt | None = None,
         events: Events | None = None, reference: str = "auto",
+        chosen: ReplayReference | None = None,
         on_window: Callable[[int, int], None] | None = None,
         ) -> tuple[list[Metric], dict[str, np.ndarray], list[str], plant.PlantPrediction,
                    dict[str, Any]]:
@@ -144,7 +145,9 @@ def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarra
     that span a disturbance are scored apart (:data:`DISTURBED_PREFIX`), windows that
     reach the fall are left out of every metric. ``reference``: the state to restart
     from and score against (:func:`telemetry.replay.reference.replay_reference`;
-    ``"auto"``: the true state, else the smoothed one). ``on_window``: called with
+    ``"auto"``: the true state, else the smoothed one); ``chosen``: that reference
+    already picked (with these rows, parameters, ``reference`` and ``calibration``),
+    instead of picking it again. ``on_window``: called with
     (windows done, windows in all) as the windows run (a progress bar).
 
     Raises
@@ -154,7 +157,8 @@ def run(rows: np.ndarray, params: Params, thresholds: Thresholds, t_s: np.ndarra
     telemetry.replay.reference.ReferenceUnavailable
         A forced ``reference`` the log cannot give.
     """
-    ref = replay_reference(rows, params, reference, calibration)
+    ref = chosen if chosen is not None else replay_reference(rows, params, reference,
+                                                             calibration)
     full = plant.predict(rows, params, delay_us=delay_us, max_windows=max_windows,
                          stride=stride, reference=(ref.states, ref.kind),
                          on_window=on_window)

@@ -251,6 +251,20 @@ class ReplayReference:
     note: str | None = None
 
 
+def try_smooth(rows: np.ndarray, params: Params, calibration: Calibration | None = None,
+               settings: SmootherSettings | None = None
+               ) -> tuple[SmoothedReference | None, str | None]:
+    """:func:`smooth_reference` when the log has raw readings: ``(smoothed, None)``;
+    ``(None, None)`` without readings; ``(None, note)`` when the smoother could not run
+    (the note says why)."""
+    if not has_readings(rows):
+        return None, None
+    try:
+        return smooth_reference(rows, params, calibration, settings), None
+    except (ReferenceUnavailable, np.linalg.LinAlgError) as exc:
+        return None, f"smoother: {exc}"
+
+
 def replay_reference(rows: np.ndarray, params: Params, choice: str = "auto",
                      calibration: Calibration | None = None,
                      settings: SmootherSettings | None = None) -> ReplayReference:
@@ -273,12 +287,7 @@ def replay_reference(rows: np.ndarray, params: Params, choice: str = "auto",
     if choice not in REFERENCES:
         raise ReferenceUnavailable(f"reference: expected one of {', '.join(REFERENCES)}, "
                                    f"got {choice!r}")
-    smoothed, note = None, None
-    if has_readings(rows):
-        try:
-            smoothed = smooth_reference(rows, params, calibration, settings)
-        except (ReferenceUnavailable, np.linalg.LinAlgError) as exc:
-            note = f"smoother: {exc}"
+    smoothed, note = try_smooth(rows, params, calibration, settings)
     true = runlog.states(rows, "true")
     has_truth = bool(len(true)) and bool(np.all(np.isfinite(true)))
     if choice == "true" or (choice == "auto" and has_truth):
