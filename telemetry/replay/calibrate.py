@@ -88,7 +88,10 @@ def replay_metrics(kind: str, run: int, seconds: float, reference: str = "auto"
     """Plant-replay metric values of one simulated firmware log (ungated), plus
     ``events.push_found`` (1 when a disturbance is reported within :data:`PUSH_FOUND_S`
     of the push, which the log's time base puts at the run's push time; NaN when the log
-    is shorter than that) and ``events.spurious`` (disturbances reported elsewhere)."""
+    is shorter than that), ``events.spurious`` (disturbances reported elsewhere), and
+    the detector's scores (:class:`telemetry.replay.events.Events`): ``events.push_score``
+    (the found push's peak; NaN when not found) and ``events.other_score`` (the largest
+    elsewhere: a spurious disturbance's peak, or the quiet rows' largest)."""
     from telemetry.replay import replay
     from telemetry.replay.firmware_example import field_log, logged_params
 
@@ -96,10 +99,17 @@ def replay_metrics(kind: str, run: int, seconds: float, reference: str = "auto"
     ungated = Thresholds({"*": False})
     result = replay(log, "plant", logged_params(), ungated, reference=reference)
     out = {m.name: m.value for m in result.metrics}
-    found = [abs(t - run_info.push_t_s) <= PUSH_FOUND_S
-             for t in result.events["disturbances_s"]]
+    ev = result.events
+    found = [abs(t - run_info.push_t_s) <= PUSH_FOUND_S for t in ev["disturbances_s"]]
     out["events.push_found"] = float(any(found)) if run_info.push_t_s < seconds else math.nan
     out["events.spurious"] = float(len(found) - sum(found))
+    peaks = ev["peak_scores"]
+    out["events.push_score"] = max((s for s, f in zip(peaks, found, strict=True) if f),
+                                   default=math.nan)
+    quiet = ev["quiet_peak_score"]
+    out["events.other_score"] = max([s for s, f in zip(peaks, found, strict=True) if not f]
+                                    + ([quiet] if quiet is not None else []),
+                                    default=math.nan)
     return out
 
 
@@ -157,7 +167,9 @@ def rates(gates: Sequence[Gate], nominal: list[dict[str, float]],
           changed: list[dict[str, float]]) -> dict[str, float]:
     """False-alarm rate on ``nominal``, detection rate on ``changed``, for the gates; and
     how often the event detector found the push (``push_found``, over logs long enough
-    to have one) and reported one elsewhere (``spurious_per_log``). A log without a
+    to have one) and reported one elsewhere (``spurious_per_log``), the smallest score
+    of a found push (``push_score_min``) and the largest elsewhere
+    (``other_score_max``): where the detector's threshold may lie. A log without a
     gated metric is judged as replay judges it (:meth:`Gate.fails_log`); how many logs
     lacked one is ``without_a_gated_metric``."""
     def fails(m: dict[str, float]) -> bool:
@@ -171,7 +183,16 @@ def rates(gates: Sequence[Gate], nominal: list[dict[str, float]],
             "nominal_logs": len(nominal), "changed_logs": len(changed),
             "without_a_gated_metric": sum(not all(g.name in m for g in gates) for m in logs),
             "push_found": float(np.mean(pushes)) if pushes else math.nan,
-            "spurious_per_log": float(np.mean([m.get("events.spurious", 0.0) for m in logs]))}
+            "spurious_per_log": float(np.mean([m.get("events.spurious", 0.0) for m in logs])),
+            "push_score_min": _extreme(logs, "events.push_score", min),
+            "other_score_max": _extreme(logs, "events.other_score", max)}
+
+
+def _extreme(logs: list[dict[str, float]], name: str,
+             pick: Callable[[list[float]], float]) -> float:
+    """``pick`` (min or max) of a metric's finite values over the logs; NaN if none."""
+    values = [m[name] for m in logs if math.isfinite(m.get(name, math.nan))]
+    return float(pick(values)) if values else math.nan
 
 
 def separation(nominal: list[dict[str, float]], changed: list[dict[str, float]],
@@ -327,7 +348,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"{key}: false alarms {100 * r['false_alarm']:.0f} % of "  # type: ignore[index]
                   f"{r['nominal_logs']}, detection {100 * r['detection']:.0f} % of "  # type: ignore[index]
                   f"{r['changed_logs']}; push found in {100 * r['push_found']:.0f} % of "  # type: ignore[index]
-                  f"the logs, {r['spurious_per_log']:.2f} spurious disturbances per log; "  # type: ignore[index]
+                  f"the logs, {r['spurious_per_log']:.2f} spurious disturbances per log "  # type: ignore[index]
+                  f"(push scores from {r['push_score_min']:.1f}, elsewhere up to "  # type: ignore[index]
+                  f"{r['other_score_max']:.1f}); "  # type: ignore[index]
                   f"{r['without_a_gated_metric']} logs without a gated metric")  # type: ignore[index]
     return 0
 

@@ -39,6 +39,7 @@ them on their own (:mod:`telemetry.replay.plantmode`).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -104,6 +105,11 @@ class Events:
     disturbances_s: list[float] = field(default_factory=list)
     disturbed: np.ndarray | None = None
     """Per row: inside a disturbance (with :data:`MARGIN_ROWS`)."""
+    peak_scores: list[float] = field(default_factory=list)
+    """Per disturbance: its largest score [robust spreads]."""
+    quiet_peak_score: float | None = None
+    """The largest score of the rows tested more than :data:`MERGE_S` from every
+    disturbance [robust spreads]: how near the rest of the log came to the threshold."""
 
     def excluded(self, n: int) -> np.ndarray:
         """Per row of ``n``: disturbed or at/after the fall (not to be gated)."""
@@ -114,7 +120,9 @@ class Events:
 
     def to_json(self) -> dict[str, Any]:
         return {"fell_at_s": self.fell_at_s, "fall_axis": self.fall_axis,
-                "disturbances_s": list(self.disturbances_s)}
+                "disturbances_s": list(self.disturbances_s),
+                "peak_scores": list(self.peak_scores),
+                "quiet_peak_score": self.quiet_peak_score}
 
 
 def detect_fall(x: np.ndarray, params: Params) -> tuple[int, str] | None:
@@ -226,25 +234,32 @@ def detect_events(rows: np.ndarray, t_s: np.ndarray, params: Params,
         testable[seg.start + SETTLE_ROWS:seg.stop - 1] = True
     testable[max(0, end - 1):] = False
     if smoothed is not None:
-        score = np.nan_to_num(disturbance_scores(smoothed, params))
-        over = score > PUSH_Z
+        score, threshold = np.nan_to_num(disturbance_scores(smoothed, params)), PUSH_Z
     else:
         duty = np.column_stack([rows["duty_rw"], rows["duty_wheel"]]).astype(float)
-        score, size = (np.nan_to_num(a) for a in rate_residuals(x, duty, params))
-        over = (score > RATE_PUSH_Z) & (size > MIN_PUSH_STEP)
-    hit = np.flatnonzero(testable & np.any(over, axis=1))
+        z, size = (np.nan_to_num(a) for a in rate_residuals(x, duty, params))
+        score, threshold = np.where(size > MIN_PUSH_STEP, z, 0.0), RATE_PUSH_Z
+    row_score = np.where(testable, score.max(axis=1), 0.0)
+    hit = np.flatnonzero(row_score > threshold)
     disturbed = np.zeros(n, dtype=bool)
     for k in hit:
         disturbed[max(0, k - MARGIN_ROWS):k + 2 + MARGIN_ROWS] = True
     # disturbed rows closer than MERGE_S are one disturbance, reported at its onset
-    breaks = np.flatnonzero(np.diff(t_s[hit]) > MERGE_S) + 1
-    peak = np.where(over, score, 0.0).max(axis=1)  # rows' largest score over the threshold
-    starts = [float(t_s[onset(peak, int(c[0]), int(c[-1]))])
-              for c in np.split(hit, breaks) if len(c)]
+    clusters = [c for c in np.split(hit, np.flatnonzero(np.diff(t_s[hit]) > MERGE_S) + 1)
+                if len(c)]
+    over = np.where(row_score > threshold, row_score, 0.0)
+    starts = [float(t_s[onset(over, int(c[0]), int(c[-1]))]) for c in clusters]
+    peaks = [float(over[c[0]:c[-1] + 1].max()) for c in clusters]
+    near = np.zeros(n, dtype=bool)  # within MERGE_S of a disturbance
+    for c in clusters:
+        near |= (t_s >= t_s[c[0]] - MERGE_S) & (t_s <= t_s[c[-1]] + MERGE_S)
+    quiet = row_score[testable & ~near]
+    quiet_peak = float(quiet.max()) if len(quiet) else None
+    found = Events(None, None, None, starts, disturbed, peaks, quiet_peak)
     if fall is None:
-        return Events(None, None, None, starts, disturbed)
+        return found
     k, axis = fall
-    return Events(float(t_s[k]), axis, k, starts, disturbed)
+    return dataclasses.replace(found, fell_at_s=float(t_s[k]), fall_axis=axis, fall_row=k)
 
 
 def describe(found: Events) -> str:

@@ -47,7 +47,8 @@ class ReplayResult:
     events: dict[str, Any] = field(default_factory=lambda: {"fell_at_s": None,
                                                            "disturbances_s": []})
     """``fell_at_s`` (float or None), ``fall_axis``, ``disturbances_s`` (list of s), on
-    the table's ``t_s`` time base (:mod:`telemetry.replay.events`)."""
+    the table's ``t_s`` time base, ``peak_scores`` (per disturbance) and
+    ``quiet_peak_score`` (:class:`telemetry.replay.events.Events`)."""
 
     @property
     def passed(self) -> bool:
