@@ -19,7 +19,9 @@ twin's log reads a constant battery, so the balance's supply-noise term does not
 it; the firmware figure replays a shipped firmware log as ``telemetry replay --mode
 plant`` does (``examples/logs/firmware-nominal.csv`` with its column map: its noisy
 battery reading enters the balance's error), the smoother, the windows and the balance,
-after its decoding and rebuild (not timed).
+after its decoding and rebuild (not timed). Last, the whole ``telemetry.replay.replay`` of
+that log (what ``telemetry replay`` does after reading it: preparation, lag, events and
+the mode's work) in estimator and in plant mode: the event detection is in these only.
 """
 
 from __future__ import annotations
@@ -58,6 +60,17 @@ def firmware_replay(params: Params) -> tuple[float, float]:
     fit_log(rows, prep.params, cal, prep.rebuilt.logged)
     assert ref.kind == "smoothed"
     return pred.simulated_s, time.perf_counter() - t0
+
+
+def firmware_api_replay(params: Params, mode: str) -> float:
+    """Logged seconds of :data:`FIRMWARE_LOG` over the wall seconds of its whole
+    ``telemetry.replay.replay`` in ``mode`` (reading the file not timed)."""
+    from telemetry.replay import replay
+
+    log = open_log(FIRMWARE_LOG, FIRMWARE_COLUMNS)
+    t0 = time.perf_counter()
+    res = replay(log, mode, params)
+    return float(res.log_info["seconds"]) / (time.perf_counter() - t0)
 
 
 def main() -> None:
@@ -109,6 +122,8 @@ def main() -> None:
            "balance_cold_x_realtime": logged / balance_s["cold"][0],
            "balance_cpu_over_plant_cpu": balance_cpu / plant_cpu,
            "plant_firmware_x_realtime": fw_seconds / fw_wall}
+    for mode in ("estimator", "plant"):
+        out[f"replay_firmware_{mode}_x_realtime"] = firmware_api_replay(p, mode)
     if args.json:
         print(json.dumps(out))
     else:
@@ -127,6 +142,9 @@ def main() -> None:
               "SciPy's optimizer still to import)")
         print(f"plant replay of {FIRMWARE_LOG.name} (smoothed reference, windows, balance): "
               f"{out['plant_firmware_x_realtime']:6.1f} x real time")
+        print(f"whole replay of {FIRMWARE_LOG.name}: estimator "
+              f"{out['replay_firmware_estimator_x_realtime']:.1f} x, plant "
+              f"{out['replay_firmware_plant_x_realtime']:.1f} x real time")
 
 
 if __name__ == "__main__":

@@ -173,12 +173,18 @@ def changed_robot(rng: np.random.Generator, base: Params | None = None) -> dict[
     return {name: flat[name] for name in {**robot, **change}}
 
 
-def push_scenario(rng: np.random.Generator, params: Params, force_n: float | None = None):
+def push_scenario(rng: np.random.Generator, params: Params, force_n: float | None = None,
+                  release_deg: tuple[float, float] | None = None):
     """Release from a small tilt and one push near :data:`PUSH_T_S` at the reaction
-    wheel's height, in a random horizontal direction; returns ``(scenario, push_t_s)``."""
+    wheel's height, in a random horizontal direction; returns ``(scenario, push_t_s)``.
+    ``force_n``: the push's force instead of a draw from :data:`PUSH_N` (0: no push);
+    ``release_deg``: the release's (roll, pitch) [deg] instead of a draw (the draws are
+    made either way, so the rest of the run is the same)."""
     from twin.scenario import Impulse, Initial, Scenario
 
     roll0, pitch0 = np.deg2rad(rng.uniform(-START_TILT_DEG, START_TILT_DEG, 2))
+    if release_deg is not None:
+        roll0, pitch0 = np.deg2rad(release_deg)
     t = PUSH_T_S + rng.uniform(-PUSH_JITTER_S, PUSH_JITTER_S)
     heading = rng.uniform(0.0, 2.0 * math.pi)
     force = rng.uniform(*PUSH_N) if force_n is None else force_n
@@ -191,9 +197,11 @@ def push_scenario(rng: np.random.Generator, params: Params, force_n: float | Non
 
 
 def run_robot(robot: dict[str, float], seconds: float, seed: int,
-              force_n: float | None = None) -> FirmwareRun:
+              force_n: float | None = None, release_deg: tuple[float, float] | None = None
+              ) -> FirmwareRun:
     """The sensed closed loop of ``robot`` (dotted overrides on Table I plus
-    :data:`SENSOR_OVERRIDES`) with the firmware's nominal-model LQR, for ``seconds``.
+    :data:`SENSOR_OVERRIDES`) with the firmware's nominal-model LQR, for ``seconds``;
+    ``force_n`` and ``release_deg`` as :func:`push_scenario` takes them.
 
     A fall (|true roll| or |pitch| past ``run.fall_angle_deg``) does not stop the run at
     once: the firmware stops when its own estimate crosses the fall angle (it lags the
@@ -217,7 +225,7 @@ def run_robot(robot: dict[str, float], seconds: float, seed: int,
         return gains(x)
 
     rng = np.random.default_rng([seed, 0xF1A5])
-    scenario, push_t = push_scenario(rng, params, force_n)
+    scenario, push_t = push_scenario(rng, params, force_n, release_deg)
     loop = ClosedLoop(params, controller=controller, seed=seed, scenario=scenario)
     dt = params.timing.control_dt
     fell_at = None
