@@ -189,7 +189,11 @@ def disturbance_scores(smoothed: SmoothedReference, params: Params) -> np.ndarra
     starts each segment from a vague prior, and its d can start far off and decay over
     a few periods (after a lost row, d on φ from −4 N m in one calibration log); that
     decay starts at the end value, so the padded median follows it and it is not called
-    a push (nor would a push in a segment's first few periods be).
+    a push. Nor is a push that a lost row cuts into (the smoother restarts after the
+    gap): 3 of the 25 held-out runs 50–74 of ``python -m telemetry.replay.calibrate``
+    lost a row within the push, and their pushes were missed. Padding by reflection
+    instead found two of those three, but called 0.10 disturbances per calibration log
+    (runs 0–24) where there was none: the settling decays.
     """
     d = smoothed.disturbance
     width = 2 * (round(BASELINE_S / params.timing.control_dt) // 2) + 1  # odd, centred
