@@ -82,7 +82,9 @@ ONSET_FRACTION = 0.5
 """A disturbance is reported at the first of its rows whose score reaches this fraction
 of its peak (its leading edge at half maximum): the smoother sees the whole log, so it
 spreads a large push's force a few periods back, where a 30 N push already passes
-:data:`PUSH_Z` 30 ms early; half its peak stays within a period of its start."""
+:data:`PUSH_Z` 30 ms early; half its peak came 3–12 ms after the push's start in the
+calibration logs of ``python -m telemetry.replay.calibrate -n 25``, 10 ms after the
+30 N push of the shipped ``firmware-fall.csv``."""
 MARGIN_ROWS = 1
 """Rows either side of a disturbed row that count as disturbed too (the residual of row k
 spans rows k and k+1, and a push starts inside a control period)."""
@@ -182,8 +184,9 @@ def rate_residuals(x: np.ndarray, duty: np.ndarray, params: Params
 def disturbance_scores(smoothed: SmoothedReference, params: Params) -> np.ndarray:
     """The smoothed generalized disturbance forces (d on φ, θw, ψ) as scores (n, 3):
     each one's distance from its running median over :data:`BASELINE_S`, in robust
-    spreads of that distance over the rows :func:`detect_events` tests (module
-    docstring); NaN outside the smoothed segments.
+    spreads of that distance over the smoothed rows (less each segment's first
+    :data:`SETTLE_ROWS` and its last; module docstring); NaN outside the smoothed
+    segments.
 
     The median window is padded at each segment's ends with the end value. The smoother
     starts each segment from a vague prior, and its d can start far off and decay over
