@@ -205,16 +205,17 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    from telemetry.export import ExportError, export_log
+    from telemetry.export import ExportError, export_log, output_format
     from telemetry.sources import InputError
 
     cmap = _column_map(args.columns)
     try:
-        stats = export_log(args.file, args.output, args.format, column_map=cmap,
+        fmt = output_format(args.output, args.format)
+        stats = export_log(args.file, args.output, fmt, column_map=cmap,
                            replay_dir=args.replay)
     except (ExportError, InputError) as exc:
         raise CliError(str(exc)) from None
-    print(f"export: {stats.rows} rows -> {stats.path} ({args.format}: "
+    print(f"export: {stats.rows} rows -> {stats.path} ({fmt}: "
           + ", ".join(f"{k} {v}" for k, v in stats.channels.items()) + ")", file=sys.stderr)
     return EXIT_OK
 
@@ -292,7 +293,8 @@ def parser() -> argparse.ArgumentParser:
     ex = sub.add_parser("export", help="a log as MCAP (Foxglove) or PlotJuggler CSV")
     ex.add_argument("file")
     ex.add_argument("-o", "--output", required=True, help="OUT.mcap or OUT.csv")
-    ex.add_argument("--format", choices=("mcap", "plotjuggler"), default="mcap")
+    ex.add_argument("--format", choices=("mcap", "plotjuggler"),
+                    help="default: the output's extension (.mcap: mcap, .csv: plotjuggler)")
     ex.add_argument("--columns", help="TOML column map for a printf-CSV log")
     ex.add_argument("--replay", metavar="DIR",
                     help="a telemetry replay --out folder: its aligned table as /replay (mcap)")

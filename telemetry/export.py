@@ -318,20 +318,25 @@ def write_plotjuggler(rows: np.ndarray, path: str | Path) -> ExportStats:
     return ExportStats(str(path), len(rows), {"csv": len(rows)}, {"csv": ["time_s", *names]})
 
 
-def export_log(path: str | Path, output: str | Path, fmt: str = "mcap", *,
+FORMAT_OF_SUFFIX = {".mcap": "mcap", ".csv": "plotjuggler"}
+"""The format an output file's extension names (``export_log`` with ``fmt=None``)."""
+
+
+def export_log(path: str | Path, output: str | Path, fmt: str | None = None, *,
                column_map: Any = None, replay_dir: str | Path | None = None) -> ExportStats:
     """Read any log ``telemetry decode`` reads (or a run-log CSV from ``twin simulate``)
-    and export it; ``fmt`` is ``"mcap"`` or ``"plotjuggler"``.
+    and export it; ``fmt`` is ``"mcap"`` or ``"plotjuggler"``, by default the one the
+    output's extension names (:data:`FORMAT_OF_SUFFIX`).
 
     Raises
     ------
     telemetry.sources.InputError
         The log cannot be read.
     ExportError
-        Unknown format, or the export cannot be written.
+        Unknown format, a format the output's extension contradicts (``x.mcap`` as
+        PlotJuggler CSV), or the export cannot be written.
     """
-    if fmt not in ("mcap", "plotjuggler"):
-        raise ExportError(f"format: expected mcap or plotjuggler, got {fmt!r}")
+    fmt = output_format(output, fmt)
     rows, metadata = _read_log(Path(path), column_map)
     if fmt == "plotjuggler":
         if replay_dir is not None:
@@ -339,6 +344,24 @@ def export_log(path: str | Path, output: str | Path, fmt: str = "mcap", *,
         return write_plotjuggler(rows, output)
     aligned = read_aligned(replay_dir) if replay_dir is not None else None
     return write_mcap(rows, output, metadata=metadata, aligned=aligned)
+
+
+def output_format(output: str | Path, fmt: str | None) -> str:
+    """The export format for ``output``: ``fmt`` checked against the file's extension,
+    or the extension's format when ``fmt`` is None."""
+    if fmt is not None and fmt not in ("mcap", "plotjuggler"):
+        raise ExportError(f"format: expected mcap or plotjuggler, got {fmt!r}")
+    suffix = Path(output).suffix.lower()
+    named = FORMAT_OF_SUFFIX.get(suffix)
+    if fmt is None:
+        if named is None:
+            raise ExportError(f"{output}: cannot tell the format from the extension "
+                              "(.mcap or .csv); give --format mcap or plotjuggler")
+        return named
+    if named is not None and named != fmt:
+        raise ExportError(f"{output}: a {suffix} file is not {fmt}; "
+                          f"name it .{'mcap' if fmt == 'mcap' else 'csv'} or drop --format")
+    return fmt
 
 
 def _read_log(path: Path, column_map: Any) -> tuple[np.ndarray, dict[str, dict[str, Any]]]:

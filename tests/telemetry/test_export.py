@@ -18,6 +18,7 @@ from telemetry.export import (
     ExportError,
     attitude_quaternion,
     export_log,
+    output_format,
     write_mcap,
     write_plotjuggler,
 )
@@ -145,6 +146,28 @@ def test_empty_log_and_unknown_format_are_refused(tmp_path):
         write_mcap(runlog.empty(0), tmp_path / "x.mcap")
     with pytest.raises(ExportError, match="format"):
         export_log(EXAMPLE, tmp_path / "x.mcap", "rosbag")
+
+
+def test_the_format_follows_the_extension_and_a_contradiction_is_refused(tmp_path):
+    assert output_format(tmp_path / "a.mcap", None) == "mcap"
+    assert output_format(tmp_path / "a.CSV", None) == "plotjuggler"
+    assert output_format(tmp_path / "a.json", "mcap") == "mcap"  # named: any extension
+    with pytest.raises(ExportError, match="cannot tell the format"):
+        output_format(tmp_path / "a.txt", None)
+    with pytest.raises(ExportError, match="not plotjuggler"):
+        output_format(tmp_path / "a.mcap", "plotjuggler")
+    with pytest.raises(ExportError, match="not mcap"):
+        output_format(tmp_path / "a.csv", "mcap")
+    stats = export_log(EXAMPLE, tmp_path / "pj.csv")
+    with (tmp_path / "pj.csv").open() as fh:
+        assert next(csv.reader(fh))[0] == "time_s"  # PlotJuggler's CSV, not MCAP bytes
+    assert stats.rows == 600
+    proc = subprocess.run([sys.executable, "-m", "telemetry", "export", str(EXAMPLE),
+                           "-o", str(tmp_path / "x.txt")], capture_output=True, text=True,
+                          cwd=ROOT)
+    assert proc.returncode == 2 and "--format" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "x.txt").exists()
 
 
 def test_cli_exports_the_shipped_journal(tmp_path):
