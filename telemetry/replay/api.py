@@ -62,13 +62,20 @@ def time_range(log: ReplayLog, start_s: float | None, end_s: float | None) -> Re
     Raises
     ------
     ReplayError
-        A bound that is not finite, an empty range, or no row inside it.
+        A bound that is not finite, a start before the first row, an empty range, or no
+        row inside it.
     """
     if start_s is None and end_s is None:
         return log
+    for name, bound in (("--start", start_s), ("--end", end_s)):
+        if bound is not None and not math.isfinite(bound):
+            raise ReplayError(f"{name} {bound}: not a finite time [s]")
+    if start_s is not None and start_s < 0:
+        raise ReplayError(f"--start {start_s}: before the log's first row (times are "
+                          "seconds after it, from 0)")
     lo = -math.inf if start_s is None else float(start_s)
     hi = math.inf if end_s is None else float(end_s)
-    if math.isnan(lo) or math.isnan(hi) or hi <= lo:
+    if hi <= lo:
         raise ReplayError(f"--start {start_s} --end {end_s}: not a time range")
     t = log.rows["t_us"].astype(np.int64)
     rel = (t - t[0]) * 1e-6 if len(t) else np.zeros(0)

@@ -124,6 +124,10 @@ def test_time_range_and_bad_range(fallen) -> None:
         replay(from_table(rows), "plant", p, start_s=50.0, end_s=60.0)
     with pytest.raises(ReplayError, match="not a time range"):
         replay(from_table(rows), "plant", p, start_s=3.0, end_s=1.0)
+    with pytest.raises(ReplayError, match="before the log's first row"):
+        replay(from_table(rows), "plant", p, start_s=-1.0)
+    with pytest.raises(ReplayError, match="--end nan: not a finite time"):
+        replay(from_table(rows), "plant", p, end_s=float("nan"))
 
 
 def test_timestamp_irregularities_counted() -> None:
