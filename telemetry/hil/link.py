@@ -58,12 +58,17 @@ class ExecLink:
     ----------
     command
         The command line, split like a shell would (``shlex``); ``{port}`` in any
-        argument is replaced by the pseudo-terminal's path.
+        argument is replaced by the pseudo-terminal's path (a command without it is
+        refused: the firmware could not find its port).
     log_path
         The program's stdout and stderr go here.
     """
 
     def __init__(self, command: str, log_path: str | Path) -> None:
+        if "{port}" not in command:
+            raise LinkError(f"--exec {command!r}: no {{port}} in it, so the firmware "
+                            "would not know the pseudo-terminal's path (e.g. "
+                            "\"./unicycle_fw {port}\")")
         self.master, self.slave = os.openpty()
         tty.setraw(self.slave)
         tty.setraw(self.master)

@@ -117,3 +117,13 @@ def test_program_that_cannot_start_is_bad_input(tmp_path: Path) -> None:
     assert out.returncode == 2
     assert out.stderr.startswith("hil: --exec: cannot start /nonexistent/firmware")
     assert "Traceback" not in out.stderr
+
+
+def test_program_without_its_port_is_bad_input(tmp_path: Path) -> None:
+    # without {port} the firmware cannot find the pseudo-terminal: refused before start
+    out = subprocess.run(
+        [sys.executable, "-m", "twin", "hil", "--exec", f"{sys.executable} {MISBEHAVING}",
+         "--out", str(tmp_path)], capture_output=True, text=True, check=False, cwd=ROOT)
+    assert out.returncode == 2
+    assert out.stderr.startswith("hil: --exec ") and "no {port} in it" in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
