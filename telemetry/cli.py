@@ -1,4 +1,5 @@
-"""The ``telemetry`` command: emulate, record, decode, info, export, ports, replay, fit, hil.
+"""The ``telemetry`` command: emulate, record, decode, info, columns, export, ports, replay,
+fit, hil.
 
 Each subcommand parses its arguments and calls one library function. Exit codes
 (:data:`EXIT_CODES`, the README's table): 0 success, 1 the input held no usable frame,
@@ -204,6 +205,30 @@ def cmd_info(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_columns(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from telemetry.mapdraft import draft_column_map
+    from telemetry.sources import InputError
+
+    out = Path(args.output) if args.output else None
+    if out is not None and out.exists() and not args.force:
+        raise CliError(f"{out}: exists (--force replaces it)")
+    try:
+        draft = draft_column_map(args.file)
+    except InputError as exc:
+        raise CliError(str(exc)) from None
+    text = draft.to_toml()
+    if out is None:
+        sys.stdout.write(text)
+        return EXIT_OK
+    out.write_text(text, encoding="utf-8")
+    print(f"columns: {len(draft.columns) - len(draft.ignored)} of {len(draft.columns)} "
+          f"columns mapped -> {out} (a draft: check every guess, the signs and "
+          "[sensors])", file=sys.stderr)
+    return EXIT_OK
+
+
 def cmd_export(args: argparse.Namespace) -> int:
     from telemetry.export import ExportError, export_log, output_format
     from telemetry.sources import InputError
@@ -289,6 +314,12 @@ def parser() -> argparse.ArgumentParser:
     inf.add_argument("--json", action="store_true")
     inf.add_argument("--columns", help="TOML column map for a printf-CSV log")
     inf.set_defaults(func=cmd_info)
+
+    co = sub.add_parser("columns", help="draft the column map a printf-CSV log needs")
+    co.add_argument("file")
+    co.add_argument("-o", "--output", help="write MAP.toml (default: stdout)")
+    co.add_argument("--force", action="store_true", help="replace an existing --output")
+    co.set_defaults(func=cmd_columns)
 
     ex = sub.add_parser("export", help="a log as MCAP (Foxglove) or PlotJuggler CSV")
     ex.add_argument("file")

@@ -98,19 +98,13 @@ def check(rows: np.ndarray, params: Params, rebuilt: Rebuilt) -> Consistency:
     """Every pair of signals the log has (module docstring)."""
     out = Consistency()
     have = rebuilt.logged
-    dt = params.timing.control_dt
     if len(rows) < MIN_ROWS:
         return out
-    gyro = gyro_body_rates(rows, params) if {"imu_gx", "imu_gy"} <= have else None
-    if gyro is not None:
-        span = max(1, round(SPAN_S / dt))
-        turned = np.concatenate([np.zeros((1, 2)),
-                                 np.cumsum(0.5 * (gyro[1:] + gyro[:-1]) * dt, axis=0)])
-        for j, (axis, angle) in enumerate((("x", "roll"), ("y", "pitch"))):
+    if {"imu_gx", "imu_gy"} <= have:
+        for axis, angle in (("x", "roll"), ("y", "pitch")):
             if f"est_{angle}" not in have:
                 continue
-            a = rows[f"est_{angle}"].astype(float)
-            k = scale_ratio(turned[span:, j] - turned[:-span, j], a[span:] - a[:-span])
+            k = gyro_angle_ratio(rows, params, angle)
             out.ratios[f"gyro_{axis}/{angle}"] = k
             if not _agrees(k):
                 out.warnings.append(_gyro_cause(axis, angle, k, params))
@@ -134,6 +128,19 @@ def check(rows: np.ndarray, params: Params, rebuilt: Rebuilt) -> Consistency:
                     f"the accelerometer's {angle} moves against est_{angle} (ratio "
                     f"{k:+.2f}): likely sign of imu_a{axis} (sign = -1 in the column map)")
     return out
+
+
+def gyro_angle_ratio(rows: np.ndarray, params: Params, angle: str) -> float:
+    """``k`` of ``est_{angle}`` (``"roll"`` or ``"pitch"``) against the gyro's body rate
+    (``imu_gx``/``imu_gy``, with ``imu_gz`` for the mounting), each as its change over
+    :data:`SPAN_S` (module docstring); NaN with too few rows."""
+    dt = params.timing.control_dt
+    span = max(1, round(SPAN_S / dt))
+    j = ("roll", "pitch").index(angle)
+    gyro = gyro_body_rates(rows, params)[:, j]
+    turned = np.concatenate([[0.0], np.cumsum(0.5 * (gyro[1:] + gyro[:-1]) * dt)])
+    a = rows[f"est_{angle}"].astype(float)
+    return scale_ratio(turned[span:] - turned[:-span], a[span:] - a[:-span])
 
 
 def _encoder_ratio(rows: np.ndarray, params: Params) -> float:
