@@ -223,7 +223,8 @@ def cmd_columns(args: argparse.Namespace) -> int:
         sys.stdout.write(text)
         return EXIT_OK
     out.write_text(text, encoding="utf-8")
-    print(f"columns: {len(draft.columns) - len(draft.ignored)} of {len(draft.columns)} "
+    placed = sum(c.target is not None for c in draft.columns)
+    print(f"columns: {placed} of {len(draft.columns)} "
           f"columns mapped -> {out} (a draft: check every guess, the signs and "
           "[sensors])", file=sys.stderr)
     return EXIT_OK

@@ -166,10 +166,15 @@ class ColumnMapDraft:
     banner_lines: int = 0
     sensors: tuple[tuple[str, int, str], ...] = ()
     calibration: tuple[int, str, tuple[str, ...]] | None = None
+    trailing_delimiter: bool = False
+    """The header line ends with the delimiter: the empty column after it is ignored."""
 
     @property
     def ignored(self) -> list[str]:
-        return [c.name for c in self.columns if c.target is None]
+        """``[csv] ignore``: the columns not placed (and ``""`` after a trailing
+        delimiter)."""
+        return [c.name for c in self.columns if c.target is None] + (
+            [""] if self.trailing_delimiter else [])
 
     def to_toml(self) -> str:
         """The draft as a column map file (valid as written; module docstring)."""
@@ -235,8 +240,9 @@ class _Column:
 
 
 def _read(path: Path) -> tuple[int, str, list[str], list[tuple[int, str]],
-                               dict[str, _Column]]:
-    """(header line number, delimiter, names, banner (line number, text), columns)."""
+                               dict[str, _Column], bool]:
+    """(header line number, delimiter, names, banner (line number, text), columns,
+    whether the header line ends with the delimiter)."""
     lines = _lines(_chunks(path))
     banner: list[tuple[int, str]] = []
     candidate: tuple[int, str, str, list[str]] | None = None  # number, text, delimiter, names
@@ -261,7 +267,7 @@ def _read(path: Path) -> tuple[int, str, list[str], list[tuple[int, str]],
     else:
         raise InputError(f"{path}: no header line (a line of column names followed by "
                          "lines of numbers): a draft needs the printed column names")
-    header_line, _, delimiter, names = candidate
+    header_line, header, delimiter, names = candidate
     rows: list[list[float]] = []
     integer = [True] * len(names)
     decimals: list[set[int]] = [set() for _ in names]
@@ -289,7 +295,7 @@ def _read(path: Path) -> tuple[int, str, list[str], list[tuple[int, str]],
         seen = decimals[j]
         columns.setdefault(name, _Column(table[:, j], integer[j],
                                          next(iter(seen)) if len(seen) == 1 else None))
-    return header_line, delimiter, names, banner, columns
+    return header_line, delimiter, names, banner, columns, header.endswith(delimiter)
 
 
 # --- guessing ------------------------------------------------------------------------
@@ -556,7 +562,7 @@ def draft_column_map(path: str | Path) -> ColumnMapDraft:
                              "frames without a column map)")
         if kind == "csv":
             raise InputError(f"{path}: a run-log CSV, read as it is: it needs no column map")
-        header_line, delimiter, names, banner, columns = _read(path)
+        header_line, delimiter, names, banner, columns, trailing = _read(path)
     except JournalError as exc:
         raise InputError(str(exc)) from None
     except OSError as exc:
@@ -593,7 +599,7 @@ def draft_column_map(path: str | Path) -> ColumnMapDraft:
         rows=len(next(iter(columns.values())).values),
         banner=tuple(banner[:BANNER_SHOWN]), banner_lines=len(banner),
         sensors=_sensors(set(taken), [b for _, b in banner], ctx),
-        calibration=_calibration(banner))
+        calibration=_calibration(banner), trailing_delimiter=trailing)
 
 
 def _hint(why: str | None) -> str | None:
