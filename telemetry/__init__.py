@@ -11,8 +11,10 @@ The names a user starts from (``docs/python-api.md``)::
 ``open_log(path, columns=None)`` opens any log ``telemetry decode`` reads;
 ``replay(log, mode, params, ...)`` returns a :class:`~telemetry.api.Replay` (``.passed``,
 ``.metrics``, ``.write_report(dir)``); ``fit(log, free, params, ...)`` returns a
-:class:`~telemetry.fit.FitResult`. ``telemetry.replay`` and ``telemetry.fit`` are also
-the modules of those names (``telemetry/frontdoor.py``). Everything loads on first use.
+:class:`~telemetry.fit.FitResult`; ``draft_column_map(path)`` drafts a printf-CSV log's
+column map (:class:`~telemetry.mapdraft.ColumnMapDraft`, ``.to_toml()``).
+``telemetry.replay`` and ``telemetry.fit`` are also the modules of those names
+(``telemetry/frontdoor.py``). Everything loads on first use.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from typing import Any
 _EXPORTS = {
     "open_log": "telemetry.api",
     "Replay": "telemetry.api",
+    "draft_column_map": "telemetry.mapdraft",
     "InputError": "telemetry.sources",
     "ReplayError": "telemetry.replay.api",
     "FitError": "telemetry.fit",

@@ -372,11 +372,13 @@ def _context(columns: dict[str, _Column], targets: dict[str, str]) -> _Context:
 
 
 def _median_step(v: np.ndarray) -> float | None:
-    """The median step of a column that never goes back and grows, else None."""
+    """The median step of a column that never goes back, if it is positive and finite,
+    else None."""
     steps = np.diff(v)
-    if len(steps) == 0 or (steps < 0).any() or not (steps > 0).any():
+    if len(steps) == 0 or not np.isfinite(steps).all() or (steps < 0).any():
         return None
-    return float(np.median(steps))
+    step = float(np.median(steps))
+    return step if step > 0 else None
 
 
 def _time_unit(step: float, ctx: _Context) -> str:
@@ -432,7 +434,7 @@ def _guess_angle(name: str, col: _Column, target: str, unit: str | None,
         rows[target] = col.values
         k = abs(gyro_angle_ratio(rows, Params(), target.removeprefix("est_")))
         for u, expected in (("rad", 1.0), ("deg", 180.0 / math.pi)):
-            if math.isfinite(k) and abs(math.log(k / expected)) < math.log(GYRO_WINDOW):
+            if 0 < k < math.inf and abs(math.log(k / expected)) < math.log(GYRO_WINDOW):
                 return ColumnGuess(name, target, u, resolution=res, reason=(
                     f"|max| = {m:g}; it turns {k:.3g} printed units per rad of the "
                     f"integrated gyro (at imu.gyro_range_dps = {ctx.gyro_range_dps}): {u}"
@@ -549,8 +551,8 @@ def draft_column_map(path: str | Path) -> ColumnMapDraft:
     Raises
     ------
     InputError
-        Missing or unreadable file, binary data, a run-log CSV (it needs no map), or no
-        header line.
+        Missing or unreadable file, binary data, a run-log CSV (it needs no map), no
+        header line, or no column the draft can place (a map needs one).
     """
     path = Path(path)
     if not path.is_file():
@@ -594,6 +596,11 @@ def draft_column_map(path: str | Path) -> ColumnMapDraft:
         if guess.target is not None:
             taken[guess.target] = name
         guesses.append(guess)
+    if not taken:
+        shown = ", ".join(names[:8]) + (", ..." if len(names) > 8 else "")
+        raise InputError(f"{path}: no column the draft can place (header line {header_line}: "
+                         f"{shown}); write the map by hand (docs/telemetry-format.md, "
+                         "section 9)")
     return ColumnMapDraft(
         str(path), header_line, delimiter, tuple(guesses),
         rows=len(next(iter(columns.values())).values),
@@ -705,7 +712,8 @@ def _render(d: ColumnMapDraft) -> str:
         "#    (imu.gyro_range_dps, imu.accel_range_g), a rotated IMU (imu.mount_roll_deg,",
         "#    mount_pitch_deg, mount_yaw_deg); any imu.*, encoders.* or estimator.* field of",
         "#    twin/sensor_params.py may be set there;",
-        "#  - columns it could not place: commented out below and in [csv] ignore.",
+        "#  - columns it could not place: commented out below and in [csv] ignore (to map",
+        "#    one, uncomment its line, fill in `to` and `unit`, and take it out of ignore).",
         f"# Header: line {d.header_line}; {len(placed)} of {len(d.columns)} columns mapped, "
         f"guessed from {d.rows} data rows.",
     ]
@@ -718,8 +726,10 @@ def _render(d: ColumnMapDraft) -> str:
             lines.append(f"#   ... and {d.banner_lines - len(d.banner)} more")
     lines += ["", "[csv]", f"delimiter = {_string(d.delimiter)}"]
     if d.ignored:
+        empty = f"; '': the empty field after the last {d.delimiter!r}" \
+            if d.trailing_delimiter else ""
         lines.append("ignore = [" + ", ".join(_string(n) for n in d.ignored)
-                     + "]   # not placed: see [columns]")
+                     + f"]   # not placed: see [columns]{_comment(empty)}")
     lines += ["", "[columns]"]
     width = max(len(_key(c.name)) for c in d.columns)
     for c in d.columns:

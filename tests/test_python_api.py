@@ -89,7 +89,7 @@ def test_import_twin_and_telemetry_stay_light():
     # Lazy names (PEP 562): neither the physics engine, python-control nor matplotlib
     # loads on import; the heavy parts come with the first run, design or plot.
     code = ("import sys, twin, telemetry; "
-            "twin.Params; twin.Scenario; telemetry.open_log; "
+            "twin.Params; twin.Scenario; telemetry.open_log; telemetry.draft_column_map; "
             "print(sorted(m for m in ('pybullet', 'control', 'matplotlib', 'scipy') "
             "if m in sys.modules))")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

@@ -16,8 +16,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
-from telemetry.cli import EXIT_INPUT, EXIT_OK, EXIT_THRESHOLD, main
+from telemetry.cli import EXIT_INPUT, EXIT_NO_FRAMES, EXIT_OK, EXIT_THRESHOLD, main
 from telemetry.csvlog import load_column_map, parse_column_map
 from telemetry.mapdraft import draft_column_map
 from telemetry.sources import decode_file
@@ -131,6 +133,19 @@ def test_suggested_calibration_banner_reads_the_printed_calibration(nominal_draf
     assert stats.calibration == {"cal_gyro_x": 100.0, "cal_gyro_y": -103.4,
                                  "cal_roll": 0.003, "cal_pitch": -0.097}
     assert stats.calibration_line == 2
+
+
+def test_a_recorded_journal_of_the_lines_gives_the_same_draft(tmp_path):
+    from telemetry.journal import JournalWriter
+
+    journal = tmp_path / "fw.tlmj"
+    data = NOMINAL.read_bytes()
+    writer = JournalWriter(journal)
+    for k in range(0, len(data), 37):  # serial reads split lines anywhere
+        writer.data(data[k:k + 37], host_ns=k)
+    writer.close()
+    drafts = [draft_column_map(p).to_toml().split("\n", 1)[1] for p in (NOMINAL, journal)]
+    assert drafts[0] == drafts[1]  # all but the first line, which names the file
 
 
 # --- a log in other units ------------------------------------------------------------
@@ -252,6 +267,8 @@ def _run_log(path: Path) -> None:
     (_numbers_only, "no header line"),
     (lambda p: p.write_text("", encoding="utf-8"), "no header line"),
     (_run_log, "a run-log CSV"),
+    (lambda p: p.write_text("foo,bar\n1,2\n", encoding="utf-8"),
+     "no column the draft can place (header line 1: foo, bar)"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, make, message):
     path = tmp_path / "log.csv"
@@ -261,3 +278,51 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, make, message):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and message in err and err.startswith("telemetry columns:")
     assert not (tmp_path / "out.toml").exists()
+
+
+# --- fuzzed logs: the draft is always a map the tools read ----------------------------
+
+NAMES = ["ms", "t", "us", "time_ms", "roll", "roll_deg", "pitch_rad", "phi", "gx", "gy",
+         "gz", "ax", "ay", "az", "enc_r", "enc_w", "enc", "pwm_r", "pwm_w", "duty", "vbat",
+         "vbat_mv", "seq", "rpm_w", "roll_rate", "x", "loop_us", "true", "1e", "a b",
+         "it's", 'q"uote', "ünï", "back\\slash", "roll[deg]", "gx (dps)", "ax_g"]
+FIELDS = ["0", "-0", "1", "-1", "10", "255", "1023", "65536", "12017", "12.017", "0.001",
+          "-3.14159", "1e3", "1e400", "-1e400", "nan", "inf", "x", "", "1000000000000000000000"]
+
+
+@st.composite
+def fuzzed_logs(draw) -> str:
+    banner = draw(st.lists(st.sampled_from(["boot", "calib 1 2 3 4 deg", "enc 1000 cpr",
+                                            "a,b", "#c", "", "1;2"]), max_size=3))
+    delimiter = draw(st.sampled_from([",", ";", "\t"]))
+    names = draw(st.lists(st.sampled_from(NAMES), min_size=1, max_size=6))
+    numeric = st.sampled_from([f for f in FIELDS if f not in ("x", "", "nan", "inf")])
+    rows = draw(st.lists(st.one_of(
+        st.lists(numeric, min_size=len(names), max_size=len(names)),
+        st.lists(st.sampled_from(FIELDS), min_size=1, max_size=len(names) + 1)),
+        max_size=60))
+    trailing = delimiter if draw(st.booleans()) else ""
+    lines = [*banner, delimiter.join(names) + trailing]
+    lines += [delimiter.join(r) + trailing for r in rows]
+    return "\n".join(lines) + ("\n" if draw(st.booleans()) else "")
+
+
+@settings(derandomize=True, deadline=None, database=None, max_examples=150,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(fuzzed_logs())
+def test_fuzzed_logs_give_a_valid_draft_or_one_line(tmp_path_factory, capsys, text):
+    d = tmp_path_factory.mktemp("fuzz")
+    log, draft = d / "log.csv", d / "draft.toml"
+    log.write_text(text, encoding="utf-8")
+    code = main(["columns", str(log), "-o", str(draft)])
+    err = capsys.readouterr().err
+    assert code in (EXIT_OK, EXIT_INPUT) and err.count("\n") == 1, err
+    if code == EXIT_INPUT:
+        # the only refusals a text file can earn
+        assert "no header line" in err or "no column the draft can place" in err
+        return
+    # valid as written: the map loads, and info reads the log with it (1: no row)
+    load_column_map(draft)
+    code = main(["info", str(log), "--columns", str(draft)])
+    assert code in (EXIT_OK, EXIT_NO_FRAMES), capsys.readouterr().err
+    capsys.readouterr()
