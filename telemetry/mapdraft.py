@@ -12,7 +12,8 @@ names the signs and scales the log's own signals disagree on (its consistency li
 **Header line**: the first line of at least two fields, none of them a number, whose
 next data line has as many fields, all numbers, split at one of :data:`DELIMITERS`.
 Lines before it (the firmware's boot banner) are kept as comments; the first one
-holding numbers is offered as a commented ``[calibration] banner`` pattern.
+holding numbers (one with a calibration word first: :data:`_CAL_WORDS`) is offered as a
+commented ``[calibration] banner`` pattern.
 
 **From the name** (:data:`NAME_RULES`, matched on the lower-cased name without
 separators, after a unit suffix of :data:`NAME_UNITS` such as ``_deg``, ``_mv`` or
@@ -396,10 +397,10 @@ def _guess_time(name: str, col: _Column, unit: str | None, ctx: _Context,
     period = f"the {ctx.control_dt * 1e3:g} ms control period"
     if step is None:
         if unit in _US:
-            return ColumnGuess(name, "t_us", unit, reason=f"{why_name}; it does not "
-                               "only grow: check the column")
-        return ColumnGuess(name, None, reason=f"{why_name}, but it does not only grow "
-                           "and the name gives no unit",
+            return ColumnGuess(name, "t_us", unit, reason=f"{why_name}; it goes back or "
+                               "stands still: check the column")
+        return ColumnGuess(name, None, reason=f"{why_name}, but it goes back or stands "
+                           "still, and the name gives no unit",
                            hint='{ to = "t_us", unit = "ms" }')
     best = _time_unit(step, ctx)
     if unit in _US:
@@ -514,6 +515,9 @@ def _guess_other(name: str, col: _Column, target: str, unit: str | None) -> Colu
         extra = ("; counts per turn: [sensors] encoders."
                  f"{'rw' if target == 'enc_rw' else 'wheel'}_counts_per_rev"
                  if target.startswith("enc_") else "")
+        if target == "est_wheel_speed":
+            extra = ("; the run log's wheel speed is relative to the ground, not the body "
+                     "(section 9.1): check")
         return ColumnGuess(name, target, unit, resolution=None if col.integer
                            else _resolution(col), reason="guessed from the name" + extra)
     return ColumnGuess(name, None, reason=f"{target} in which unit? "
