@@ -79,6 +79,8 @@ MAX_ROWS = 100_000
 """Data rows the guesses look at (1000 s at 100 Hz) [rows]."""
 BANNER_SHOWN = 20
 """Banner lines copied into the draft as comments (the rest are counted)."""
+BANNER_KEPT = 200
+"""Banner lines searched for sensor facts and a calibration line (the rest are counted)."""
 COMMENT = "#"
 """Lines starting with it are comments, as csvlog's default ``[csv] comment``."""
 GYRO_WINDOW = 4.0
@@ -196,12 +198,17 @@ def _chunks(path: Path) -> Iterator[bytes]:
 
 
 def _lines(chunks: Iterable[bytes]) -> Iterator[str]:
-    partial = b""
+    """The stripped text lines of a byte stream; a line longer than
+    :data:`telemetry.textlog.MAX_LINE` bytes comes out blank (held in memory up to that)."""
+    partial, overlong = b"", False
     for chunk in chunks:
         *complete, partial = (partial + chunk).split(b"\n")
         for raw in complete:
-            yield raw.decode("utf-8", errors="replace").strip()
-    if partial.strip():
+            yield "" if overlong else raw.decode("utf-8", errors="replace").strip()
+            overlong = False
+        if len(partial) > textlog.MAX_LINE:
+            partial, overlong = b"", True
+    if partial.strip() and not overlong:
         yield partial.decode("utf-8", errors="replace").strip()
 
 
@@ -240,12 +247,25 @@ class _Column:
         return float(np.max(np.abs(self.values))) if len(self.values) else math.nan
 
 
-def _read(path: Path) -> tuple[int, str, list[str], list[tuple[int, str]],
-                               dict[str, _Column], bool]:
-    """(header line number, delimiter, names, banner (line number, text), columns,
-    whether the header line ends with the delimiter)."""
+@dataclass
+class _Banner:
+    """The lines before the header: the first :data:`BANNER_KEPT` as (line number,
+    text), and how many there were."""
+
+    kept: list[tuple[int, str]]
+    count: int = 0
+
+    def append(self, line: tuple[int, str]) -> None:
+        self.count += 1
+        if len(self.kept) < BANNER_KEPT:
+            self.kept.append(line)
+
+
+def _read(path: Path) -> tuple[int, str, list[str], _Banner, dict[str, _Column], bool]:
+    """(header line number, delimiter, names, banner, columns, whether the header line
+    ends with the delimiter)."""
     lines = _lines(_chunks(path))
-    banner: list[tuple[int, str]] = []
+    banner = _Banner([])
     candidate: tuple[int, str, str, list[str]] | None = None  # number, text, delimiter, names
     number = 0
     for line in lines:
@@ -608,9 +628,9 @@ def draft_column_map(path: str | Path) -> ColumnMapDraft:
     return ColumnMapDraft(
         str(path), header_line, delimiter, tuple(guesses),
         rows=len(next(iter(columns.values())).values),
-        banner=tuple(banner[:BANNER_SHOWN]), banner_lines=len(banner),
-        sensors=_sensors(set(taken), [b for _, b in banner], ctx),
-        calibration=_calibration(banner), trailing_delimiter=trailing)
+        banner=tuple(banner.kept[:BANNER_SHOWN]), banner_lines=banner.count,
+        sensors=_sensors(set(taken), [b for _, b in banner.kept], ctx),
+        calibration=_calibration(banner.kept), trailing_delimiter=trailing)
 
 
 def _hint(why: str | None) -> str | None:

@@ -232,6 +232,21 @@ def test_odd_layouts_still_give_a_valid_draft(tmp_path, capsys):
     assert json.loads(capsys.readouterr().out)["frames"] == 200
 
 
+def test_a_long_banner_and_an_overlong_line_are_bounded(tmp_path):
+    from telemetry.mapdraft import BANNER_SHOWN
+    from telemetry.textlog import MAX_LINE
+
+    lines = [f"boot message {i}" for i in range(500)] + ["x" * (3 * MAX_LINE), "ms,vbat_mv"]
+    lines += [f"{10 * i},12000" for i in range(10)]
+    log = tmp_path / "long.csv"
+    log.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    d = draft_column_map(log)
+    # the over-long line is read as a blank line (skipped, as csvlog skips blank lines)
+    assert d.header_line == 502 and d.banner_lines == 500 and d.rows == 10
+    assert len(d.banner) == BANNER_SHOWN and d.banner[0] == (1, "boot message 0")
+    assert "... and 480 more" in d.to_toml()
+
+
 # --- the command ---------------------------------------------------------------------
 
 def test_stdout_by_default_and_no_overwrite_without_force(tmp_path, capsys):
