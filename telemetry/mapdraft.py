@@ -66,12 +66,16 @@ import re
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from telemetry import textlog
 from telemetry.journal import MAGIC, JournalError, is_journal
 from telemetry.sources import SNIFF, InputError
+
+if TYPE_CHECKING:
+    from twin.params import Params
 
 DELIMITERS: tuple[str, ...] = (",", ";", "\t")
 """Field delimiters tried, in this order, on each line before the header."""
@@ -360,8 +364,9 @@ def _by_name(name: str) -> tuple[str | None, str | None, str | None]:
 
 @dataclass(frozen=True)
 class _Context:
-    """What guesses need beyond the column itself."""
+    """What guesses need beyond the column itself (from the twin's default parameters)."""
 
+    params: Params
     control_dt: float
     """[s]"""
     supply_v: float
@@ -387,7 +392,7 @@ def _context(columns: dict[str, _Column], targets: dict[str, str]) -> _Context:
         rows["imu_gz"] = 0  # no z rate: the default mounting needs none for x and y
         for t, n in gyro.items():
             rows[t] = columns[n].values
-    return _Context(p.timing.control_dt, p.motor_rw.supply_voltage,
+    return _Context(p, p.timing.control_dt, p.motor_rw.supply_voltage,
                     GYRO_RANGES_DPS[p.imu.gyro_range_dps], ACCEL_RANGES_G[p.imu.accel_range_g],
                     p.imu.gyro_range_dps, p.imu.accel_range_g, rows)
 
@@ -449,11 +454,10 @@ def _guess_angle(name: str, col: _Column, target: str, unit: str | None,
                                   "deg" + _res_note(col))
     if ctx.gyro is not None:
         from telemetry.replay.consistency import gyro_angle_ratio
-        from twin.params import Params
 
         rows = ctx.gyro.copy()
         rows[target] = col.values
-        k = abs(gyro_angle_ratio(rows, Params(), target.removeprefix("est_")))
+        k = abs(gyro_angle_ratio(rows, ctx.params, target.removeprefix("est_")))
         for u, expected in (("rad", 1.0), ("deg", 180.0 / math.pi)):
             if 0 < k < math.inf and abs(math.log(k / expected)) < math.log(GYRO_WINDOW):
                 return ColumnGuess(name, target, u, resolution=res, reason=(
@@ -525,9 +529,11 @@ def _guess_battery(name: str, col: _Column, unit: str | None, ctx: _Context) -> 
 
 def _guess_other(name: str, col: _Column, target: str, unit: str | None) -> ColumnGuess:
     """Rates, speeds, seq, encoders: the unit from the name (or the table) only."""
-    from telemetry.csvlog import _COLUMN, UNITS
+    from telemetry.csvlog import UNITS
+    from twin import runlog
 
-    accepted = UNITS.get(_COLUMN[target].unit, {})
+    run_unit = next(c.unit for c in runlog.COLUMNS if c.name == target)
+    accepted = UNITS.get(run_unit, {})
     if target.startswith("enc_") and not col.integer:
         return ColumnGuess(name, None, reason="not integer counts: an encoder in which "
                            "unit?", hint=f'{{ to = "{target}", unit = "count" }}')
@@ -647,14 +653,13 @@ def _sensors(targets: set[str], banner: list[str], ctx: _Context) -> tuple[
         tuple[str, int, str], ...]:
     """The ``[sensors]`` keys the mapped columns depend on, with a banner's value if
     it prints one (``1000 cpr``, ``250dps``, ``2g``), else the twin's default."""
-    from twin.params import Params
     from twin.sensor_params import ACCEL_RANGES_G, GYRO_RANGES_DPS
 
     text = " ".join(banner)
     enc = re.search(r"(\d+)\s*(cpr|counts?\s*/\s*rev|counts? per rev)", text, re.I)
     dps = re.search(r"(\d+)\s*(dps|deg/s)", text, re.I)
     gee = re.search(r"(\d+)\s*g\b", text)
-    p = Params()
+    p = ctx.params
     out: list[tuple[str, int, str]] = []
 
     def offer(key: str, default: int, found: re.Match[str] | None, allowed: Iterable[int],
