@@ -1,5 +1,4 @@
-"""The ``telemetry`` command: emulate, record, decode, info, columns, export, ports, replay,
-fit, hil.
+"""The telemetry command: emulate, record, decode, info, columns, export, ports, replay, fit, hil.
 
 Each subcommand parses its arguments and calls one library function. Exit codes
 (:data:`EXIT_CODES`, the README's table): 0 success, 1 the input held no usable frame,

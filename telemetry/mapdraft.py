@@ -581,13 +581,15 @@ def draft_column_map(path: str | Path) -> ColumnMapDraft:
     Raises
     ------
     InputError
-        Missing or unreadable file, binary data, a run-log CSV (it needs no map), no
+        Missing, empty or unreadable file, binary data, a run-log CSV (no map needed), no
         header line, or no column the draft can place (a map needs one).
     """
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such file")
     try:
+        if path.stat().st_size == 0:
+            raise InputError(f"{path}: empty file: nothing was recorded into it")
         kind = textlog.content_kind(_chunks(path), None)
         if kind == "raw":
             raise InputError(f"{path}: binary data, not a text log (telemetry info reads "
