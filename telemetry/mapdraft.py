@@ -72,7 +72,7 @@ import numpy as np
 
 from telemetry import textlog
 from telemetry.journal import MAGIC, JournalError, is_journal
-from telemetry.sources import SNIFF, InputError
+from telemetry.sources import SNIFF, InputError, existing_log
 
 if TYPE_CHECKING:
     from twin.params import Params
@@ -584,12 +584,8 @@ def draft_column_map(path: str | Path) -> ColumnMapDraft:
         Missing, empty or unreadable file, binary data, a run-log CSV (no map needed), no
         header line, or no column the draft can place (a map needs one).
     """
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: no such file")
+    path = existing_log(path)
     try:
-        if path.stat().st_size == 0:
-            raise InputError(f"{path}: empty file: nothing was recorded into it")
         kind = textlog.content_kind(_chunks(path), None)
         if kind == "raw":
             raise InputError(f"{path}: binary data, not a text log (telemetry info reads "

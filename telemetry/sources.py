@@ -95,6 +95,26 @@ def sniff(path: Path, column_map: ColumnMap | None = None) -> str:
     return "raw" if kind == "raw" else "csv"
 
 
+def existing_log(path: str | Path) -> Path:
+    """``path`` as a Path, if it names a file with something in it.
+
+    Raises
+    ------
+    InputError
+        No such file, or an empty one.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such file")
+    try:
+        empty = path.stat().st_size == 0
+    except OSError as exc:
+        raise InputError(f"{path}: {exc.strerror or exc}") from None
+    if empty:
+        raise InputError(f"{path}: empty file: nothing was recorded into it")
+    return path
+
+
 def decode_file(
     path: str | Path,
     *,
@@ -120,12 +140,8 @@ def decode_file(
         Missing, empty or unreadable file, not a journal although it has a journal's magic, or a
         text log (file or journal) without a usable column map.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: no such file")
+    path = existing_log(path)
     try:
-        if path.stat().st_size == 0:
-            raise InputError(f"{path}: empty file: nothing was recorded into it")
         kind = sniff(path, column_map)
         if kind == "csv":
             return _decode_csv(path, column_map, on_rows, keep_rows)
