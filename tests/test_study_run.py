@@ -201,3 +201,16 @@ def test_study_sweeps_rw_inertia_by_15_percent(tmp_path):
     result = run_study(load_spec(path), tmp_path / "out", plots=False)
     assert result.runs == 3 and result.failed == 0
     assert read_table(result.summary)["success_rate"] == [1.0] * 3
+
+
+def test_a_metric_no_run_has_is_a_panel_that_says_so(spec, reference):
+    # the paper's scenario balances at every point, so no run has a time to fall
+    from twin.study.plots import sweep_figure
+
+    result, table = reference
+    assert all(math.isnan(v) for v in table["time_to_fall_s"])
+    fig = sweep_figure(spec, table, read_table(result.summary), "motor_rw.lpf_cutoff",
+                       metrics=("rms_roll_deg", "time_to_fall_s"))
+    _rate, rms, fall = fig.axes[:3]
+    assert rms.axison and rms.lines and not fall.axison
+    assert "no run has a value" in fall.texts[0].get_text()

@@ -50,7 +50,18 @@ def _positions(values: Sequence[Any]) -> tuple[np.ndarray, list[str] | None]:
 
 def plot_sweep(spec: Spec, table: Table, summary: Table, x: str, path: Path, *,
                metrics: Sequence[str] = DEFAULT_METRICS, group: str | None = None) -> Path:
-    """Success rate and ``metrics`` against ``x`` (one line per value of ``group``)."""
+    """Success rate and ``metrics`` against ``x`` (one line per value of ``group``),
+    written to ``path``."""
+    fig = sweep_figure(spec, table, summary, x, metrics=metrics, group=group)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    _pyplot().close(fig)
+    return path
+
+
+def sweep_figure(spec: Spec, table: Table, summary: Table, x: str, *,
+                 metrics: Sequence[str] = DEFAULT_METRICS, group: str | None = None) -> Any:
+    """The figure of :func:`plot_sweep` (a matplotlib Figure), not yet written."""
     plt = _pyplot()
     panels = ["success_rate", *metrics]
     ncols = 2 if len(panels) > 2 else len(panels)
@@ -90,6 +101,9 @@ def plot_sweep(spec: Spec, table: Table, summary: Table, x: str, path: Path, *,
         ax.grid(True, alpha=0.3)
         if ticks is not None:
             ax.set_xticks(range(len(ticks)), ticks, rotation=45, ha="right", fontsize=7)
+    for ax, panel in zip(axes.flat, panels, strict=False):
+        if panel != "success_rate" and not _has_value(table, panel):
+            _say_no_value(ax, panel)
     for ax in axes.flat[len(panels):]:
         ax.set_visible(False)
     if group:
@@ -97,10 +111,19 @@ def plot_sweep(spec: Spec, table: Table, summary: Table, x: str, path: Path, *,
     fig.suptitle(f"{spec.name}: {len(spec.points)} points x {len(spec.seeds)} seeds, "
                  f"{spec.settings['seconds']:g} s runs", fontsize=10)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return fig
+
+
+def _has_value(table: Table, metric: str) -> bool:
+    return bool(np.isfinite(np.asarray(table[metric], float)).any())
+
+
+def _say_no_value(ax: Any, metric: str) -> None:
+    """An empty panel says why it is empty (a time to fall where no run fell)."""
+    ax.cla()
+    ax.set_axis_off()
+    ax.text(0.5, 0.5, f"{_label(metric)}:\nno run has a value\n({METRICS.get(metric, '')})",
+            ha="center", va="center", wrap=True, fontsize=8, transform=ax.transAxes)
 
 
 def plot_heatmap(spec: Spec, summary: Table, x: str, y: str, path: Path,
