@@ -37,7 +37,8 @@ EXIT_CODES: dict[int, str] = {
     EXIT_FIRMWARE: "hil: the firmware in the loop failed",
     EXIT_INTERNAL: "an unexpected error (a bug): one line; rerun with --debug for the "
                    "traceback",
-    EXIT_INTERRUPTED: "interrupted (Ctrl-C) before anything was recorded",
+    EXIT_INTERRUPTED: ("interrupted (Ctrl-C); for record, only before the journal is open "
+                       "(once it is, Ctrl-C is how a recording ends: journal closed, exit 0)"),
 }
 """Every exit code of ``telemetry`` and its meaning (kept equal to the README's table by a
 test)."""
