@@ -33,8 +33,9 @@ from telemetry.journal import (
 from telemetry.sources import decode_file
 
 ROOT = Path(__file__).resolve().parents[2]
-EXAMPLE = ROOT / "examples" / "logs" / "perturbed-rw-inertia.journal"
-"""A version-1 journal (magic TLMJRNL1), shipped before the format had record markers."""
+OLD_FORMAT = ROOT / "tests" / "data" / "telemetry" / "journal_v1.journal"
+"""A version-1 journal (magic TLMJRNL1) written by the recorder before the format had record
+markers: an emulator log of 600 samples (an earlier build of the shipped example)."""
 
 
 def read_all(path: Path | bytes) -> tuple[list[bytes], JournalSummary]:
@@ -230,13 +231,13 @@ def test_flipped_payload_bit_costs_one_record(tmp_path: Path) -> None:
 
 
 def test_old_format_still_reads(tmp_path: Path) -> None:
-    # the shipped example was written in version 1: it reads whole, with nothing skipped
-    got, s = read_all(EXAMPLE)
+    # a journal written in version 1 reads whole, with nothing skipped
+    got, s = read_all(OLD_FORMAT)
     assert s.version == 1 and s.skipped.count == 0 and s.truncated_bytes == 0
-    assert sum(len(p) + RECORD_V1.size for p in got) + FILE_HEADER.size == EXAMPLE.stat().st_size
-    assert decode_file(EXAMPLE).frames > 500
+    assert sum(len(p) + RECORD_V1.size for p in got) + FILE_HEADER.size == OLD_FORMAT.stat().st_size
+    assert decode_file(OLD_FORMAT).frames > 500
     # appending to it keeps version 1; a torn version-1 record is resynchronised too
-    raw = EXAMPLE.read_bytes()
+    raw = OLD_FORMAT.read_bytes()
     path = tmp_path / "v1.tlmj"
     path.write_bytes(raw[:-30])  # the last record (a sample frame) torn
     session(path, [b"after", b"power loss"], 2000)
