@@ -37,7 +37,7 @@ The smoothed reference (:mod:`telemetry.replay.reference`) is built on the twin'
 model, so it may lean towards the parameters it was smoothed with; ``resmooth=True``
 smooths the log again with the first fit's parameters and fits once more from there. It
 is off by default: on the shipped journal (``examples/logs/perturbed-rw-inertia.journal``)
-it moved J_r from +3.4 % to -13 % of the truth with an interval that misses it.
+it moved J_r from +3.5 % to -13 % of the truth with an interval that misses it.
 
 Uncertainty (:mod:`telemetry.fit_stats`): the variance of each estimate is the larger of
 the time-correlated sandwich over windows (Bartlett weight over :data:`HAC_BANDWIDTH_S`)
@@ -133,7 +133,7 @@ BALANCE_RESIDUAL_RATIO = 1.3
 quantization alone leaves draws a warning: the balance's model (a rigid gearbox, Table
 I's motor constants) does not describe the log, and its interval, which counts the
 sensors' noise only, is too narrow. Measured: 1.00 on
-``examples/logs/firmware-changed.csv`` (the model holds), 1.81 on
+``examples/logs/firmware-changed.csv`` (the model holds), 1.87 on
 ``examples/logs/perturbed-rw-inertia.journal`` (a 0.5° backlash the parameters do not
 have: J_r 8 % high)."""
 STRONG_CORRELATION = 0.95

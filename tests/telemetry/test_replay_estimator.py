@@ -91,7 +91,8 @@ def test_true_state_log_has_no_estimate():
 
 def test_cli_json_contract_on_example_log(tmp_path, capsys):
     # the thresholds for a robot equal to the twin (shipped with the example); the
-    # calibrated field-log defaults do not catch this robot (docs/replay.md)
+    # calibrated field-log defaults fail this robot on its momentum balance alone, these
+    # on seven fit gates too (docs/replay.md, "Try it")
     exact = EXAMPLE.parent / "exact-twin.thresholds.toml"
     code = main(["replay", str(EXAMPLE), "--mode", "plant", "--out", str(tmp_path / "r"),
                  "--thresholds", str(exact), "--json"])
