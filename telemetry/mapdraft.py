@@ -128,12 +128,19 @@ NAME_RULES: tuple[tuple[str, str, str | None], ...] = (
 )
 """(regular expression on the bare name, run-log column, unit it implies or None)."""
 
-AMBIGUOUS: tuple[tuple[str, str], ...] = (
-    (r"enc|encoder|ticks", "encoder of which motor? enc_rw or enc_wheel"),
-    (r"pwm|duty|u", "duty of which motor? duty_rw or duty_wheel"),
-    (r"rpm|speed", "speed of which wheel? est_rw_speed or est_wheel_speed"),
+AMBIGUOUS: tuple[tuple[str, str, str], ...] = (
+    (r"enc|encoder|ticks", "encoder of which motor? enc_rw or enc_wheel",
+     '{ to = "enc_rw", unit = "count" }'),
+    (r"pwm|duty|u", "duty of which motor? duty_rw or duty_wheel",
+     '{ to = "duty_rw", unit = "-" }'),
+    (r"rpm|speed", "speed of which wheel? est_rw_speed or est_wheel_speed",
+     '{ to = "est_rw_speed", unit = "rpm" }'),
 )
-"""Names the table knows the kind of, not the motor: written commented out."""
+"""Names the table knows the kind of, not the motor: (pattern, why, the map entry
+offered to start from), written commented out."""
+CALIBRATION_ORDER: tuple[str, ...] = ("cal_gyro_x", "cal_gyro_y", "cal_roll", "cal_pitch")
+"""The order a banner's numbers are guessed to give the level calibration's keys
+(:data:`telemetry.wire.CALIBRATION_KEYS`): the gyro offsets, then the level."""
 
 _NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
 _CAL_WORDS = re.compile(r"cal|off|bias|level|zero", re.I)
@@ -345,7 +352,8 @@ def _bare(name: str) -> str:
 
 
 def _by_name(name: str) -> tuple[str | None, str | None, str | None]:
-    """(run-log column or None, unit from the name or None, why not placed or None)."""
+    """(run-log column or None, unit from the name or None, why not placed or None: an
+    :data:`AMBIGUOUS` entry's why)."""
     base, unit = _split_unit(name)
     bare = _bare(base)
     for pattern, target, implied in NAME_RULES:
@@ -356,7 +364,7 @@ def _by_name(name: str) -> tuple[str | None, str | None, str | None]:
             if unit is None and implied is None and "rpm" in bare:
                 implied = "rpm"
             return target, unit or implied, None
-    for pattern, why in AMBIGUOUS:
+    for pattern, why, _ in AMBIGUOUS:
         if re.fullmatch(pattern, bare):
             return None, unit, why
     return None, unit, None
@@ -638,13 +646,8 @@ def draft_column_map(path: str | Path) -> ColumnMapDraft:
 
 
 def _hint(why: str | None) -> str | None:
-    if why is None:
-        return None
-    first = re.search(r"\? (\w+) or", why)
-    if first is None:
-        return None
-    unit = {"enc_rw": "count", "duty_rw": "-", "est_rw_speed": "rpm"}.get(first[1], "-")
-    return f'{{ to = "{first[1]}", unit = "{unit}" }}'
+    """The map entry offered for an :data:`AMBIGUOUS` name (by its why), else None."""
+    return next((hint for _, reason, hint in AMBIGUOUS if reason == why), None)
 
 
 def _sensors(targets: set[str], banner: list[str], ctx: _Context) -> tuple[
@@ -684,11 +687,8 @@ def _sensors(targets: set[str], banner: list[str], ctx: _Context) -> tuple[
 def _calibration(banner: list[tuple[int, str]]) -> tuple[int, str, tuple[str, ...]] | None:
     """A ``[calibration]`` banner pattern from the first banner line holding numbers
     (one with a calibration word first): each number a group, the first four named
-    ``cal_gyro_x, cal_gyro_y, cal_roll, cal_pitch`` in that order (a guess)."""
-    from telemetry.wire import CALIBRATION_KEYS
-
-    order = ("cal_gyro_x", "cal_gyro_y", "cal_roll", "cal_pitch")
-    assert set(order) == set(CALIBRATION_KEYS)
+    by :data:`CALIBRATION_ORDER` (a guess)."""
+    order = CALIBRATION_ORDER
     numbered = [(i, line) for i, line in banner if any(_is_number(t) for t in line.split())]
     if not numbered:
         return None
@@ -781,7 +781,7 @@ def _render(d: ColumnMapDraft) -> str:
         for name in names:
             unit = "count" if "gyro" in name else "deg" if "deg" in pattern else "rad"
             lines.append(f'# {name:<10} = {{ unit = "{unit}" }}')
-        for name in ("cal_gyro_x", "cal_gyro_y", "cal_roll", "cal_pitch")[len(names):]:
+        for name in CALIBRATION_ORDER[len(names):]:
             lines.append(f'# {name:<10} = {{ value = 0.0, unit = "deg" }}'
                          if "gyro" not in name else
                          f'# {name:<10} = {{ value = 0.0, unit = "count" }}')

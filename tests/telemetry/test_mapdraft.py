@@ -342,3 +342,22 @@ def test_fuzzed_logs_give_a_valid_draft_or_one_line(tmp_path_factory, capsys, te
     code = main(["info", str(log), "--columns", str(draft)])
     assert code in (EXIT_OK, EXIT_NO_FRAMES), capsys.readouterr().err
     capsys.readouterr()
+
+
+def test_the_banner_guess_names_every_calibration_key_once() -> None:
+    # the firmware's level calibration is these four header keys (telemetry.wire)
+    from telemetry import mapdraft
+    from telemetry.wire import CALIBRATION_KEYS
+
+    assert sorted(mapdraft.CALIBRATION_ORDER) == sorted(CALIBRATION_KEYS)
+
+
+def test_an_ambiguous_name_is_offered_its_first_motor(tmp_path: Path) -> None:
+    from telemetry import mapdraft
+
+    log = tmp_path / "amb.csv"
+    log.write_text("ms,enc,pwm\n" + "".join(f"{10 * i},{i},{i % 7}\n" for i in range(50)))
+    draft = mapdraft.draft_column_map(log)
+    hints = {c.name: c.hint for c in draft.columns if c.target is None}
+    assert hints == {"enc": '{ to = "enc_rw", unit = "count" }',
+                     "pwm": '{ to = "duty_rw", unit = "-" }'}
